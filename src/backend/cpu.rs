@@ -1,0 +1,169 @@
+//! The CPU reference rasterizer (SPEC 5 and 6), with or without the tree.
+//!
+//! Low triangles are baked in parallel. Each writes only the texels it owns
+//! (the owner map says which), so no two tasks touch the same texel and the
+//! result is the same bits for any thread count. Within a texel the winner
+//! is the smallest `(z, h)`, which does not depend on the order in which
+//! candidates arrive (tree order or input order).
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use rayon::prelude::*;
+
+use crate::cull::{Octree, Prism};
+use crate::input::{area_vector, HighMesh};
+use crate::map::TexelMap;
+use crate::owner::{LowSetup, NONE};
+use crate::projection::{depth, LowProjection};
+use crate::raster::{snap2, Rect, Setup};
+
+/// Where the candidates for a low triangle come from.
+#[derive(Clone, Copy, Debug)]
+pub enum Candidates<'a> {
+    /// Every high triangle, in input order (the paper's `R`).
+    All,
+    /// The culling tree (the paper's `RT`).
+    Octree(&'a Octree),
+}
+
+/// The per-texel state of a bake in progress, shared by the tasks. Each
+/// texel is written only by the task of its owner.
+struct Texels {
+    depth: *mut f64,
+    winner: *mut u32,
+}
+
+// SAFETY: tasks write disjoint texels (see `bake`); the pointers outlive them.
+unsafe impl Sync for Texels {}
+unsafe impl Send for Texels {}
+
+/// The bake of one low triangle against one high triangle: project, snap,
+/// scan the texels it owns, keep the smallest `(z, h)`.
+///
+/// The ordering of steps matches `shaders/bake.wgsl`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn bake_pair(
+    lp: &LowProjection,
+    i: u32,
+    rect: &Rect,
+    tri: &[[f32; 3]; 3],
+    h: u32,
+    max_dist: f64,
+    cull_backfaces: bool,
+    width: u32,
+    owner: &[u32],
+    out: &Texels,
+) {
+    let p = tri.map(|v| lp.project(v));
+    let z = p.map(|q| depth(q.2, max_dist));
+    // All corners in front of the near plane, or all clearly behind the far
+    // one: no covered sample can have a depth in [0, 1] (see ARCHITECTURE.md).
+    if (z[0] < 0.0 && z[1] < 0.0 && z[2] < 0.0)
+        || (z[0] > 1.0 + 1e-9 && z[1] > 1.0 + 1e-9 && z[2] > 1.0 + 1e-9)
+    {
+        return;
+    }
+    if cull_backfaces && area_vector(tri).dot(lp.n) <= 0.0 {
+        return;
+    }
+    let (Some(a), Some(b), Some(c)) = (snap2([p[0].0, p[0].1]), snap2([p[1].0, p[1].1]), snap2([p[2].0, p[2].1])) else {
+        return;
+    };
+    let Some(setup) = Setup::new([a, b, c]) else {
+        return;
+    };
+    let Some(r) = setup.texel_bounds(rect) else {
+        return;
+    };
+    let zs = setup.order.map(|k| z[k]);
+    let area = setup.area2() as f64;
+    setup.scan(&r, |x, y, e| {
+        let t = (y * width + x) as usize;
+        if owner[t] != i {
+            return;
+        }
+        let zt = (e[0] * zs[0] + e[1] * zs[1] + e[2] * zs[2]) / area;
+        if !(0.0..=1.0).contains(&zt) {
+            return;
+        }
+        // SAFETY: texel t is owned by i, and only the task of i writes it.
+        unsafe {
+            let d = out.depth.add(t);
+            let w = out.winner.add(t);
+            if zt < *d || (zt == *d && h < *w) {
+                *d = zt;
+                *w = h;
+            }
+        }
+    });
+}
+
+/// Bakes every owned texel on the CPU.
+///
+/// `scale` bounds the coordinates of the high mesh (for the prism's rounding
+/// margins); `progress` is called with the number of low triangles done.
+#[must_use]
+#[allow(clippy::too_many_arguments)]
+pub fn bake(
+    high: &HighMesh,
+    setup: &LowSetup,
+    candidates: Candidates<'_>,
+    max_dist: f64,
+    cull_backfaces: bool,
+    progress: &(dyn Fn(u64) + Sync),
+) -> TexelMap {
+    let (width, height) = (setup.width, setup.height);
+    let n = width as usize * height as usize;
+    let mut depth_buf = vec![f64::INFINITY; n];
+    let mut winner = vec![NONE; n];
+    let out = Texels {
+        depth: depth_buf.as_mut_ptr(),
+        winner: winner.as_mut_ptr(),
+    };
+    let scale = {
+        let (lo, hi) = high.bounds;
+        (0..3).map(|k| lo[k].abs().max(hi[k].abs()) as f64).fold(0.0, f64::max)
+    };
+    let done = AtomicU64::new(0);
+    let owner = &setup.owner;
+    (0..setup.projections.len()).into_par_iter().for_each(|i| {
+        let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) else {
+            return;
+        };
+        let i32_ = i as u32;
+        let prism = Prism::new(lp, max_dist, scale);
+        let visit = |tri: &[[f32; 3]; 3], h: u32| {
+            bake_pair(lp, i32_, &rect, tri, h, max_dist, cull_backfaces, width, owner, &out);
+        };
+        match candidates {
+            Candidates::All => {
+                for (tri, &h) in high.tris.iter().zip(&high.ids) {
+                    visit(tri, h);
+                }
+            }
+            Candidates::Octree(tree) => {
+                let _ = &prism;
+                tree.query(&prism, visit);
+            }
+        }
+        let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+        if d % 64 == 0 {
+            progress(d);
+        }
+    });
+    progress(setup.projections.len() as u64);
+    for t in 0..n {
+        if winner[t] == NONE {
+            depth_buf[t] = f64::NAN;
+        }
+    }
+    TexelMap {
+        width,
+        height,
+        max_dist,
+        owner: setup.owner.clone(),
+        winner,
+        depth: depth_buf,
+    }
+}

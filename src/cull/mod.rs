@@ -1,0 +1,147 @@
+//! Culling (SPEC 7): which high triangles may project onto a low triangle.
+//!
+//! For low triangle `i`, a [`Prism`] of five planes: three through its edges
+//! perpendicular to it (the paper's), and the caps `c = +D` and `c = -D`
+//! (ours). Anything wholly outside one plane cannot reach a texel that `i`
+//! owns. The planes are written in screen units (texels) and heights, so
+//! their safety margins are stated in the units that snapping moves things
+//! by. The [`Octree`] applies the test to whole nodes.
+
+mod octree;
+
+pub use octree::{Octree, OctreeStats};
+
+use glam::DVec3;
+
+use crate::projection::LowProjection;
+
+/// How far outside an edge plane, in texels, a point must lie to be culled.
+/// Snapping moves a low and a high vertex by up to `sqrt(2)/512` texel each;
+/// this is four times their sum.
+pub const EDGE_MARGIN_TEXELS: f64 = 1.0 / 45.0;
+
+/// One plane of a prism: `f(P) = g . P + g0`, inside where `f >= -margin`.
+#[derive(Clone, Copy, Debug)]
+pub struct Plane {
+    g: DVec3,
+    g_abs: DVec3,
+    g0: f64,
+    margin: f64,
+}
+
+impl Plane {
+    fn new(g: DVec3, g0: f64, margin: f64) -> Plane {
+        Plane {
+            g,
+            g_abs: g.abs(),
+            g0,
+            margin,
+        }
+    }
+
+    #[inline(always)]
+    fn eval(&self, p: [f32; 3]) -> f64 {
+        self.g.x * p[0] as f64 + self.g.y * p[1] as f64 + self.g.z * p[2] as f64 + self.g0
+    }
+}
+
+/// Where a box lies relative to a prism.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Side {
+    /// Wholly outside one plane: nothing in it can project onto the triangle.
+    Outside,
+    /// Wholly inside every plane: everything in it needs the exact test.
+    Inside,
+    /// Neither.
+    Partial,
+}
+
+/// The five culling planes of one low triangle for a given `D`.
+#[derive(Clone, Debug)]
+pub struct Prism {
+    planes: Vec<Plane>,
+}
+
+impl Prism {
+    /// Builds the prism of `lp` for displacements within `[-D, D]`; `scale`
+    /// bounds the magnitude of the coordinates tested (for rounding margins).
+    #[must_use]
+    pub fn new(lp: &LowProjection, max_dist: f64, scale: f64) -> Prism {
+        let rel = 1e-9 * (scale + lp.p0.abs().max_element());
+        let mut planes = Vec::with_capacity(5);
+        let s = lp.s;
+        let area = (s[1] - s[0]).perp_dot(s[2] - s[0]);
+        // An unsnapped triangle of zero area has no inside to speak of: only
+        // the caps cull for it.
+        if area != 0.0 && area.is_finite() {
+            for k in 0..3 {
+                let (a, b) = (s[k], s[(k + 1) % 3]);
+                let e = b - a;
+                // Inward normal: towards the third vertex.
+                let mut n2 = glam::DVec2::new(-e.y, e.x) / e.length();
+                if area < 0.0 {
+                    n2 = -n2;
+                }
+                if !n2.is_finite() {
+                    continue;
+                }
+                // f(P) = n2 . (S0 + R (P - P0) - a)
+                let g = lp.rx * n2.x + lp.ry * n2.y;
+                let g0 = n2.dot(s[0] - a) - g.dot(lp.p0);
+                let margin = EDGE_MARGIN_TEXELS + rel * g.abs().element_sum();
+                if g.is_finite() && g0.is_finite() {
+                    planes.push(Plane::new(g, g0, margin));
+                }
+            }
+        }
+        // Caps: D - c >= 0 and c + D >= 0, with c = N . (P - P0).
+        let m = 1e-6 * max_dist + rel;
+        let np0 = lp.n.dot(lp.p0);
+        planes.push(Plane::new(-lp.n, max_dist + np0, m));
+        planes.push(Plane::new(lp.n, max_dist - np0, m));
+        Prism { planes }
+    }
+
+    /// Classifies the box `[lo, hi]`.
+    #[inline]
+    #[must_use]
+    pub fn classify_box(&self, lo: [f32; 3], hi: [f32; 3]) -> Side {
+        let c = DVec3::new(
+            0.5 * (lo[0] as f64 + hi[0] as f64),
+            0.5 * (lo[1] as f64 + hi[1] as f64),
+            0.5 * (lo[2] as f64 + hi[2] as f64),
+        );
+        let h = DVec3::new(
+            0.5 * (hi[0] as f64 - lo[0] as f64),
+            0.5 * (hi[1] as f64 - lo[1] as f64),
+            0.5 * (hi[2] as f64 - lo[2] as f64),
+        );
+        let mut inside = true;
+        for p in &self.planes {
+            let mid = p.g.dot(c) + p.g0;
+            let reach = p.g_abs.dot(h);
+            if mid + reach < -p.margin {
+                return Side::Outside;
+            }
+            if mid - reach < p.margin {
+                inside = false;
+            }
+        }
+        if inside {
+            Side::Inside
+        } else {
+            Side::Partial
+        }
+    }
+
+    /// Whether a triangle may project onto the low triangle: `false` only
+    /// when all three corners lie outside one plane.
+    #[inline]
+    #[must_use]
+    pub fn may_touch(&self, t: &[[f32; 3]; 3]) -> bool {
+        self.planes.iter().all(|p| {
+            let m = -p.margin;
+            !(p.eval(t[0]) < m && p.eval(t[1]) < m && p.eval(t[2]) < m)
+        })
+    }
+}

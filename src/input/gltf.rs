@@ -1,0 +1,142 @@
+//! glTF 2.0 (`.gltf` with its buffers, and `.glb`) through the `gltf` crate.
+//!
+//! Meshes are placed by the default scene's node transforms, so that a high
+//! and a low mesh exported from one scene line up. Triangles under a
+//! mirroring transform are re-wound to stay counter-clockwise. glTF puts the
+//! UV origin at the image's top-left; it is flipped to the OBJ convention
+//! (`v` up) on import.
+
+use std::path::Path;
+
+use super::Mesh;
+use crate::error::{Error, Result};
+
+pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
+    let base = path.parent().unwrap_or(Path::new("."));
+    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| bad(path, e))?;
+    let buffers = gltf::import_buffers(&gltf.document, Some(base), gltf.blob.clone())
+        .map_err(|e| bad(path, e))?;
+    collect(path, &gltf.document, &buffers)
+}
+
+pub(super) fn parse_slice(path: &Path, bytes: &[u8]) -> Result<Mesh> {
+    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| bad(path, e))?;
+    let mut buffers = Vec::new();
+    for b in gltf.document.buffers() {
+        match b.source() {
+            gltf::buffer::Source::Bin => {
+                let blob = gltf.blob.clone().ok_or_else(|| {
+                    Error::invalid(path, format!("buffer {} refers to a missing GLB chunk", b.index()))
+                })?;
+                buffers.push(gltf::buffer::Data(blob));
+            }
+            gltf::buffer::Source::Uri(_) => {
+                return Err(Error::Unsupported {
+                    path: path.into(),
+                    message: format!("buffer {} is external; read the file from disk", b.index()),
+                })
+            }
+        }
+    }
+    for (b, data) in gltf.document.buffers().zip(&buffers) {
+        if data.0.len() < b.length() {
+            return Err(Error::invalid(
+                path,
+                format!("buffer {} holds {} bytes, fewer than the {} declared", b.index(), data.0.len(), b.length()),
+            ));
+        }
+    }
+    collect(path, &gltf.document, &buffers)
+}
+
+fn bad(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::invalid(path, format!("malformed glTF: {e}"))
+}
+
+fn collect(path: &Path, doc: &gltf::Document, buffers: &[gltf::buffer::Data]) -> Result<Mesh> {
+    let mut mesh = Mesh {
+        source: path.into(),
+        uvs: Some(Vec::new()),
+        ..Mesh::default()
+    };
+    let scene = doc.default_scene().or_else(|| doc.scenes().next());
+    let mut stack: Vec<(gltf::Node, glam::Mat4, usize)> = match &scene {
+        Some(s) => s.nodes().map(|n| (n, glam::Mat4::IDENTITY, 0)).collect(),
+        None => Vec::new(),
+    };
+    // Without a scene, take every mesh as it is.
+    if scene.is_none() {
+        for m in doc.meshes() {
+            add_mesh(path, &mut mesh, &m, glam::Mat4::IDENTITY, buffers)?;
+        }
+    }
+    while let Some((node, parent, depth)) = stack.pop() {
+        if depth > 64 {
+            return Err(Error::invalid(path, format!("node {} is nested more than 64 deep", node.index())));
+        }
+        let world = parent * glam::Mat4::from_cols_array_2d(&node.transform().matrix());
+        if let Some(m) = node.mesh() {
+            add_mesh(path, &mut mesh, &m, world, buffers)?;
+        }
+        stack.extend(node.children().map(|c| (c, world, depth + 1)));
+    }
+    Ok(mesh)
+}
+
+fn add_mesh(
+    path: &Path,
+    out: &mut Mesh,
+    mesh: &gltf::Mesh,
+    world: glam::Mat4,
+    buffers: &[gltf::buffer::Data],
+) -> Result<()> {
+    let mirrored = world.determinant() < 0.0;
+    for prim in mesh.primitives() {
+        let at = || format!("mesh {} primitive {}", mesh.index(), prim.index());
+        if prim.mode() != gltf::mesh::Mode::Triangles {
+            return Err(Error::Unsupported {
+                path: path.into(),
+                message: format!("{}: mode {:?}; only triangle lists are read", at(), prim.mode()),
+            });
+        }
+        let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.0.as_slice()));
+        let positions: Vec<[f32; 3]> = reader
+            .read_positions()
+            .ok_or_else(|| Error::invalid(path, format!("{}: no POSITION attribute or unreadable buffer", at())))?
+            .map(|p| world.transform_point3(glam::Vec3::from(p)).to_array())
+            .collect();
+        let n = positions.len();
+        let base = out.positions.len();
+        match reader.read_tex_coords(0) {
+            Some(t) => {
+                if let Some(uvs) = &mut out.uvs {
+                    uvs.extend(t.into_f32().map(|[u, v]| [u, 1.0 - v]));
+                }
+            }
+            None => out.uvs = None,
+        }
+        if out.uvs.as_ref().is_some_and(|u| u.len() != base + n) {
+            return Err(Error::invalid(path, format!("{}: TEXCOORD_0 and POSITION differ in count", at())));
+        }
+        let indices: Vec<u32> = match reader.read_indices() {
+            Some(i) => i.into_u32().collect(),
+            None => (0..n as u32).collect(),
+        };
+        if indices.len() % 3 != 0 {
+            return Err(Error::invalid(path, format!("{}: {} indices, not a multiple of 3", at(), indices.len())));
+        }
+        if let Some(&i) = indices.iter().find(|&&i| i as usize >= n) {
+            return Err(Error::invalid(path, format!("{}: index {i} out of range ({n} vertices)", at())));
+        }
+        out.positions.extend(positions);
+        let base = base as u32;
+        out.triangles.extend(indices.chunks_exact(3).map(|t| {
+            if mirrored {
+                [base + t[0], base + t[2], base + t[1]]
+            } else {
+                [base + t[0], base + t[1], base + t[2]]
+            }
+        }));
+    }
+    Ok(())
+}

@@ -1,0 +1,377 @@
+//! Mesh input: OBJ, glTF 2.0 and PLY readers, the validation they share, and
+//! the validated [`Pair`] that the rest of the pipeline consumes.
+//!
+//! Every reader produces a [`Mesh`] (positions, optional per-vertex UVs,
+//! triangles). [`Mesh::validate`] then rejects non-finite numbers, indices out
+//! of range and empty meshes with an error naming the file and the element;
+//! [`Pair::new`] drops zero-area triangles and counts them (SPEC 1).
+
+mod gltf;
+mod obj;
+mod ply;
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+
+/// A triangle mesh as read from a file: positions, optional UVs aligned with
+/// the positions, and triangles as vertex indices.
+///
+/// UVs follow the OBJ convention (`v` up, image row 0 at `v = 1`); readers
+/// of formats with `v` down (glTF) convert on import.
+#[derive(Clone, Debug, Default)]
+pub struct Mesh {
+    /// Where the mesh came from, for error messages.
+    pub source: PathBuf,
+    /// Vertex positions in world units.
+    pub positions: Vec<[f32; 3]>,
+    /// One UV per vertex, if the file has them.
+    pub uvs: Option<Vec<[f32; 2]>>,
+    /// Triangles, counter-clockwise seen from outside.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// The largest file the readers accept (4 GiB): a bound on memory for
+/// hostile inputs, far above any real scan.
+pub const MAX_FILE_BYTES: u64 = 4 << 30;
+
+impl Mesh {
+    /// Reads a mesh, choosing the reader by the file's extension (`.obj`,
+    /// `.gltf`, `.glb`, `.ply`), and validates it.
+    ///
+    /// # Errors
+    /// [`Error::Io`] when the file cannot be read, [`Error::Unsupported`] for
+    /// an unknown extension, [`Error::InvalidInput`] for malformed content.
+    pub fn load(path: &Path) -> Result<Mesh> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .unwrap_or_default();
+        let reader = match ext.as_str() {
+            "obj" => obj::parse,
+            "gltf" | "glb" => gltf::parse,
+            "ply" => ply::parse,
+            _ => {
+                return Err(Error::Unsupported {
+                    path: path.into(),
+                    message: format!(
+                        "unknown mesh format '.{ext}' (expected .obj, .gltf, .glb or .ply)"
+                    ),
+                })
+            }
+        };
+        let bytes = read_bounded(path)?;
+        let mesh = reader(path, &bytes)?;
+        mesh.validate()?;
+        Ok(mesh)
+    }
+
+    /// Parses a mesh from bytes already in memory, `format` being one of
+    /// `obj`, `gltf`, `glb`, `ply`; `name` is used in error messages. A
+    /// `.gltf` with external buffers cannot be read this way.
+    ///
+    /// # Errors
+    /// As [`Mesh::load`].
+    pub fn from_bytes(name: &Path, format: &str, bytes: &[u8]) -> Result<Mesh> {
+        let mesh = match format {
+            "obj" => obj::parse(name, bytes)?,
+            "gltf" | "glb" => gltf::parse_slice(name, bytes)?,
+            "ply" => ply::parse(name, bytes)?,
+            _ => {
+                return Err(Error::Unsupported {
+                    path: name.into(),
+                    message: format!("unknown mesh format '{format}'"),
+                })
+            }
+        };
+        mesh.validate()?;
+        Ok(mesh)
+    }
+
+    /// Checks what every format must satisfy: finite positions and UVs,
+    /// indices in range, at least one triangle.
+    ///
+    /// # Errors
+    /// [`Error::InvalidInput`] naming the first vertex or face at fault.
+    pub fn validate(&self) -> Result<()> {
+        let path = &self.source;
+        if let Some((i, p)) = self
+            .positions
+            .iter()
+            .enumerate()
+            .find(|(_, p)| !p.iter().all(|c| c.is_finite()))
+        {
+            return Err(Error::invalid(
+                path,
+                format!(
+                    "vertex {} has a non-finite position ({}, {}, {})",
+                    i + 1,
+                    p[0],
+                    p[1],
+                    p[2]
+                ),
+            ));
+        }
+        if let Some(uvs) = &self.uvs {
+            if uvs.len() != self.positions.len() {
+                return Err(Error::invalid(
+                    path,
+                    format!(
+                        "{} UVs for {} vertices",
+                        uvs.len(),
+                        self.positions.len()
+                    ),
+                ));
+            }
+            if let Some((i, t)) = uvs
+                .iter()
+                .enumerate()
+                .find(|(_, t)| !t.iter().all(|c| c.is_finite()))
+            {
+                return Err(Error::invalid(
+                    path,
+                    format!("vertex {} has a non-finite UV ({}, {})", i + 1, t[0], t[1]),
+                ));
+            }
+        }
+        let n = self.positions.len();
+        if let Some((f, t)) = self
+            .triangles
+            .iter()
+            .enumerate()
+            .find(|(_, t)| t.iter().any(|&i| i as usize >= n))
+        {
+            return Err(Error::invalid(
+                path,
+                format!(
+                    "face {} refers to vertex {} but the mesh has {} vertices",
+                    f + 1,
+                    t.iter().max().map_or(0, |&i| i as u64 + 1),
+                    n
+                ),
+            ));
+        }
+        if self.triangles.is_empty() {
+            return Err(Error::invalid(path, "the mesh has no triangles"));
+        }
+        Ok(())
+    }
+
+    /// The corners of triangle `t`.
+    #[must_use]
+    pub fn corners(&self, t: usize) -> [[f32; 3]; 3] {
+        self.triangles[t].map(|i| self.positions[i as usize])
+    }
+
+    /// Splits every triangle in two at the midpoint of its longest edge: the
+    /// paper's bunny has twice the triangles of the public scan. The surface
+    /// is unchanged.
+    #[must_use]
+    pub fn split_in_two(&self) -> Mesh {
+        let mut out = Mesh {
+            source: self.source.clone(),
+            positions: self.positions.clone(),
+            uvs: self.uvs.clone(),
+            triangles: Vec::with_capacity(self.triangles.len() * 2),
+        };
+        for t in &self.triangles {
+            let p = t.map(|i| glam::Vec3::from(self.positions[i as usize]));
+            let len = [
+                (p[1] - p[0]).length_squared(),
+                (p[2] - p[1]).length_squared(),
+                (p[0] - p[2]).length_squared(),
+            ];
+            let k = (0..3).fold(0, |best, k| if len[k] > len[best] { k } else { best });
+            let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+            let m = out.positions.len() as u32;
+            let pa = self.positions[a as usize];
+            let pb = self.positions[b as usize];
+            out.positions
+                .push([0, 1, 2].map(|j| 0.5 * (pa[j] + pb[j])));
+            if let Some(uvs) = &mut out.uvs {
+                let (ua, ub) = (uvs[a as usize], uvs[b as usize]);
+                uvs.push([0.5 * (ua[0] + ub[0]), 0.5 * (ua[1] + ub[1])]);
+            }
+            out.triangles.push([a, m, c]);
+            out.triangles.push([m, b, c]);
+        }
+        out
+    }
+
+    /// The axis-aligned bounding box of the positions used by triangles.
+    #[must_use]
+    pub fn bounds(&self) -> ([f32; 3], [f32; 3]) {
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for t in &self.triangles {
+            for &i in t {
+                let p = self.positions[i as usize];
+                for k in 0..3 {
+                    lo[k] = lo[k].min(p[k]);
+                    hi[k] = hi[k].max(p[k]);
+                }
+            }
+        }
+        (lo, hi)
+    }
+}
+
+fn read_bounded(path: &Path) -> Result<Vec<u8>> {
+    let io = |source| Error::Io {
+        path: path.into(),
+        source,
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(Error::invalid(
+            path,
+            format!(
+                "file is {} bytes, more than the {} accepted",
+                meta.len(),
+                MAX_FILE_BYTES
+            ),
+        ));
+    }
+    std::fs::read(path).map_err(io)
+}
+
+/// Twice the area vector of a triangle, in double precision. Exactly zero
+/// when the triangle has zero area: differences and products of `f32`
+/// values are exact in `f64`.
+#[must_use]
+pub fn area_vector(p: &[[f32; 3]; 3]) -> glam::DVec3 {
+    let v = p.map(|q| glam::DVec3::new(q[0] as f64, q[1] as f64, q[2] as f64));
+    (v[1] - v[0]).cross(v[2] - v[0])
+}
+
+/// The high mesh, ready for baking: its non-degenerate triangles as corner
+/// triples, each with its index in the input file.
+#[derive(Clone, Debug)]
+pub struct HighMesh {
+    /// Corners of every kept triangle, in input order.
+    pub tris: Vec<[[f32; 3]; 3]>,
+    /// Index in the input mesh of each kept triangle (the `h` of SPEC 5).
+    pub ids: Vec<u32>,
+    /// Triangles in the input, kept or not.
+    pub input_triangles: usize,
+    /// Zero-area triangles dropped.
+    pub skipped_degenerate: usize,
+    /// Bounding box of the kept triangles.
+    pub bounds: ([f32; 3], [f32; 3]),
+}
+
+impl HighMesh {
+    /// Length of the bounding-box diagonal.
+    #[must_use]
+    pub fn diagonal(&self) -> f64 {
+        let (lo, hi) = self.bounds;
+        (0..3)
+            .map(|k| (hi[k] as f64 - lo[k] as f64).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    }
+}
+
+/// One low-poly triangle: corners and their UVs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LowTri {
+    /// Corner positions.
+    pub p: [[f32; 3]; 3],
+    /// Corner UVs.
+    pub uv: [[f32; 2]; 3],
+}
+
+/// A validated pair: the high mesh to sample and the low mesh with UVs to
+/// bake onto. Low triangles keep their input index (the owner of SPEC 4).
+#[derive(Clone, Debug)]
+pub struct Pair {
+    /// The detailed mesh.
+    pub high: HighMesh,
+    /// Every low triangle in input order, degenerate ones included (they are
+    /// skipped per bake, because screen-space degeneracy depends on the size).
+    pub low: Vec<LowTri>,
+    /// Where the low mesh came from.
+    pub low_source: PathBuf,
+}
+
+impl Pair {
+    /// Validates a pair of meshes.
+    ///
+    /// # Errors
+    /// [`Error::InvalidInput`] when the low mesh has no UVs, or when the high
+    /// mesh has only zero-area triangles.
+    pub fn new(high: &Mesh, low: &Mesh) -> Result<Pair> {
+        high.validate()?;
+        low.validate()?;
+        let Some(uvs) = &low.uvs else {
+            return Err(Error::invalid(
+                &low.source,
+                "the low mesh has no UVs (texture coordinates); the bake needs them",
+            ));
+        };
+        let mut tris = Vec::with_capacity(high.triangles.len());
+        let mut ids = Vec::with_capacity(high.triangles.len());
+        for t in 0..high.triangles.len() {
+            let c = high.corners(t);
+            if area_vector(&c) != glam::DVec3::ZERO {
+                tris.push(c);
+                ids.push(t as u32);
+            }
+        }
+        if tris.is_empty() {
+            return Err(Error::invalid(
+                &high.source,
+                format!(
+                    "all {} triangles of the high mesh have zero area",
+                    high.triangles.len()
+                ),
+            ));
+        }
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for c in tris.iter().flatten() {
+            for k in 0..3 {
+                lo[k] = lo[k].min(c[k]);
+                hi[k] = hi[k].max(c[k]);
+            }
+        }
+        let skipped = high.triangles.len() - tris.len();
+        let low_tris = low
+            .triangles
+            .iter()
+            .map(|t| LowTri {
+                p: t.map(|i| low.positions[i as usize]),
+                uv: t.map(|i| uvs[i as usize]),
+            })
+            .collect();
+        Ok(Pair {
+            high: HighMesh {
+                tris,
+                ids,
+                input_triangles: high.triangles.len(),
+                skipped_degenerate: skipped,
+                bounds: (lo, hi),
+            },
+            low: low_tris,
+            low_source: low.source.clone(),
+        })
+    }
+
+    /// Reads both meshes and validates the pair.
+    ///
+    /// # Errors
+    /// As [`Mesh::load`] and [`Pair::new`].
+    pub fn load(high: &Path, low: &Path) -> Result<Pair> {
+        Pair::new(&Mesh::load(high)?, &Mesh::load(low)?)
+    }
+
+    /// The default `D` (SPEC 1): 2% of the high mesh's bounding-box diagonal.
+    #[must_use]
+    pub fn default_max_dist(&self) -> f64 {
+        DEFAULT_MAX_DIST_FRACTION * self.high.diagonal()
+    }
+}
+
+/// The default `D` as a fraction of the high mesh's bounding-box diagonal.
+pub const DEFAULT_MAX_DIST_FRACTION: f64 = 0.02;

@@ -1,0 +1,102 @@
+//! Wavefront OBJ through `tobj` (triangulated, one index per vertex).
+//!
+//! `tobj` reports what went wrong but not where, and accepts `nan` and `inf`
+//! as numbers; a line scan before it names the line of a malformed or
+//! non-finite vertex, and of a face with fewer than three corners (what a
+//! file cut in the middle of a line usually ends with).
+
+use std::path::Path;
+
+use super::Mesh;
+use crate::error::{Error, Result};
+
+pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
+    let text = std::str::from_utf8(bytes).map_err(|e| {
+        let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1;
+        Error::invalid(path, format!("line {line}: not UTF-8 text"))
+    })?;
+    scan_lines(path, text)?;
+    let options = tobj::LoadOptions {
+        triangulate: true,
+        single_index: true,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let (models, _materials) = tobj::load_obj_buf(&mut text.as_bytes(), &options, |_| {
+        Ok((Vec::new(), Default::default()))
+    })
+    .map_err(|e| Error::invalid(path, format!("malformed OBJ: {e}")))?;
+
+    let mut mesh = Mesh {
+        source: path.into(),
+        uvs: Some(Vec::new()),
+        ..Mesh::default()
+    };
+    for model in &models {
+        let m = &model.mesh;
+        let base = mesh.positions.len() as u32;
+        let n = m.positions.len() / 3;
+        mesh.positions
+            .extend(m.positions.chunks_exact(3).map(|p| [p[0], p[1], p[2]]));
+        if m.texcoords.len() / 2 == n && n > 0 {
+            if let Some(uvs) = &mut mesh.uvs {
+                uvs.extend(m.texcoords.chunks_exact(2).map(|t| [t[0], t[1]]));
+            }
+        } else if !m.indices.is_empty() {
+            mesh.uvs = None;
+        }
+        mesh.triangles.extend(
+            m.indices
+                .chunks_exact(3)
+                .map(|t| [base + t[0], base + t[1], base + t[2]]),
+        );
+    }
+    if mesh.uvs.as_ref().is_some_and(|u| u.len() != mesh.positions.len()) {
+        mesh.uvs = None;
+    }
+    Ok(mesh)
+}
+
+/// Checks each `v`, `vt` and `f` line for what `tobj` lets through or
+/// reports without a place.
+fn scan_lines(path: &Path, text: &str) -> Result<()> {
+    for (n, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        let (want, what) = match words.next() {
+            Some("v") => (3, "vertex position"),
+            Some("vt") => (2, "texture coordinate"),
+            Some("f") => {
+                if words.count() < 3 {
+                    return Err(Error::invalid(
+                        path,
+                        format!(
+                            "line {}: face with fewer than three vertices: '{}' (truncated file?)",
+                            n + 1,
+                            line.trim()
+                        ),
+                    ));
+                }
+                continue;
+            }
+            _ => continue,
+        };
+        let values: Vec<&str> = words.take(want).collect();
+        let bad = |why: &str| {
+            Error::invalid(
+                path,
+                format!("line {}: {why} {what}: '{}'", n + 1, line.trim()),
+            )
+        };
+        if values.len() < want {
+            return Err(bad("incomplete"));
+        }
+        for v in values {
+            match v.parse::<f32>() {
+                Ok(x) if x.is_finite() => {}
+                Ok(_) => return Err(bad("non-finite")),
+                Err(_) => return Err(bad("malformed")),
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,339 @@
+//! The rasterization rule of SPEC 6: fixed point with 8 fractional bits,
+//! exact integer edge functions, the top-left rule, both windings.
+//!
+//! One routine serves the owner map (low triangles) and the CPU bake (high
+//! triangles projected onto a low triangle), so the two can never disagree
+//! about which texel centres a triangle covers. `shaders/bake.wgsl` follows
+//! the same steps in the same order.
+//!
+//! Edge functions are exact: in `i64` when every snapped coordinate is
+//! within `±2^29` (2^21 texels), else in `i128` up to [`COORD_LIMIT`]. A
+//! triangle with a vertex beyond that (more than 2^53 texels from the map)
+//! covers nothing; see ARCHITECTURE.md.
+
+use std::ops::{Add, AddAssign, BitOr, Mul, Sub};
+
+/// Fractional bits of the fixed-point screen positions.
+pub const SUBPIXEL_BITS: u32 = 8;
+/// One texel in fixed point.
+pub const ONE: i64 = 1 << SUBPIXEL_BITS;
+/// The centre of a texel, relative to its corner, in fixed point.
+pub const HALF: i64 = ONE / 2;
+/// The largest magnitude of a snapped coordinate (in 1/256 texel) for which
+/// the edge functions are computed exactly.
+pub const COORD_LIMIT: i64 = 1 << 61;
+const FAST_LIMIT: i64 = 1 << 29;
+
+/// A screen position in fixed point (1/256 texel), `y` down.
+pub type Fixed = [i64; 2];
+
+/// Snaps a screen coordinate (in texels) to fixed point, rounding to nearest
+/// with ties to even as the hardware does. `None` for non-finite values and
+/// for values beyond [`COORD_LIMIT`].
+#[inline]
+#[must_use]
+pub fn snap(v: f64) -> Option<i64> {
+    let r = (v * ONE as f64).round_ties_even();
+    if r.abs() <= COORD_LIMIT as f64 {
+        Some(r as i64)
+    } else {
+        None
+    }
+}
+
+/// Snaps a screen position; `None` as for [`snap`].
+#[inline]
+#[must_use]
+pub fn snap2(s: [f64; 2]) -> Option<Fixed> {
+    Some([snap(s[0])?, snap(s[1])?])
+}
+
+/// A half-open rectangle of texels, `x0 <= x < x1`, `y0 <= y < y1`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Rect {
+    /// First column.
+    pub x0: u32,
+    /// First row.
+    pub y0: u32,
+    /// One past the last column.
+    pub x1: u32,
+    /// One past the last row.
+    pub y1: u32,
+}
+
+impl Rect {
+    /// The whole map.
+    #[must_use]
+    pub const fn full(width: u32, height: u32) -> Rect {
+        Rect {
+            x0: 0,
+            y0: 0,
+            x1: width,
+            y1: height,
+        }
+    }
+
+    /// The common part of two rectangles, `None` if empty.
+    #[must_use]
+    pub fn intersect(&self, o: &Rect) -> Option<Rect> {
+        let r = Rect {
+            x0: self.x0.max(o.x0),
+            y0: self.y0.max(o.y0),
+            x1: self.x1.min(o.x1),
+            y1: self.y1.min(o.y1),
+        };
+        (r.x0 < r.x1 && r.y0 < r.y1).then_some(r)
+    }
+}
+
+/// A triangle set up for scanning: vertices in positive (y-down) winding,
+/// twice its area, and which input vertex each setup vertex is.
+#[derive(Clone, Copy, Debug)]
+pub struct Setup {
+    v: [Fixed; 3],
+    area: i128,
+    /// `order[k]` is the input index of setup vertex `k`: `[0, 1, 2]`, or
+    /// `[0, 2, 1]` when the input was wound the other way.
+    pub order: [usize; 3],
+    wide: bool,
+}
+
+#[inline]
+fn orient(a: Fixed, b: Fixed, p: Fixed) -> i128 {
+    let w = |v: i64| v as i128;
+    (w(b[0]) - w(a[0])) * (w(p[1]) - w(a[1])) - (w(b[1]) - w(a[1])) * (w(p[0]) - w(a[0]))
+}
+
+impl Setup {
+    /// Sets up a snapped triangle; `None` when its snapped area is zero.
+    /// Vertices must come from [`snap`] (within [`COORD_LIMIT`]).
+    #[must_use]
+    pub fn new(v: [Fixed; 3]) -> Option<Setup> {
+        let area = orient(v[0], v[1], v[2]);
+        let (v, area, order) = match area.signum() {
+            0 => return None,
+            1 => (v, area, [0, 1, 2]),
+            _ => ([v[0], v[2], v[1]], -area, [0, 2, 1]),
+        };
+        let wide = v.iter().flatten().any(|c| c.abs() > FAST_LIMIT);
+        Some(Setup {
+            v,
+            area,
+            order,
+            wide,
+        })
+    }
+
+    /// Twice the area in fixed point (positive).
+    #[must_use]
+    pub fn area2(&self) -> i128 {
+        self.area
+    }
+
+    /// The texels whose centres lie in the triangle's bounding box, within
+    /// `clip`; `None` if there are none.
+    #[must_use]
+    pub fn texel_bounds(&self, clip: &Rect) -> Option<Rect> {
+        let lo = |k: usize| self.v.iter().map(|p| p[k]).min().unwrap_or(0);
+        let hi = |k: usize| self.v.iter().map(|p| p[k]).max().unwrap_or(0);
+        // Texel x is sampled at ONE * x + HALF.
+        let first = |m: i64| (m - HALF).div_euclid(ONE) + i64::from((m - HALF).rem_euclid(ONE) != 0);
+        let last = |m: i64| (m - HALF).div_euclid(ONE);
+        let clamp = |v: i64, hi: u32| v.clamp(0, hi as i64) as u32;
+        let r = Rect {
+            x0: clamp(first(lo(0)), clip.x1).max(clip.x0),
+            y0: clamp(first(lo(1)), clip.y1).max(clip.y0),
+            x1: clamp(last(hi(0)) + 1, clip.x1),
+            y1: clamp(last(hi(1)) + 1, clip.y1),
+        };
+        (r.x0 < r.x1 && r.y0 < r.y1).then_some(r)
+    }
+
+    /// Calls `f(x, y, e)` for every texel in `rect` whose centre the
+    /// triangle covers, in row order; `e[k]` is the edge function opposite
+    /// setup vertex `k` (its barycentric weight times [`Setup::area2`]),
+    /// converted to `f64`.
+    #[inline]
+    pub fn scan(&self, rect: &Rect, f: impl FnMut(u32, u32, [f64; 3])) {
+        if self.wide {
+            self.scan_with::<i128>(rect, f);
+        } else {
+            self.scan_with::<i64>(rect, f);
+        }
+    }
+
+    #[inline(always)]
+    fn scan_with<T: EdgeInt>(&self, rect: &Rect, mut f: impl FnMut(u32, u32, [f64; 3])) {
+        let v = self.v;
+        let px0 = rect.x0 as i64 * ONE + HALF;
+        let py0 = rect.y0 as i64 * ONE + HALF;
+        let mut row = [T::ZERO; 3];
+        let mut step_x = [T::ZERO; 3];
+        let mut step_y = [T::ZERO; 3];
+        let mut bias = [T::ZERO; 3];
+        for k in 0..3 {
+            // Edge k runs from vertex k+1 to vertex k+2, opposite vertex k.
+            let a = v[(k + 1) % 3];
+            let b = v[(k + 2) % 3];
+            let (dx, dy) = (T::from(b[0] - a[0]), T::from(b[1] - a[1]));
+            row[k] = dx * T::from(py0 - a[1]) - dy * T::from(px0 - a[0]);
+            step_x[k] = T::ZERO - dy * T::from(ONE);
+            step_y[k] = dx * T::from(ONE);
+            let top = a[1] == b[1] && b[0] > a[0];
+            let left = b[1] < a[1];
+            bias[k] = if top || left { T::ZERO } else { T::MINUS_ONE };
+        }
+        for y in rect.y0..rect.y1 {
+            let mut e = row;
+            for x in rect.x0..rect.x1 {
+                if ((e[0] + bias[0]) | (e[1] + bias[1]) | (e[2] + bias[2])) >= T::ZERO {
+                    f(x, y, [e[0].to_f64(), e[1].to_f64(), e[2].to_f64()]);
+                }
+                for k in 0..3 {
+                    e[k] += step_x[k];
+                }
+            }
+            for k in 0..3 {
+                row[k] += step_y[k];
+            }
+        }
+    }
+}
+
+/// The integer types the edge functions are evaluated in.
+trait EdgeInt:
+    Copy
+    + PartialOrd
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + AddAssign
+    + BitOr<Output = Self>
+    + From<i64>
+{
+    const ZERO: Self;
+    const MINUS_ONE: Self;
+    fn to_f64(self) -> f64;
+}
+
+impl EdgeInt for i64 {
+    const ZERO: Self = 0;
+    const MINUS_ONE: Self = -1;
+    #[inline(always)]
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+}
+
+impl EdgeInt for i128 {
+    const ZERO: Self = 0;
+    const MINUS_ONE: Self = -1;
+    #[inline(always)]
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn covered(v: [Fixed; 3], size: u32) -> Vec<(u32, u32)> {
+        let mut out = Vec::new();
+        if let Some(s) = Setup::new(v) {
+            if let Some(r) = s.texel_bounds(&Rect::full(size, size)) {
+                s.scan(&r, |x, y, _| out.push((x, y)));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn ties_round_to_even() {
+        assert_eq!(snap(0.5 / 256.0), Some(0));
+        assert_eq!(snap(1.5 / 256.0), Some(2));
+        assert_eq!(snap(-0.5 / 256.0), Some(0));
+        assert_eq!(snap(f64::NAN), None);
+        assert_eq!(snap(1e300), None);
+    }
+
+    #[test]
+    fn both_windings_cover_the_same_texels() {
+        let a = [[0, 0], [4 * ONE, 0], [0, 4 * ONE]];
+        let b = [a[0], a[2], a[1]];
+        let ca = covered(a, 8);
+        assert_eq!(ca, covered(b, 8));
+        // The centres strictly inside plus those on the top and left edges.
+        assert_eq!(ca.len(), 10);
+    }
+
+    #[test]
+    fn top_left_rule_on_shared_edge() {
+        // A square split along its diagonal through texel centres.
+        let p = |x: i64, y: i64| [x * ONE + HALF, y * ONE + HALF];
+        let t1 = [p(0, 0), p(4, 0), p(4, 4)];
+        let t2 = [p(0, 0), p(4, 4), p(0, 4)];
+        let c1 = covered(t1, 8);
+        let c2 = covered(t2, 8);
+        for t in &c1 {
+            assert!(!c2.contains(t), "{t:?} covered twice");
+        }
+        // Each centre of the closed square is either covered once, or lies on
+        // the square's right or bottom edge.
+        for y in 0..=4 {
+            for x in 0..=4 {
+                let n = c1.contains(&(x, y)) as u32 + c2.contains(&(x, y)) as u32;
+                let outer = x == 4 || y == 4;
+                assert_eq!(n, u32::from(!outer), "texel ({x},{y})");
+            }
+        }
+    }
+
+    /// Coverage straight from the definition, one texel at a time.
+    fn reference(v: [Fixed; 3], size: u32) -> Vec<(u32, u32)> {
+        let mut v = v;
+        if orient(v[0], v[1], v[2]) < 0 {
+            v.swap(1, 2);
+        }
+        let mut out = Vec::new();
+        for y in 0..size {
+            for x in 0..size {
+                let p = [x as i64 * ONE + HALF, y as i64 * ONE + HALF];
+                let inside = (0..3).all(|k| {
+                    let (a, b) = (v[(k + 1) % 3], v[(k + 2) % 3]);
+                    let e = orient(a, b, p);
+                    let top_left = (a[1] == b[1] && b[0] > a[0]) || b[1] < a[1];
+                    e > 0 || (e == 0 && top_left)
+                });
+                if inside && orient(v[0], v[1], v[2]) != 0 {
+                    out.push((x, y));
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn fast_and_wide_paths_match_the_definition() {
+        let far = 1i64 << 40;
+        let tris = [
+            [[-far, -far], [far, -3 * ONE], [HALF, far]],
+            [[-(1 << 20), -(1 << 20)], [1 << 20, -3 * ONE], [HALF, 1 << 20]],
+            [[HALF, HALF], [7 * ONE + HALF, 3 * ONE + HALF], [2 * ONE, 9 * ONE + 3]],
+            [[COORD_LIMIT, 0], [-COORD_LIMIT, COORD_LIMIT], [0, -COORD_LIMIT]],
+        ];
+        for tri in tris {
+            let want = reference(tri, 16);
+            let s = Setup::new(tri).unwrap();
+            let mut wide = Vec::new();
+            s.scan_with::<i128>(&Rect::full(16, 16), |x, y, _| wide.push((x, y)));
+            assert_eq!(wide, want, "{tri:?}");
+            if !s.wide {
+                let mut fast = Vec::new();
+                s.scan_with::<i64>(&Rect::full(16, 16), |x, y, _| fast.push((x, y)));
+                assert_eq!(fast, want, "{tri:?}");
+            }
+            assert_eq!(covered(tri, 16), want);
+        }
+    }
+}

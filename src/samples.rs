@@ -1,0 +1,150 @@
+//! Procedural mesh pairs: the paper's Sphere pair (the built-in sample) and
+//! small random pairs for tests, fuzzing and benchmarks.
+
+use std::f64::consts::PI;
+use std::path::PathBuf;
+
+use crate::input::Mesh;
+
+/// A latitude-longitude sphere of `cols x rows` quads, two triangles each
+/// (so `2 cols rows` triangles, those touching a pole of zero area), with
+/// radius `radius(theta, phi)` and UVs `u = phi / 2 pi`, `v = 1 - theta / pi`.
+#[must_use]
+pub fn lat_long_sphere(cols: u32, rows: u32, radius: impl Fn(f64, f64) -> f64) -> Mesh {
+    let mut positions = Vec::new();
+    let mut uvs = Vec::new();
+    for j in 0..=rows {
+        let theta = PI * j as f64 / rows as f64;
+        for i in 0..=cols {
+            let phi = 2.0 * PI * i as f64 / cols as f64;
+            // The seam column repeats the first one exactly.
+            let r = radius(theta, if i == cols { 0.0 } else { phi });
+            // Poles exactly on the axis, so pole triangles have zero area.
+            let (st, ct) = match j {
+                0 => (0.0, 1.0),
+                j if j == rows => (0.0, -1.0),
+                _ => theta.sin_cos(),
+            };
+            let (sp, cp) = if i == cols { (0.0, 1.0) } else { phi.sin_cos() };
+            positions.push([(r * st * cp) as f32, (r * ct) as f32, (-r * st * sp) as f32]);
+            uvs.push([i as f32 / cols as f32, 1.0 - j as f32 / rows as f32]);
+        }
+    }
+    let at = |i: u32, j: u32| j * (cols + 1) + i;
+    let mut triangles = Vec::with_capacity(2 * (cols * rows) as usize);
+    for j in 0..rows {
+        for i in 0..cols {
+            // Counter-clockwise seen from outside.
+            let (a, b, c, d) = (at(i, j), at(i, j + 1), at(i + 1, j + 1), at(i + 1, j));
+            triangles.push([a, b, c]);
+            triangles.push([a, c, d]);
+        }
+    }
+    Mesh {
+        source: PathBuf::from(format!("<sphere {cols}x{rows}>")),
+        positions,
+        uvs: Some(uvs),
+        triangles,
+    }
+}
+
+/// The relief of the Sphere sample's high mesh: radius 1 plus bumps of up to
+/// 0.03.
+#[must_use]
+pub fn sphere_relief(theta: f64, phi: f64) -> f64 {
+    let bumps = 0.02 * (7.0 * theta).sin() * (6.0 * phi).cos()
+        + 0.01 * (23.0 * theta).cos() * (17.0 * phi).sin();
+    // Fading to nothing at the poles keeps the pole vertices on the axis.
+    1.0 + bumps * theta.sin()
+}
+
+/// The paper's Sphere pair: 512x256x2 = 262144 high triangles with a
+/// procedural relief, 128x64x2 = 16384 low triangles with UVs.
+#[must_use]
+pub fn sphere_pair() -> (Mesh, Mesh) {
+    sphere_pair_sized(512, 256)
+}
+
+/// A Sphere pair whose high mesh has `cols x rows x 2` triangles (the low
+/// mesh stays 128x64x2); for the scaling runs.
+#[must_use]
+pub fn sphere_pair_sized(cols: u32, rows: u32) -> (Mesh, Mesh) {
+    let mut high = lat_long_sphere(cols, rows, sphere_relief);
+    high.source = PathBuf::from(format!("<sample sphere high {}>", 2 * cols * rows));
+    let mut low = lat_long_sphere(128, 64, |_, _| 1.0);
+    low.source = PathBuf::from("<sample sphere low 16384>");
+    (high, low)
+}
+
+/// A small deterministic generator (SplitMix64), so that samples do not
+/// depend on an outside crate's stream.
+#[derive(Clone, Debug)]
+pub struct Rng(u64);
+
+impl Rng {
+    /// A generator from a seed.
+    #[must_use]
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed)
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// A uniform number in `[lo, hi)`.
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// A random pair on the unit square: a low mesh of `n x n` quads over
+/// `[0,1]^2` at `z = 0` with UVs equal to `x, y` (optionally jittered), and a
+/// high mesh of `m` random triangles floating within `+-0.2` of it, some of
+/// them reaching far outside the square.
+#[must_use]
+pub fn random_pair(seed: u64, n: u32, m: usize) -> (Mesh, Mesh) {
+    let mut rng = Rng::new(seed);
+    let mut low = Mesh {
+        source: PathBuf::from(format!("<random low {seed}>")),
+        uvs: Some(Vec::new()),
+        ..Mesh::default()
+    };
+    for j in 0..=n {
+        for i in 0..=n {
+            let (x, y) = (i as f32 / n as f32, j as f32 / n as f32);
+            low.positions.push([x, y, 0.0]);
+            low.uvs.as_mut().unwrap().push([x, y]);
+        }
+    }
+    let at = |i: u32, j: u32| j * (n + 1) + i;
+    for j in 0..n {
+        for i in 0..n {
+            low.triangles.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+            low.triangles.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+        }
+    }
+    let mut high = Mesh {
+        source: PathBuf::from(format!("<random high {seed}>")),
+        ..Mesh::default()
+    };
+    for _ in 0..m {
+        let (cx, cy, cz) = (rng.range(-0.1, 1.1), rng.range(-0.1, 1.1), rng.range(-0.2, 0.2));
+        let size = if rng.range(0.0, 1.0) < 0.05 { 5.0 } else { 0.1 };
+        let base = high.positions.len() as u32;
+        for _ in 0..3 {
+            high.positions.push([
+                (cx + rng.range(-size, size)) as f32,
+                (cy + rng.range(-size, size)) as f32,
+                (cz + rng.range(-0.05, 0.05)) as f32,
+            ]);
+        }
+        high.triangles.push([base, base + 1, base + 2]);
+    }
+    (high, low)
+}
