@@ -263,8 +263,8 @@ mod tests {
         let b = [a[0], a[2], a[1]];
         let ca = covered(a, 8);
         assert_eq!(ca, covered(b, 8));
-        // The centres strictly inside plus those on the top and left edges.
-        assert_eq!(ca.len(), 10);
+        // Centres with x + y < 3; those on the hypotenuse (a right edge) are out.
+        assert_eq!(ca.len(), 6);
     }
 
     #[test]

@@ -299,3 +299,38 @@ impl Octree {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::samples;
+
+    fn tree() -> Octree {
+        let (high, low) = samples::random_pair(3, 4, 500);
+        Octree::build(&crate::Pair::new(&high, &low).unwrap().high)
+    }
+
+    #[test]
+    fn validate_accepts_a_built_tree() {
+        tree().validate().unwrap();
+    }
+
+    #[test]
+    fn validate_catches_a_shrunken_box() {
+        let mut t = tree();
+        let leaf = t.nodes.iter().position(|n| n.leaf && n.count > 0).unwrap();
+        t.nodes[leaf].hi = t.nodes[leaf].lo;
+        assert!(t.validate().is_err());
+    }
+
+    #[test]
+    fn validate_catches_a_lost_or_doubled_triangle() {
+        let mut t = tree();
+        t.ids[1] = t.ids[0];
+        assert!(t.validate().unwrap_err().contains("twice"));
+        let mut t = tree();
+        let inner = t.nodes.iter().position(|n| !n.leaf).unwrap();
+        t.nodes[inner].end -= 1;
+        assert!(t.validate().is_err());
+    }
+}

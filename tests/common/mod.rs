@@ -1,0 +1,176 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+use dispbake::{Mesh, TexelMap};
+
+/// A mesh from positions, UVs and triangles.
+pub fn mesh(name: &str, positions: Vec<[f32; 3]>, uvs: Option<Vec<[f32; 2]>>, triangles: Vec<[u32; 3]>) -> Mesh {
+    Mesh {
+        source: PathBuf::from(name),
+        positions,
+        uvs,
+        triangles,
+    }
+}
+
+/// The unit square at `z = 0`, UVs equal to `(x, y)`, two triangles facing +z.
+pub fn unit_square_low() -> Mesh {
+    mesh(
+        "low",
+        vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
+        Some(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
+        vec![[0, 1, 2], [0, 2, 3]],
+    )
+}
+
+/// A square of side `4` centred on the unit square at height `z(x, y)`,
+/// two triangles facing +z (or -z when `flip`).
+pub fn big_plane(z: impl Fn(f32, f32) -> f32, flip: bool) -> Mesh {
+    let c = [[-1.5f32, -1.5], [2.5, -1.5], [2.5, 2.5], [-1.5, 2.5]];
+    let positions = c.iter().map(|&[x, y]| [x, y, z(x, y)]).collect();
+    let tris = if flip {
+        vec![[0, 2, 1], [0, 3, 2]]
+    } else {
+        vec![[0, 1, 2], [0, 2, 3]]
+    };
+    mesh("high", positions, None, tris)
+}
+
+/// Concatenates meshes (without UVs).
+pub fn concat(parts: &[Mesh]) -> Mesh {
+    let mut out = mesh("high", Vec::new(), None, Vec::new());
+    for p in parts {
+        let base = out.positions.len() as u32;
+        out.positions.extend(&p.positions);
+        out.triangles
+            .extend(p.triangles.iter().map(|t| t.map(|i| i + base)));
+    }
+    out
+}
+
+/// Asserts two maps are the same bits, NaN depths included.
+pub fn assert_same_bits(a: &TexelMap, b: &TexelMap, what: &str) {
+    assert_eq!((a.width, a.height), (b.width, b.height), "{what}: size");
+    assert_eq!(a.max_dist.to_bits(), b.max_dist.to_bits(), "{what}: D");
+    if let Some(t) = (0..a.owner.len()).find(|&t| a.owner[t] != b.owner[t]) {
+        panic!("{what}: owner differs at texel {t}: {} vs {}", a.owner[t], b.owner[t]);
+    }
+    if let Some(t) = (0..a.winner.len()).find(|&t| a.winner[t] != b.winner[t]) {
+        panic!("{what}: winner differs at texel {t}: {} vs {}", a.winner[t], b.winner[t]);
+    }
+    if let Some(t) = (0..a.depth.len()).find(|&t| a.depth[t].to_bits() != b.depth[t].to_bits()) {
+        panic!("{what}: depth differs at texel {t}: {} vs {}", a.depth[t], b.depth[t]);
+    }
+}
+
+/// The folder of real meshes: `$DISPBAKE_MESHES`, else `../shared/meshes`.
+/// `None` (after saying why) when it is absent.
+pub fn meshes_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("DISPBAKE_MESHES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes"));
+    if dir.join("stanford-bunny.obj").exists() {
+        Some(dir)
+    } else {
+        eprintln!(
+            "SKIPPED: no real meshes at {} (set DISPBAKE_MESHES to the folder holding stanford-bunny.obj)",
+            dir.display()
+        );
+        None
+    }
+}
+
+/// A fresh, empty temporary folder for one test.
+pub fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dispbake-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A random pair built to be hard: a jittered low grid over the unit square
+/// with extra low triangles that overlap it, are slivers or have zero area,
+/// reach outside `[0,1]` or far beyond; and high triangles of three kinds:
+/// anywhere near the square, with corners exactly on low edges (at random
+/// heights), and with corners far away.
+pub fn adversarial_pair(seed: u64, n_high: usize) -> (Mesh, Mesh) {
+    use dispbake::samples::Rng;
+    let mut rng = Rng::new(seed);
+    let n = 1 + (rng.next_u64() % 4) as u32;
+    let mut low = mesh("adversarial low", Vec::new(), Some(Vec::new()), Vec::new());
+    let (su, sv) = (rng.range(0.6, 1.3), rng.range(0.6, 1.3));
+    let (ou, ov) = (rng.range(-0.2, 0.2), rng.range(-0.2, 0.2));
+    for j in 0..=n {
+        for i in 0..=n {
+            let x = i as f64 / n as f64 + rng.range(-0.1, 0.1) / n as f64;
+            let y = j as f64 / n as f64 + rng.range(-0.1, 0.1) / n as f64;
+            let z = rng.range(-0.05, 0.05);
+            low.positions.push([x as f32, y as f32, z as f32]);
+            low.uvs.as_mut().unwrap().push([(x * su + ou) as f32, (y * sv + ov) as f32]);
+        }
+    }
+    let at = |i: u32, j: u32| j * (n + 1) + i;
+    for j in 0..n {
+        for i in 0..n {
+            let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            low.triangles.extend([[a, b, c], [a, c, d]]);
+        }
+    }
+    let extra = rng.next_u64() % 6;
+    for _ in 0..extra {
+        let base = low.positions.len() as u32;
+        let kind = rng.next_u64() % 5;
+        for k in 0..3 {
+            let p = [rng.range(0.0, 1.0), rng.range(0.0, 1.0), rng.range(-0.1, 0.1)];
+            let uv = match kind {
+                // Overlapping the grid.
+                0 => [rng.range(0.0, 1.0), rng.range(0.0, 1.0)],
+                // A sliver: nearly collinear UVs.
+                1 => {
+                    let t = rng.range(0.0, 1.0);
+                    [t, 0.5 + 1e-4 * t + if k == 2 { 1e-6 } else { 0.0 }]
+                }
+                // Outside [0, 1].
+                2 => [rng.range(-2.0, 3.0), rng.range(-2.0, 3.0)],
+                // Far outside, with one corner in.
+                3 if k == 0 => [0.5, 0.5],
+                3 => [rng.range(-1e7, 1e7), rng.range(-1e7, 1e7)],
+                // Zero area in UV.
+                _ => [0.25, 0.25],
+            };
+            low.positions.push([p[0] as f32, p[1] as f32, p[2] as f32]);
+            low.uvs.as_mut().unwrap().push([uv[0] as f32, uv[1] as f32]);
+        }
+        low.triangles.push([base, base + 1, base + 2]);
+    }
+    let mut high = mesh("adversarial high", Vec::new(), None, Vec::new());
+    for _ in 0..n_high {
+        let base = high.positions.len() as u32;
+        let kind = rng.next_u64() % 4;
+        let (cx, cy, cz) = (rng.range(-0.2, 1.2), rng.range(-0.2, 1.2), rng.range(-0.3, 0.3));
+        for _ in 0..3 {
+            let p = match kind {
+                // On a low edge, at a random height.
+                0 | 1 => {
+                    let t = &low.triangles[(rng.next_u64() % low.triangles.len() as u64) as usize];
+                    let e = (rng.next_u64() % 3) as usize;
+                    let (a, b) = (low.positions[t[e] as usize], low.positions[t[(e + 1) % 3] as usize]);
+                    let s = if kind == 0 { rng.range(0.0, 1.0) } else { (rng.next_u64() % 3) as f64 / 2.0 };
+                    let h = rng.range(-0.2, 0.2);
+                    [0, 1, 2].map(|k| (a[k] as f64 + s * (b[k] as f64 - a[k] as f64) + if k == 2 { h } else { 0.0 }))
+                }
+                // Far away.
+                2 if rng.next_u64() % 2 == 0 => {
+                    let r = 10f64.powf(rng.range(2.0, 9.0));
+                    [rng.range(-r, r), rng.range(-r, r), rng.range(-0.3, 0.3)]
+                }
+                _ => [cx + rng.range(-0.2, 0.2), cy + rng.range(-0.2, 0.2), cz + rng.range(-0.1, 0.1)],
+            };
+            high.positions.push(p.map(|v| v as f32));
+        }
+        high.triangles.push([base, base + 1, base + 2]);
+    }
+    (high, low)
+}

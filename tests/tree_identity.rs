@@ -1,0 +1,68 @@
+//! The culling tree is conservative (SPEC 7): with the tree and without it,
+//! and with one thread or several, a bake gives the same bits.
+
+mod common;
+
+use common::*;
+use dispbake::cull::Octree;
+use dispbake::{BakeParams, Baker, Pair, TreeKind};
+use proptest::prelude::*;
+
+fn check(seed: u64, n_high: usize, size: u32, d: f64, cull: bool) -> dispbake::Bake {
+    let (high, low) = adversarial_pair(seed, n_high);
+    let pair = Pair::new(&high, &low).unwrap();
+    let baker = Baker::new(pair, TreeKind::Octree);
+    baker.tree().unwrap().validate().unwrap();
+    let mut p = BakeParams::new(size, size, d);
+    p.cull_backfaces = cull;
+    p.threads = Some(1);
+    let tree_one = baker.bake(&p).unwrap();
+    p.threads = Some(3);
+    let tree_many = baker.bake(&p).unwrap();
+    p.use_tree = false;
+    let brute_many = baker.bake(&p).unwrap();
+    assert_same_bits(&tree_one.map, &tree_many.map, "one thread vs three");
+    assert_same_bits(&tree_one.map, &brute_many.map, "tree vs no tree");
+    tree_one
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+    #[test]
+    fn tree_equals_no_tree_and_threads_do_not_matter(
+        seed in any::<u64>(),
+        n_high in 1usize..300,
+        size in prop_oneof![1u32..8, 8u32..80],
+        d in prop_oneof![Just(0.3), 0.01f64..0.5],
+        cull in any::<bool>(),
+    ) {
+        check(seed, n_high, size, d, cull);
+    }
+}
+
+#[test]
+fn the_random_pairs_do_hit() {
+    // The property above means something only if bakes hit texels.
+    let hits: u64 = (0..20).map(|s| check(s, 200, 64, 0.3, false).counts.hit).sum();
+    assert!(hits > 10_000, "{hits} hits");
+}
+
+#[test]
+fn octree_invariants_hold() {
+    let (high, low) = adversarial_pair(7, 2000);
+    let pair = Pair::new(&high, &low).unwrap();
+    let tree = Octree::build(&pair.high);
+    tree.validate().unwrap();
+    let s = tree.stats();
+    assert_eq!(s.triangles, pair.high.tris.len());
+    assert!(s.leaves > 1 && s.depth >= 1);
+    // A single triangle, and a mesh of identical triangles, build too.
+    for m in [1, 50] {
+        let one = Pair::new(
+            &mesh("h", vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], None, vec![[0, 1, 2]; m]),
+            &low,
+        )
+        .unwrap();
+        Octree::build(&one.high).validate().unwrap();
+    }
+}
