@@ -45,7 +45,7 @@ struct BakeArgs {
     height: Option<u32>,
     /// D: the largest displacement looked for, in world units [default: 2%
     /// of the high mesh's bounding-box diagonal].
-    #[arg(long = "max-dist", value_name = "D")]
+    #[arg(long = "max-dist", value_name = "D", allow_negative_numbers = true)]
     max_dist: Option<f64>,
     /// Ignore high triangles facing away from the low triangle.
     #[arg(long)]

@@ -60,21 +60,43 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
 /// Checks each `v`, `vt` and `f` line for what `tobj` lets through or
 /// reports without a place.
 fn scan_lines(path: &Path, text: &str) -> Result<()> {
+    let (mut nv, mut nvt) = (0i64, 0i64);
     for (n, line) in text.lines().enumerate() {
         let mut words = line.split_whitespace();
         let (want, what) = match words.next() {
-            Some("v") => (3, "vertex position"),
-            Some("vt") => (2, "texture coordinate"),
+            Some("v") => {
+                nv += 1;
+                (3, "vertex position")
+            }
+            Some("vt") => {
+                nvt += 1;
+                (2, "texture coordinate")
+            }
             Some("f") => {
-                if words.count() < 3 {
-                    return Err(Error::invalid(
-                        path,
-                        format!(
-                            "line {}: face with fewer than three vertices: '{}' (truncated file?)",
-                            n + 1,
-                            line.trim()
-                        ),
-                    ));
+                let corners: Vec<&str> = words.collect();
+                let fail = |why: String| {
+                    Error::invalid(path, format!("line {}: {why}: '{}'", n + 1, line.trim()))
+                };
+                if corners.len() < 3 {
+                    return Err(fail("face with fewer than three vertices (truncated file?)".into()));
+                }
+                for c in corners {
+                    let mut parts = c.split('/');
+                    for (k, count) in [(0, nv), (1, nvt)] {
+                        let Some(p) = parts.next() else { break };
+                        if p.is_empty() && k > 0 {
+                            continue;
+                        }
+                        let i: i64 = p
+                            .parse()
+                            .map_err(|_| fail(format!("malformed face corner '{c}'")))?;
+                        let what = if k == 0 { "vertex" } else { "texture coordinate" };
+                        if i == 0 || i > count || i < -count {
+                            return Err(fail(format!(
+                                "face refers to {what} {i}, but only {count} are defined above it"
+                            )));
+                        }
+                    }
                 }
                 continue;
             }

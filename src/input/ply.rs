@@ -265,6 +265,9 @@ type Header = (Format, Vec<Element>, usize, usize);
 
 fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
     let bad = |line: usize, m: &str| Error::invalid(path, format!("line {line}: {m}"));
+    if !(bytes.starts_with(b"ply\n") || bytes.starts_with(b"ply\r\n")) {
+        return Err(bad(1, "not a PLY file (the first line must be 'ply')"));
+    }
     let mut pos = 0;
     let mut lines = 0;
     let mut format = None;

@@ -1,0 +1,159 @@
+//! The command line: the outputs it writes, and what bad input gets.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use common::*;
+
+fn run(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_dispbake"))
+        .args(args)
+        .output()
+        .expect("the binary runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .map(|r| r.map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+const LOW_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n";
+const HIGH_OBJ: &str = "v -1 -1 0.1\nv 2 -1 0.1\nv 2 2 0.1\nv -1 2 0.1\nf 1 2 3\nf 1 3 4\n";
+
+#[test]
+fn bake_writes_the_maps_and_the_report() {
+    let dir = temp_dir("cli-bake");
+    std::fs::write(dir.join("low.obj"), LOW_OBJ).unwrap();
+    std::fs::write(dir.join("high.obj"), HIGH_OBJ).unwrap();
+    let out = dir.join("out");
+    let (code, stdout, stderr) = run(&[
+        "bake",
+        "--high",
+        dir.join("high.obj").to_str().unwrap(),
+        "--low",
+        dir.join("low.obj").to_str().unwrap(),
+        "--width",
+        "32",
+        "--height",
+        "16",
+        "--max-dist",
+        "0.5",
+        "--maps",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("512 hit"), "{stdout}");
+    assert_eq!(
+        files_in(&out),
+        ["displacement.exr", "displacement.png", "hit.png", "owner.exr", "report.json", "winner.exr"]
+    );
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(r["max_dist"], 0.5);
+    assert_eq!((r["width"].as_u64(), r["height"].as_u64()), (Some(32), Some(16)));
+    for k in ["owned", "hit", "miss", "overlap"] {
+        assert!(r["texels"][k].is_u64(), "texels.{k}");
+    }
+    assert_eq!(r["texels"]["hit"], 512);
+    assert_eq!(r["skipped_low_triangles"]["total"], 0);
+    assert_eq!(r["skipped_high_triangles"], 0);
+    for k in ["load", "tree", "bake"] {
+        assert!(r["timings_ms"][k].as_f64().unwrap() >= 0.0, "timings_ms.{k}");
+    }
+    // The EXR holds the displacement in world units.
+    let exr = exr::prelude::read_first_flat_layer_from_file(out.join("displacement.exr")).unwrap();
+    let ch = &exr.layer_data.channel_data.list[0];
+    let values: Vec<f32> = ch.sample_data.values_as_f32().collect();
+    assert_eq!(values.len(), 512);
+    assert!(values.iter().all(|&v| v == 0.1), "EXR values");
+    let png = image::open(out.join("displacement.png")).unwrap().into_luma16();
+    let want = ((0.1f64 + 0.5) / 1.0 * 65535.0).round() as u16;
+    assert!(png.pixels().all(|p| p.0[0] == want), "PNG values");
+}
+
+#[test]
+fn bake_without_meshes_bakes_the_sphere_sample() {
+    let dir = temp_dir("cli-sample");
+    let (code, stdout, stderr) = run(&["bake", "--size", "64", "--out", dir.to_str().unwrap()]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stderr.contains("262144 triangles") && stderr.contains("16384 triangles"), "{stderr}");
+    assert!(stderr.contains("D = "), "D is printed: {stderr}");
+    assert!(stdout.contains("hit"), "{stdout}");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    assert!(r["texels"]["hit"].as_u64().unwrap() > 3000);
+    assert_eq!(files_in(&dir), ["displacement.exr", "displacement.png", "report.json"]);
+}
+
+#[test]
+fn bad_parameters_are_refused_before_any_work() {
+    let dir = temp_dir("cli-params");
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    for (args, want) in [
+        (vec!["--size", "0"], "width 0 is outside"),
+        (vec!["--width", "20000"], "width 20000 is outside"),
+        (vec!["--max-dist", "0"], "must be a positive"),
+        (vec!["--max-dist", "-1"], "must be a positive"),
+        (vec!["--threads", "0"], "thread count"),
+    ] {
+        let mut a = vec!["bake", "--out", o];
+        a.extend(args);
+        let (code, _, stderr) = run(&a);
+        assert_ne!(code, 0, "{a:?}");
+        assert!(stderr.contains(want), "{a:?}: {stderr}");
+        assert!(!out.exists(), "nothing written for {a:?}");
+    }
+    let (code, _, stderr) = run(&["bake", "--high", "x.obj"]);
+    assert_ne!(code, 0);
+    assert!(stderr.contains("--low"), "{stderr}");
+}
+
+#[test]
+fn bad_meshes_fail_and_keep_existing_outputs() {
+    let dir = temp_dir("cli-meshes");
+    std::fs::write(dir.join("high.obj"), HIGH_OBJ).unwrap();
+    std::fs::write(dir.join("nouv.obj"), HIGH_OBJ).unwrap();
+    std::fs::write(dir.join("nan.obj"), LOW_OBJ.replace("v 1 1 0", "v 1 nan 0")).unwrap();
+    let out = dir.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("displacement.exr"), "an earlier bake").unwrap();
+    for (low, want) in [
+        ("nouv.obj", "no UVs"),
+        ("nan.obj", "line 3: non-finite vertex position"),
+        ("absent.obj", "absent.obj"),
+    ] {
+        let low_path = dir.join(low);
+        let (code, _, stderr) = run(&[
+            "bake",
+            "--high",
+            dir.join("high.obj").to_str().unwrap(),
+            "--low",
+            low_path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(code, 1, "{low}");
+        assert!(stderr.contains(want) && stderr.contains(low), "{low}: {stderr}");
+        assert_eq!(std::fs::read_to_string(out.join("displacement.exr")).unwrap(), "an earlier bake");
+        assert_eq!(files_in(&out), ["displacement.exr"], "no partial files");
+    }
+}
+
+#[test]
+fn an_unwritable_output_folder_is_an_error() {
+    let dir = temp_dir("cli-unwritable");
+    std::fs::write(dir.join("file"), "not a folder").unwrap();
+    let (code, _, stderr) = run(&["bake", "--size", "8", "--out", dir.join("file/out").to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("cannot write") && stderr.contains("file/out"), "{stderr}");
+}

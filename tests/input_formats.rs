@@ -1,0 +1,276 @@
+//! The readers: OBJ, glTF (.glb and .gltf), PLY (ASCII and binary) give the
+//! same mesh for the same content; bad input gets an error that names the
+//! file and the element at fault.
+
+mod common;
+
+use std::path::Path;
+
+use common::*;
+use dispbake::{Error, Mesh, Pair};
+
+const QUAD_OBJ: &str = "\
+# a quad in two triangles
+v 0 0 0
+v 1 0 0
+v 1 1 0.5
+v 0 1 0
+vt 0 0
+vt 1 0
+vt 1 1
+vt 0 1
+f 1/1 2/2 3/3 4/4
+";
+
+fn obj(text: &str) -> Result<Mesh, Error> {
+    Mesh::from_bytes(Path::new("test.obj"), "obj", text.as_bytes())
+}
+
+fn message(r: Result<Mesh, Error>) -> String {
+    match r {
+        Ok(m) => panic!("expected an error, got {} triangles", m.triangles.len()),
+        Err(e) => e.to_string(),
+    }
+}
+
+fn quad() -> Mesh {
+    obj(QUAD_OBJ).unwrap()
+}
+
+/// A binary glTF of `mesh` under a node with `translation`.
+fn glb(mesh: &Mesh, translation: [f32; 3]) -> Vec<u8> {
+    let uvs = mesh.uvs.as_ref().unwrap();
+    let mut bin = Vec::new();
+    for p in &mesh.positions {
+        p.iter().for_each(|c| bin.extend(c.to_le_bytes()));
+    }
+    let pos_len = bin.len();
+    for t in uvs {
+        // glTF's v points down.
+        bin.extend(t[0].to_le_bytes());
+        bin.extend((1.0 - t[1]).to_le_bytes());
+    }
+    let uv_len = bin.len() - pos_len;
+    for t in &mesh.triangles {
+        t.iter().for_each(|i| bin.extend(i.to_le_bytes()));
+    }
+    let idx_len = bin.len() - pos_len - uv_len;
+    let (lo, hi) = mesh.bounds();
+    let n = mesh.positions.len();
+    let json = format!(
+        r#"{{"asset":{{"version":"2.0"}},"scene":0,"scenes":[{{"nodes":[0]}}],
+"nodes":[{{"mesh":0,"translation":[{},{},{}]}}],
+"meshes":[{{"primitives":[{{"attributes":{{"POSITION":0,"TEXCOORD_0":1}},"indices":2}}]}}],
+"buffers":[{{"byteLength":{}}}],
+"bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":{pos_len}}},{{"buffer":0,"byteOffset":{pos_len},"byteLength":{uv_len}}},{{"buffer":0,"byteOffset":{},"byteLength":{idx_len}}}],
+"accessors":[{{"bufferView":0,"componentType":5126,"count":{n},"type":"VEC3","min":[{},{},{}],"max":[{},{},{}]}},
+{{"bufferView":1,"componentType":5126,"count":{n},"type":"VEC2"}},
+{{"bufferView":2,"componentType":5125,"count":{},"type":"SCALAR"}}]}}"#,
+        translation[0],
+        translation[1],
+        translation[2],
+        bin.len(),
+        pos_len + uv_len,
+        lo[0],
+        lo[1],
+        lo[2],
+        hi[0],
+        hi[1],
+        hi[2],
+        mesh.triangles.len() * 3
+    );
+    let mut json = json.into_bytes();
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    let mut out = Vec::new();
+    out.extend(0x4654_6c67u32.to_le_bytes());
+    out.extend(2u32.to_le_bytes());
+    out.extend(((12 + 8 + json.len() + 8 + bin.len()) as u32).to_le_bytes());
+    out.extend((json.len() as u32).to_le_bytes());
+    out.extend(0x4e4f_534au32.to_le_bytes());
+    out.extend(&json);
+    out.extend((bin.len() as u32).to_le_bytes());
+    out.extend(0x004e_4942u32.to_le_bytes());
+    out.extend(&bin);
+    out
+}
+
+fn ply_ascii(mesh: &Mesh) -> String {
+    let uvs = mesh.uvs.as_ref().unwrap();
+    let mut s = format!(
+        "ply\nformat ascii 1.0\ncomment test\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty float s\nproperty float t\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        mesh.positions.len(),
+        mesh.triangles.len()
+    );
+    for (p, t) in mesh.positions.iter().zip(uvs) {
+        s += &format!("{} {} {} 7 {} {}\n", p[0], p[1], p[2], t[0], t[1]);
+    }
+    for t in &mesh.triangles {
+        s += &format!("3 {} {} {}\n", t[0], t[1], t[2]);
+    }
+    s
+}
+
+fn ply_binary(mesh: &Mesh, big: bool) -> Vec<u8> {
+    let uvs = mesh.uvs.as_ref().unwrap();
+    let order = if big { "binary_big_endian" } else { "binary_little_endian" };
+    let mut out = format!(
+        "ply\nformat {order} 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\nproperty float u\nproperty float v\nelement face {}\nproperty list uchar uint vertex_index\nelement extra 1\nproperty short q\nend_header\n",
+        mesh.positions.len(),
+        mesh.triangles.len()
+    )
+    .into_bytes();
+    let f64b = |v: f64| if big { v.to_be_bytes() } else { v.to_le_bytes() };
+    let f32b = |v: f32| if big { v.to_be_bytes() } else { v.to_le_bytes() };
+    let u32b = |v: u32| if big { v.to_be_bytes() } else { v.to_le_bytes() };
+    for (p, t) in mesh.positions.iter().zip(uvs) {
+        p.iter().for_each(|&c| out.extend(f64b(c as f64)));
+        t.iter().for_each(|&c| out.extend(f32b(c)));
+    }
+    for t in &mesh.triangles {
+        out.push(3);
+        t.iter().for_each(|&i| out.extend(u32b(i)));
+    }
+    out.extend([0, 1]);
+    out
+}
+
+fn same(a: &Mesh, b: &Mesh, offset: [f32; 3]) {
+    assert_eq!(a.triangles, b.triangles);
+    assert_eq!(a.positions.len(), b.positions.len());
+    for (p, q) in a.positions.iter().zip(&b.positions) {
+        for k in 0..3 {
+            assert!((p[k] + offset[k] - q[k]).abs() < 1e-6, "{p:?} vs {q:?}");
+        }
+    }
+    assert_eq!(a.uvs, b.uvs);
+}
+
+#[test]
+fn obj_is_triangulated_with_uvs() {
+    let m = quad();
+    assert_eq!(m.triangles.len(), 2);
+    assert_eq!(m.uvs.as_ref().unwrap().len(), m.positions.len());
+}
+
+#[test]
+fn glb_gives_the_same_mesh_placed_by_its_node() {
+    let m = quad();
+    let bytes = glb(&m, [0.0; 3]);
+    same(&m, &Mesh::from_bytes(Path::new("t.glb"), "glb", &bytes).unwrap(), [0.0; 3]);
+    let moved = glb(&m, [1.0, 2.0, 3.0]);
+    same(&m, &Mesh::from_bytes(Path::new("t.glb"), "glb", &moved).unwrap(), [1.0, 2.0, 3.0]);
+    // From disk, by extension.
+    let dir = temp_dir("glb");
+    std::fs::write(dir.join("q.glb"), &bytes).unwrap();
+    same(&m, &Mesh::load(&dir.join("q.glb")).unwrap(), [0.0; 3]);
+}
+
+#[test]
+fn ply_ascii_and_binary_give_the_same_mesh() {
+    let m = quad();
+    let p = Path::new("t.ply");
+    same(&m, &Mesh::from_bytes(p, "ply", ply_ascii(&m).as_bytes()).unwrap(), [0.0; 3]);
+    same(&m, &Mesh::from_bytes(p, "ply", &ply_binary(&m, false)).unwrap(), [0.0; 3]);
+    same(&m, &Mesh::from_bytes(p, "ply", &ply_binary(&m, true)).unwrap(), [0.0; 3]);
+}
+
+#[test]
+fn missing_uvs_are_an_error_that_says_so() {
+    let no_uv = obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    assert!(no_uv.uvs.is_none());
+    let e = Pair::new(&quad(), &no_uv).unwrap_err().to_string();
+    assert!(e.contains("test.obj") && e.contains("no UVs"), "{e}");
+    // The high mesh needs none.
+    Pair::new(&no_uv, &quad()).unwrap();
+}
+
+#[test]
+fn non_finite_numbers_name_the_line_or_vertex() {
+    let e = message(obj("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n"));
+    assert!(e.contains("test.obj") && e.contains("line 2") && e.contains("non-finite"), "{e}");
+    let e = message(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 inf\nf 1 2 3\n"));
+    assert!(e.contains("line 4") && e.contains("non-finite texture coordinate"), "{e}");
+    let m = quad();
+    let text = ply_ascii(&m).replace("1 1 0.5 7", "1 inf 0.5 7");
+    let e = message(Mesh::from_bytes(Path::new("t.ply"), "ply", text.as_bytes()));
+    assert!(e.contains("t.ply") && e.contains("vertex 3") && e.contains("non-finite"), "{e}");
+    let mut bad = m.clone();
+    bad.positions[1][2] = f32::NAN;
+    let e = message(Mesh::from_bytes(Path::new("t.glb"), "glb", &glb(&bad, [0.0; 3])));
+    assert!(e.contains("t.glb"), "{e}");
+}
+
+#[test]
+fn empty_meshes_are_refused() {
+    let e = message(obj("# nothing here\n"));
+    assert!(e.contains("test.obj") && e.contains("no triangles"), "{e}");
+    let e = message(obj("v 0 0 0\nv 1 0 0\n"));
+    assert!(e.contains("no triangles"), "{e}");
+    let e = message(Mesh::from_bytes(Path::new("t.ply"), "ply", b"ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\nend_header\n"));
+    assert!(e.contains("no triangles"), "{e}");
+}
+
+#[test]
+fn only_degenerate_high_triangles_are_refused() {
+    let flat = obj("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n").unwrap();
+    let e = Pair::new(&flat, &quad()).unwrap_err().to_string();
+    assert!(e.contains("all 2 triangles") && e.contains("zero area"), "{e}");
+    // Some degenerate among good ones: skipped and counted.
+    let mixed = obj("v 0 0 0\nv 1 0 0\nv 2 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 4\n").unwrap();
+    let pair = Pair::new(&mixed, &quad()).unwrap();
+    assert_eq!((pair.high.skipped_degenerate, pair.high.tris.len()), (1, 1));
+    assert_eq!(pair.high.ids, vec![1]);
+}
+
+#[test]
+fn truncated_files_are_errors() {
+    let e = message(obj(&QUAD_OBJ.replace("f 1/1 2/2 3/3 4/4\n", "f 1/1 2/2")));
+    assert!(e.contains("line 10") && e.contains("fewer than three"), "{e}");
+    let e = message(obj("v 0 0 0\nv 1 0\n"));
+    assert!(e.contains("line 2") && e.contains("incomplete vertex position"), "{e}");
+    let m = quad();
+    let bin = ply_binary(&m, false);
+    for cut in [bin.len() - 3, bin.len() - 20, 200] {
+        let e = message(Mesh::from_bytes(Path::new("t.ply"), "ply", &bin[..cut]));
+        assert!(e.contains("t.ply") && e.contains("truncated"), "cut at {cut}: {e}");
+    }
+    let text = ply_ascii(&m);
+    let e = message(Mesh::from_bytes(Path::new("t.ply"), "ply", text[..text.len() - 4].as_bytes()));
+    assert!(e.contains("face 2 of 2") && e.contains("truncated"), "{e}");
+    let g = glb(&m, [0.0; 3]);
+    for cut in [g.len() - 8, 30, 5] {
+        let e = message(Mesh::from_bytes(Path::new("t.glb"), "glb", &g[..cut]));
+        assert!(e.contains("t.glb"), "cut at {cut}: {e}");
+    }
+}
+
+#[test]
+fn bad_indices_name_the_line_or_face() {
+    let e = message(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"));
+    assert!(e.contains("line 4") && e.contains("vertex 9"), "{e}");
+    let e = message(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/2 3/1\n"));
+    assert!(e.contains("line 5") && e.contains("texture coordinate 2"), "{e}");
+    let text = ply_ascii(&quad()).replace("3 0 2 3", "3 0 2 17");
+    let e = message(Mesh::from_bytes(Path::new("t.ply"), "ply", text.as_bytes()));
+    assert!(e.contains("face 2") && e.contains("17"), "{e}");
+}
+
+#[test]
+fn wrong_format_and_missing_files_say_what() {
+    let dir = temp_dir("formats");
+    let e = Mesh::load(&dir.join("mesh.stl")).unwrap_err().to_string();
+    assert!(e.contains("mesh.stl") && e.contains("unknown mesh format"), "{e}");
+    let e = Mesh::load(&dir.join("absent.obj")).unwrap_err();
+    assert!(matches!(e, Error::Io { .. }) && e.to_string().contains("absent.obj"), "{e}");
+    std::fs::write(dir.join("png.ply"), b"\x89PNG\r\n\x1a\n").unwrap();
+    let e = Mesh::load(&dir.join("png.ply")).unwrap_err().to_string();
+    assert!(e.contains("not a PLY file"), "{e}");
+    std::fs::write(dir.join("bin.obj"), [0xffu8, 0xfe, 0, 1]).unwrap();
+    let e = Mesh::load(&dir.join("bin.obj")).unwrap_err().to_string();
+    assert!(e.contains("not UTF-8"), "{e}");
+}

@@ -1,0 +1,76 @@
+//! The bunny pair from the shared meshes: the bake runs, hits nearly every
+//! owned texel, and the tree changes nothing.
+
+mod common;
+
+use common::*;
+use dispbake::{BakeParams, Baker, Mesh, Pair, TreeKind};
+
+fn bunny(split: bool) -> Option<Pair> {
+    let dir = meshes_dir()?;
+    let mut high = Mesh::load(&dir.join("stanford-bunny.obj")).unwrap();
+    assert_eq!(high.triangles.len(), 69451);
+    if split {
+        high = high.split_in_two();
+        assert_eq!(high.triangles.len(), 138902, "the paper's count");
+    }
+    let low = Mesh::load(&dir.join("bunny_low.obj")).unwrap();
+    assert_eq!(low.triangles.len(), 1698);
+    Some(Pair::new(&high, &low).unwrap())
+}
+
+fn check(split: bool, size: u32) {
+    let Some(pair) = bunny(split) else { return };
+    let d = pair.default_max_dist();
+    let baker = Baker::new(pair, TreeKind::Octree);
+    baker.tree().unwrap().validate().unwrap();
+    let mut p = BakeParams::new(size, size, d);
+    let tree = baker.bake(&p).unwrap();
+    let c = tree.counts;
+    assert!(c.owned > (size as u64 * size as u64) / 5, "{c:?}");
+    assert!(
+        c.hit as f64 >= 0.99 * c.owned as f64,
+        "only {} of {} owned texels hit",
+        c.hit,
+        c.owned
+    );
+    p.use_tree = false;
+    let brute = baker.bake(&p).unwrap();
+    assert_same_bits(&tree.map, &brute.map, "bunny: tree vs no tree");
+    p.use_tree = true;
+    p.threads = Some(1);
+    let one = baker.bake(&p).unwrap();
+    assert_same_bits(&tree.map, &one.map, "bunny: threads");
+    p.cull_backfaces = true;
+    let culled = baker.bake(&p).unwrap();
+    p.use_tree = false;
+    p.threads = None;
+    let culled_brute = baker.bake(&p).unwrap();
+    assert_same_bits(&culled.map, &culled_brute.map, "bunny culled: tree vs no tree");
+}
+
+#[test]
+fn bunny_scan_hits_and_tree_changes_nothing() {
+    check(false, 512);
+}
+
+#[test]
+fn bunny_split_to_the_papers_count_hits_and_tree_changes_nothing() {
+    check(true, 1024);
+}
+
+#[test]
+fn split_in_two_keeps_the_surface() {
+    let Some(dir) = meshes_dir() else { return };
+    let high = Mesh::load(&dir.join("stanford-bunny.obj")).unwrap();
+    let split = high.split_in_two();
+    let area = |m: &Mesh| -> f64 {
+        (0..m.triangles.len())
+            .map(|t| dispbake::input::area_vector(&m.corners(t)).length() / 2.0)
+            .sum()
+    };
+    let (a, b) = (area(&high), area(&split));
+    // Midpoints are rounded to f32.
+    assert!((a - b).abs() < 1e-6 * a, "{a} vs {b}");
+    assert_eq!(high.bounds(), split.bounds());
+}
