@@ -5,6 +5,8 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use std::sync::Arc;
+
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
@@ -21,7 +23,7 @@ pub struct TexelMap {
     /// The `D` the map was baked with.
     pub max_dist: f64,
     /// Owning low triangle (SPEC 4), [`NONE`] for an empty texel.
-    pub owner: Vec<u32>,
+    pub owner: Arc<Vec<u32>>,
     /// Winning high triangle (SPEC 5, input index), [`NONE`] for a miss or
     /// an empty texel.
     pub winner: Vec<u32>,

@@ -5,6 +5,8 @@
 //! low triangles are visited in index order, so the lowest index owns a
 //! texel that several cover, whatever the thread count.
 
+use std::sync::Arc;
+
 use rayon::prelude::*;
 
 use crate::input::LowTri;
@@ -15,6 +17,13 @@ use crate::raster::Rect;
 pub const NONE: u32 = u32::MAX;
 
 const BAND_ROWS: u32 = 16;
+
+/// Marks a texel covered more than once while a band is scanned; low
+/// triangle indices stay below it (see [`MAX_LOW_TRIANGLES`]).
+const TWICE: u32 = 1 << 31;
+
+/// The most low triangles a mesh may have.
+pub const MAX_LOW_TRIANGLES: usize = TWICE as usize - 1;
 
 /// The low mesh set up for one map size: a projection per triangle, the
 /// owner of every texel, and the counts the report needs. It does not depend
@@ -30,7 +39,7 @@ pub struct LowSetup {
     /// Per low triangle: the texels it may own (bounding box within the map).
     pub rects: Vec<Option<Rect>>,
     /// Owner of each texel, row-major, [`NONE`] when empty.
-    pub owner: Vec<u32>,
+    pub owner: Arc<Vec<u32>>,
     /// Texels covered by more than one low triangle.
     pub overlap: u64,
 }
@@ -75,7 +84,9 @@ impl LowSetup {
                 }
             }
         }
-        let mut owner = vec![NONE; width as usize * height as usize];
+        let n = width as usize * height as usize;
+        let mut owner = Vec::with_capacity(n);
+        owner.par_extend(rayon::iter::repeat_n(NONE, n));
         let band_len = (BAND_ROWS * width) as usize;
         let overlap: u64 = owner
             .par_chunks_mut(band_len.max(1))
@@ -89,7 +100,6 @@ impl LowSetup {
                     x1: width,
                     y1: (y0 + BAND_ROWS).min(height),
                 };
-                let mut twice = vec![false; band.len()];
                 for &i in tris {
                     let (Ok(p), Some(r)) = (&projections[i as usize], rects[i as usize]) else {
                         continue;
@@ -100,11 +110,19 @@ impl LowSetup {
                         if band[t] == NONE {
                             band[t] = i;
                         } else {
-                            twice[t] = true;
+                            band[t] |= TWICE;
                         }
                     });
                 }
-                twice.iter().filter(|&&t| t).count() as u64
+                // Count and clear the marks.
+                let mut twice = 0;
+                for o in band.iter_mut() {
+                    if *o != NONE && *o & TWICE != 0 {
+                        twice += 1;
+                        *o &= !TWICE;
+                    }
+                }
+                twice
             })
             .sum();
         LowSetup {
@@ -112,7 +130,7 @@ impl LowSetup {
             height,
             projections,
             rects,
-            owner,
+            owner: Arc::new(owner),
             overlap,
         }
     }

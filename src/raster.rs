@@ -33,11 +33,27 @@ pub type Fixed = [i64; 2];
 #[inline]
 #[must_use]
 pub fn snap(v: f64) -> Option<i64> {
-    let r = (v * ONE as f64).round_ties_even();
+    let r = round_ties_even(v * ONE as f64);
     if r.abs() <= COORD_LIMIT as f64 {
         Some(r as i64)
     } else {
         None
+    }
+}
+
+/// `f64::round_ties_even` without a library call on targets lacking a
+/// rounding instruction: adding and removing `2^52` rounds to an integer in
+/// the default (nearest, ties to even) mode; larger values are integers.
+#[inline(always)]
+#[must_use]
+pub fn round_ties_even(x: f64) -> f64 {
+    const BIG: f64 = 4_503_599_627_370_496.0; // 2^52
+    if x.abs() < BIG {
+        let c = BIG.copysign(x);
+        // Keep the sign of zero results, as round_ties_even does.
+        ((x + c) - c).copysign(x)
+    } else {
+        x
     }
 }
 
@@ -246,6 +262,20 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn round_ties_even_matches_std() {
+        let mut v = vec![0.0, -0.0, 0.5, 1.5, 2.5, -0.5, -1.5, -2.5, 1e300, -1e300, 4503599627370495.5, 4503599627370497.0];
+        let mut x = 0.123f64;
+        for _ in 0..100_000 {
+            x = (x * 997.0 + 0.37).fract();
+            v.push((x - 0.5) * 2f64.powi((x * 120.0) as i32 - 20));
+            v.push(((x * 1e6).round() + 0.5) * if x > 0.5 { 1.0 } else { -1.0 });
+        }
+        for x in v {
+            assert_eq!(round_ties_even(x).to_bits(), x.round_ties_even().to_bits(), "{x}");
+        }
     }
 
     #[test]

@@ -2,11 +2,12 @@
 //!
 //! Low triangles are baked in parallel. Each writes only the texels it owns
 //! (the owner map says which), so no two tasks touch the same texel and the
-//! result is the same bits for any thread count. Within a texel the winner
-//! is the smallest `(z, h)`, which does not depend on the order in which
-//! candidates arrive (tree order or input order).
+//! result is the same bits for any thread count. Within a
+//! texel the winner is the smallest `(z, h)`, which does not depend on the
+//! order in which candidates arrive (tree order or input order).
 
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 use rayon::prelude::*;
 
@@ -26,19 +27,20 @@ pub enum Candidates<'a> {
     Octree(&'a Octree),
 }
 
-/// The per-texel state of a bake in progress, shared by the tasks. Each
-/// texel is written only by the task of its owner.
-struct Texels {
+/// The output buffers, shared by the tasks. Each texel is written only by
+/// the task of its owner.
+struct Out {
     depth: *mut f64,
     winner: *mut u32,
 }
 
 // SAFETY: tasks write disjoint texels (see `bake`); the pointers outlive them.
-unsafe impl Sync for Texels {}
-unsafe impl Send for Texels {}
+unsafe impl Sync for Out {}
+unsafe impl Send for Out {}
 
 /// The bake of one low triangle against one high triangle: project, snap,
-/// scan the texels it owns, keep the smallest `(z, h)`.
+/// scan the texels it covers within `rect`, keep the smallest `(z, h)` at
+/// those that `i` owns.
 ///
 /// The ordering of steps matches `shaders/bake.wgsl`.
 #[allow(clippy::too_many_arguments)]
@@ -53,7 +55,7 @@ fn bake_pair(
     cull_backfaces: bool,
     width: u32,
     owner: &[u32],
-    out: &Texels,
+    out: &Out,
 ) {
     let p = tri.map(|v| lp.project(v));
     let z = p.map(|q| depth(q.2, max_dist));
@@ -67,7 +69,11 @@ fn bake_pair(
     if cull_backfaces && area_vector(tri).dot(lp.n) <= 0.0 {
         return;
     }
-    let (Some(a), Some(b), Some(c)) = (snap2([p[0].0, p[0].1]), snap2([p[1].0, p[1].1]), snap2([p[2].0, p[2].1])) else {
+    let (Some(a), Some(b), Some(c)) = (
+        snap2([p[0].0, p[0].1]),
+        snap2([p[1].0, p[1].1]),
+        snap2([p[2].0, p[2].1]),
+    ) else {
         return;
     };
     let Some(setup) = Setup::new([a, b, c]) else {
@@ -91,7 +97,7 @@ fn bake_pair(
         unsafe {
             let d = out.depth.add(t);
             let w = out.winner.add(t);
-            if zt < *d || (zt == *d && h < *w) {
+            if *w == NONE || zt < *d || (zt == *d && h < *w) {
                 *d = zt;
                 *w = h;
             }
@@ -99,12 +105,9 @@ fn bake_pair(
     });
 }
 
-/// Bakes every owned texel on the CPU.
-///
-/// `scale` bounds the coordinates of the high mesh (for the prism's rounding
-/// margins); `progress` is called with the number of low triangles done.
+/// Bakes every owned texel on the CPU. `progress` is called with the number
+/// of low triangles done.
 #[must_use]
-#[allow(clippy::too_many_arguments)]
 pub fn bake(
     high: &HighMesh,
     setup: &LowSetup,
@@ -115,26 +118,36 @@ pub fn bake(
 ) -> TexelMap {
     let (width, height) = (setup.width, setup.height);
     let n = width as usize * height as usize;
-    let mut depth_buf = vec![f64::INFINITY; n];
-    let mut winner = vec![NONE; n];
-    let out = Texels {
+    // Filled in parallel, so that the first touch of each page is shared
+    // among the threads.
+    let mut depth_buf = Vec::with_capacity(n);
+    let mut winner = Vec::with_capacity(n);
+    rayon::join(
+        || depth_buf.par_extend(rayon::iter::repeat_n(f64::NAN, n)),
+        || winner.par_extend(rayon::iter::repeat_n(NONE, n)),
+    );
+    let out = Out {
         depth: depth_buf.as_mut_ptr(),
         winner: winner.as_mut_ptr(),
     };
+    // A bound on the coordinates, for the prisms' rounding margins.
     let scale = {
         let (lo, hi) = high.bounds;
-        (0..3).map(|k| lo[k].abs().max(hi[k].abs()) as f64).fold(0.0, f64::max)
+        (0..3)
+            .map(|k| lo[k].abs().max(hi[k].abs()) as f64)
+            .fold(0.0, f64::max)
     };
     let done = AtomicU64::new(0);
-    let owner = &setup.owner;
+    let owner = &setup.owner[..];
+    // Borrowed whole: the closure must capture the Sync wrapper, not its fields.
+    let out = &out;
     (0..setup.projections.len()).into_par_iter().for_each(|i| {
         let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) else {
             return;
         };
-        let i32_ = i as u32;
-        let prism = Prism::new(lp, max_dist, scale);
+        let i = i as u32;
         let visit = |tri: &[[f32; 3]; 3], h: u32| {
-            bake_pair(lp, i32_, &rect, tri, h, max_dist, cull_backfaces, width, owner, &out);
+            bake_pair(lp, i, &rect, tri, h, max_dist, cull_backfaces, width, owner, out);
         };
         match candidates {
             Candidates::All => {
@@ -142,10 +155,7 @@ pub fn bake(
                     visit(tri, h);
                 }
             }
-            Candidates::Octree(tree) => {
-                let _ = &prism;
-                tree.query(&prism, visit);
-            }
+            Candidates::Octree(tree) => tree.query(&Prism::new(lp, max_dist, scale), visit),
         }
         let d = done.fetch_add(1, Ordering::Relaxed) + 1;
         if d % 64 == 0 {
@@ -153,16 +163,11 @@ pub fn bake(
         }
     });
     progress(setup.projections.len() as u64);
-    for t in 0..n {
-        if winner[t] == NONE {
-            depth_buf[t] = f64::NAN;
-        }
-    }
     TexelMap {
         width,
         height,
         max_dist,
-        owner: setup.owner.clone(),
+        owner: Arc::clone(&setup.owner),
         winner,
         depth: depth_buf,
     }

@@ -310,6 +310,15 @@ impl Pair {
                 "the low mesh has no UVs (texture coordinates); the bake needs them",
             ));
         };
+        if high.triangles.len() >= (crate::owner::NONE - 1) as usize {
+            return Err(Error::invalid(&high.source, "too many triangles for 32-bit indices"));
+        }
+        if low.triangles.len() > crate::owner::MAX_LOW_TRIANGLES {
+            return Err(Error::invalid(
+                &low.source,
+                format!("{} triangles, more than the {} a low mesh may have", low.triangles.len(), crate::owner::MAX_LOW_TRIANGLES),
+            ));
+        }
         let mut tris = Vec::with_capacity(high.triangles.len());
         let mut ids = Vec::with_capacity(high.triangles.len());
         for t in 0..high.triangles.len() {

@@ -159,7 +159,7 @@ pub fn adversarial_pair(seed: u64, n_high: usize) -> (Mesh, Mesh) {
                     let (a, b) = (low.positions[t[e] as usize], low.positions[t[(e + 1) % 3] as usize]);
                     let s = if kind == 0 { rng.range(0.0, 1.0) } else { (rng.next_u64() % 3) as f64 / 2.0 };
                     let h = rng.range(-0.2, 0.2);
-                    [0, 1, 2].map(|k| (a[k] as f64 + s * (b[k] as f64 - a[k] as f64) + if k == 2 { h } else { 0.0 }))
+                    [0, 1, 2].map(|k| a[k] as f64 + s * (b[k] as f64 - a[k] as f64) + if k == 2 { h } else { 0.0 })
                 }
                 // Far away.
                 2 if rng.next_u64() % 2 == 0 => {
