@@ -106,16 +106,17 @@ impl Prism {
     #[inline]
     #[must_use]
     pub fn classify_box(&self, lo: [f32; 3], hi: [f32; 3]) -> Side {
-        let c = DVec3::new(
-            0.5 * (lo[0] as f64 + hi[0] as f64),
-            0.5 * (lo[1] as f64 + hi[1] as f64),
-            0.5 * (lo[2] as f64 + hi[2] as f64),
-        );
-        let h = DVec3::new(
-            0.5 * (hi[0] as f64 - lo[0] as f64),
-            0.5 * (hi[1] as f64 - lo[1] as f64),
-            0.5 * (hi[2] as f64 - lo[2] as f64),
-        );
+        self.classify(
+            [0, 1, 2].map(|k| 0.5 * (lo[k] as f64 + hi[k] as f64)),
+            [0, 1, 2].map(|k| 0.5 * (hi[k] as f64 - lo[k] as f64)),
+        )
+    }
+
+    /// Classifies the box of centre `c` and half extent `h`.
+    #[inline]
+    #[must_use]
+    pub fn classify(&self, c: [f64; 3], h: [f64; 3]) -> Side {
+        let (c, h) = (DVec3::from(c), DVec3::from(h));
         let mut inside = true;
         for p in &self.planes {
             let mid = p.g.dot(c) + p.g0;

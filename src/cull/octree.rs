@@ -14,7 +14,7 @@ use super::{Prism, Side};
 use crate::input::HighMesh;
 
 /// Largest number of triangles in a leaf (unless the codes run out).
-pub const LEAF_SIZE: usize = 8;
+pub const LEAF_SIZE: usize = 32;
 const LEVELS: u32 = 10;
 
 #[derive(Clone, Copy, Debug)]
@@ -31,10 +31,18 @@ struct Node {
     leaf: bool,
 }
 
+/// A node's box as the queries use it: centre and half extent.
+#[derive(Clone, Copy, Debug)]
+struct QueryBox {
+    centre: [f64; 3],
+    half: [f64; 3],
+}
+
 /// An octree over the high triangles, built once per mesh pair.
 #[derive(Clone, Debug)]
 pub struct Octree {
     nodes: Vec<Node>,
+    boxes: Vec<QueryBox>,
     /// Triangle corners in tree order.
     tris: Vec<[[f32; 3]; 3]>,
     /// Input index of each triangle in tree order.
@@ -117,6 +125,7 @@ impl Octree {
 
         let mut tree = Octree {
             nodes: Vec::with_capacity(2 * tris.len() / LEAF_SIZE + 1),
+            boxes: Vec::new(),
             tris,
             ids,
         };
@@ -130,6 +139,14 @@ impl Octree {
             leaf: true,
         });
         tree.split(0, 0, &codes, &boxes);
+        tree.boxes = tree
+            .nodes
+            .iter()
+            .map(|n| QueryBox {
+                centre: [0, 1, 2].map(|k| 0.5 * (n.lo[k] as f64 + n.hi[k] as f64)),
+                half: [0, 1, 2].map(|k| 0.5 * (n.hi[k] as f64 - n.lo[k] as f64)),
+            })
+            .collect();
         tree
     }
 
@@ -195,7 +212,8 @@ impl Octree {
         stack.push(0u32);
         while let Some(n) = stack.pop() {
             let node = &self.nodes[n as usize];
-            match prism.classify_box(node.lo, node.hi) {
+            let b = &self.boxes[n as usize];
+            match prism.classify(b.centre, b.half) {
                 Side::Outside => {}
                 Side::Inside => {
                     for t in node.start as usize..node.end as usize {
