@@ -38,12 +38,28 @@ fn bench(c: &mut Criterion) {
             g.bench_function(format!("bake_{size}"), |b| {
                 b.iter(|| {
                     let setup = LowSetup::new(&pair.low, size, size);
-                    cpu::bake(&pair.high, &setup, Candidates::Octree(&tree), d, false, &|_| {})
+                    cpu::bake(
+                        &pair.high,
+                        &setup,
+                        Candidates::Octree(&tree),
+                        d,
+                        false,
+                        &|_| {},
+                    )
                 })
             });
             let setup = LowSetup::new(&pair.low, size, size);
             g.bench_function(format!("rebake_{size}"), |b| {
-                b.iter(|| cpu::bake(&pair.high, &setup, Candidates::Octree(&tree), 0.5 * d, false, &|_| {}))
+                b.iter(|| {
+                    cpu::bake(
+                        &pair.high,
+                        &setup,
+                        Candidates::Octree(&tree),
+                        0.5 * d,
+                        false,
+                        &|_| {},
+                    )
+                })
             });
         }
         g.finish();

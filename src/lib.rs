@@ -113,7 +113,9 @@ impl BakeParams {
             )));
         }
         if self.threads == Some(0) {
-            return Err(Error::InvalidParams("thread count must be at least 1".into()));
+            return Err(Error::InvalidParams(
+                "thread count must be at least 1".into(),
+            ));
         }
         Ok(())
     }

@@ -96,7 +96,10 @@ fn load_pair(high: Option<&Path>, low: Option<&Path>) -> Result<(Pair, String, S
         )),
         _ => {
             let (h, l) = samples::sphere_pair();
-            let names = (h.source.display().to_string(), l.source.display().to_string());
+            let names = (
+                h.source.display().to_string(),
+                l.source.display().to_string(),
+            );
             Ok((Pair::new(&h, &l)?, names.0, names.1))
         }
     }
@@ -137,7 +140,11 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
     );
     eprintln!("D = {max_dist} ({source}), map {width}x{height}");
 
-    let kind = if args.no_tree { TreeKind::None } else { TreeKind::Octree };
+    let kind = if args.no_tree {
+        TreeKind::None
+    } else {
+        TreeKind::Octree
+    };
     let low_count = pair.low.len() as u64;
     let baker = Baker::new(pair, kind);
     let bar = indicatif::ProgressBar::new(low_count);
@@ -151,7 +158,10 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
     let start = Instant::now();
     let m = &baked.map;
     let padded = m.padded(args.padding);
-    let png: Vec<u16> = padded.iter().map(|&d| map::png16_value(d, max_dist)).collect();
+    let png: Vec<u16> = padded
+        .iter()
+        .map(|&d| map::png16_value(d, max_dist))
+        .collect();
     let enc = |r: Result<Vec<u8>, String>, name: &str| {
         r.map_err(|message| Error::Output {
             path: args.out.join(name),
@@ -159,12 +169,30 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         })
     };
     let mut files = vec![
-        ("displacement.exr", enc(map::encode_exr(width, height, &padded), "displacement.exr")?),
-        ("displacement.png", enc(map::encode_png16(width, height, &png), "displacement.png")?),
+        (
+            "displacement.exr",
+            enc(map::encode_exr(width, height, &padded), "displacement.exr")?,
+        ),
+        (
+            "displacement.png",
+            enc(map::encode_png16(width, height, &png), "displacement.png")?,
+        ),
     ];
     if args.maps {
-        files.push(("owner.exr", enc(map::encode_exr_u32(width, height, "owner", &m.owner), "owner.exr")?));
-        files.push(("winner.exr", enc(map::encode_exr_u32(width, height, "winner", &m.winner), "winner.exr")?));
+        files.push((
+            "owner.exr",
+            enc(
+                map::encode_exr_u32(width, height, "owner", &m.owner),
+                "owner.exr",
+            )?,
+        ));
+        files.push((
+            "winner.exr",
+            enc(
+                map::encode_exr_u32(width, height, "winner", &m.winner),
+                "winner.exr",
+            )?,
+        ));
         let hit: Vec<u8> = (0..m.owner.len())
             .flat_map(|t| {
                 let v = if m.winner[t] != NONE {
@@ -177,7 +205,10 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
                 [v, v, v]
             })
             .collect();
-        files.push(("hit.png", enc(map::encode_png_rgb(width, height, &hit), "hit.png")?));
+        files.push((
+            "hit.png",
+            enc(map::encode_png_rgb(width, height, &hit), "hit.png")?,
+        ));
     }
     for (name, bytes) in &files {
         write_atomic(&args.out.join(name), bytes)?;

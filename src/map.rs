@@ -156,7 +156,10 @@ pub fn encode_exr(width: u32, height: u32, data: &[f32]) -> Result<Vec<u8>, Stri
     );
     let image = Image::from_layer(layer);
     let mut bytes = std::io::Cursor::new(Vec::new());
-    image.write().to_buffered(&mut bytes).map_err(|e| e.to_string())?;
+    image
+        .write()
+        .to_buffered(&mut bytes)
+        .map_err(|e| e.to_string())?;
     Ok(bytes.into_inner())
 }
 
@@ -165,7 +168,12 @@ pub fn encode_exr(width: u32, height: u32, data: &[f32]) -> Result<Vec<u8>, Stri
 ///
 /// # Errors
 /// When the encoder fails.
-pub fn encode_exr_u32(width: u32, height: u32, name: &str, data: &[u32]) -> Result<Vec<u8>, String> {
+pub fn encode_exr_u32(
+    width: u32,
+    height: u32,
+    name: &str,
+    data: &[u32],
+) -> Result<Vec<u8>, String> {
     use exr::prelude::*;
     let channel = AnyChannel::new("Y", FlatSamples::U32(data.to_vec()));
     let layer = Layer::new(
@@ -235,6 +243,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// The temporary name [`write_atomic`] uses beside `path`.
 #[must_use]
 pub fn temp_name(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }

@@ -104,7 +104,9 @@ impl LowSetup {
                     let (Ok(p), Some(r)) = (&projections[i as usize], rects[i as usize]) else {
                         continue;
                     };
-                    let Some(r) = r.intersect(&clip) else { continue };
+                    let Some(r) = r.intersect(&clip) else {
+                        continue;
+                    };
                     p.setup.scan(&r, |x, y, _| {
                         let t = ((y - y0) * width + x) as usize;
                         if band[t] == NONE {

@@ -122,7 +122,11 @@ impl LowProjection {
     pub fn project(&self, p: [f32; 3]) -> (f64, f64, f64) {
         let d = to_d(p) - self.p0;
         let dot = |r: DVec3| r.x * d.x + r.y * d.y + r.z * d.z;
-        (self.s[0].x + dot(self.rx), self.s[0].y + dot(self.ry), dot(self.n))
+        (
+            self.s[0].x + dot(self.rx),
+            self.s[0].y + dot(self.ry),
+            dot(self.n),
+        )
     }
 
     /// The texels whose centres may be covered by the snapped triangle.
@@ -146,7 +150,10 @@ mod tests {
         for k in 0..3 {
             let (x, y, c) = lp.project(tri.p[k]);
             let s = uv_to_screen(tri.uv[k], 64, 32);
-            assert!((x - s.x).abs() < 1e-12 && (y - s.y).abs() < 1e-12, "corner {k}");
+            assert!(
+                (x - s.x).abs() < 1e-12 && (y - s.y).abs() < 1e-12,
+                "corner {k}"
+            );
             assert!(c.abs() < 1e-12);
         }
         let lifted = (lp.p0 + 0.25 * lp.n).as_vec3().to_array();
@@ -161,12 +168,18 @@ mod tests {
             p: [[0.0; 3], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]],
             uv: [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
         };
-        assert_eq!(LowProjection::new(&flat, 8, 8).err(), Some(Skip::Degenerate3d));
+        assert_eq!(
+            LowProjection::new(&flat, 8, 8).err(),
+            Some(Skip::Degenerate3d)
+        );
         let line = LowTri {
             p: [[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
             uv: [[0.0, 0.0], [0.5, 0.5], [1.0, 1.0]],
         };
-        assert_eq!(LowProjection::new(&line, 8, 8).err(), Some(Skip::DegenerateUv));
+        assert_eq!(
+            LowProjection::new(&line, 8, 8).err(),
+            Some(Skip::DegenerateUv)
+        );
         let far = LowTri {
             uv: [[0.0, 0.0], [1e30, 0.0], [0.0, 1.0]],
             ..line

@@ -153,7 +153,8 @@ impl Setup {
         let lo = |k: usize| self.v.iter().map(|p| p[k]).min().unwrap_or(0);
         let hi = |k: usize| self.v.iter().map(|p| p[k]).max().unwrap_or(0);
         // Texel x is sampled at ONE * x + HALF.
-        let first = |m: i64| (m - HALF).div_euclid(ONE) + i64::from((m - HALF).rem_euclid(ONE) != 0);
+        let first =
+            |m: i64| (m - HALF).div_euclid(ONE) + i64::from((m - HALF).rem_euclid(ONE) != 0);
         let last = |m: i64| (m - HALF).div_euclid(ONE);
         let clamp = |v: i64, hi: u32| v.clamp(0, hi as i64) as u32;
         let r = Rect {
@@ -266,7 +267,20 @@ mod tests {
 
     #[test]
     fn round_ties_even_matches_std() {
-        let mut v = vec![0.0, -0.0, 0.5, 1.5, 2.5, -0.5, -1.5, -2.5, 1e300, -1e300, 4503599627370495.5, 4503599627370497.0];
+        let mut v = vec![
+            0.0,
+            -0.0,
+            0.5,
+            1.5,
+            2.5,
+            -0.5,
+            -1.5,
+            -2.5,
+            1e300,
+            -1e300,
+            4503599627370495.5,
+            4503599627370497.0,
+        ];
         let mut x = 0.123f64;
         for _ in 0..100_000 {
             x = (x * 997.0 + 0.37).fract();
@@ -274,7 +288,11 @@ mod tests {
             v.push(((x * 1e6).round() + 0.5) * if x > 0.5 { 1.0 } else { -1.0 });
         }
         for x in v {
-            assert_eq!(round_ties_even(x).to_bits(), x.round_ties_even().to_bits(), "{x}");
+            assert_eq!(
+                round_ties_even(x).to_bits(),
+                x.round_ties_even().to_bits(),
+                "{x}"
+            );
         }
     }
 
@@ -348,9 +366,21 @@ mod tests {
         let far = 1i64 << 40;
         let tris = [
             [[-far, -far], [far, -3 * ONE], [HALF, far]],
-            [[-(1 << 20), -(1 << 20)], [1 << 20, -3 * ONE], [HALF, 1 << 20]],
-            [[HALF, HALF], [7 * ONE + HALF, 3 * ONE + HALF], [2 * ONE, 9 * ONE + 3]],
-            [[COORD_LIMIT, 0], [-COORD_LIMIT, COORD_LIMIT], [0, -COORD_LIMIT]],
+            [
+                [-(1 << 20), -(1 << 20)],
+                [1 << 20, -3 * ONE],
+                [HALF, 1 << 20],
+            ],
+            [
+                [HALF, HALF],
+                [7 * ONE + HALF, 3 * ONE + HALF],
+                [2 * ONE, 9 * ONE + 3],
+            ],
+            [
+                [COORD_LIMIT, 0],
+                [-COORD_LIMIT, COORD_LIMIT],
+                [0, -COORD_LIMIT],
+            ],
         ];
         for tri in tris {
             let want = reference(tri, 16);

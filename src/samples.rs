@@ -125,8 +125,10 @@ pub fn random_pair(seed: u64, n: u32, m: usize) -> (Mesh, Mesh) {
     let at = |i: u32, j: u32| j * (n + 1) + i;
     for j in 0..n {
         for i in 0..n {
-            low.triangles.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
-            low.triangles.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+            low.triangles
+                .push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+            low.triangles
+                .push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
         }
     }
     let mut high = Mesh {
@@ -134,7 +136,11 @@ pub fn random_pair(seed: u64, n: u32, m: usize) -> (Mesh, Mesh) {
         ..Mesh::default()
     };
     for _ in 0..m {
-        let (cx, cy, cz) = (rng.range(-0.1, 1.1), rng.range(-0.1, 1.1), rng.range(-0.2, 0.2));
+        let (cx, cy, cz) = (
+            rng.range(-0.1, 1.1),
+            rng.range(-0.1, 1.1),
+            rng.range(-0.2, 0.2),
+        );
         let size = if rng.range(0.0, 1.0) < 0.05 { 5.0 } else { 0.1 };
         let base = high.positions.len() as u32;
         for _ in 0..3 {

@@ -33,7 +33,12 @@ fn parallel_plane_gives_its_height_exactly() {
 fn tilted_plane_gives_the_linear_field() {
     let (a, c, h0) = (0.3f32, -0.2f32, 0.05f32);
     let size = 128;
-    let b = bake(&big_plane(|x, y| a * x + c * y + h0, false), size, 1.0, false);
+    let b = bake(
+        &big_plane(|x, y| a * x + c * y + h0, false),
+        size,
+        1.0,
+        false,
+    );
     assert_eq!(b.counts.hit, b.counts.owned);
     // Snapping moves each projected corner by at most sqrt(2)/512 texel, so
     // the interpolated plane is off by at most |grad| * sqrt(2)/512 texel,
@@ -45,13 +50,19 @@ fn tilted_plane_gives_the_linear_field() {
     for y in 0..size {
         for x in 0..size {
             let t = (y * size + x) as usize;
-            let (px, py) = ((x as f64 + 0.5) / size as f64, 1.0 - (y as f64 + 0.5) / size as f64);
+            let (px, py) = (
+                (x as f64 + 0.5) / size as f64,
+                1.0 - (y as f64 + 0.5) / size as f64,
+            );
             let want = a as f64 * px + c as f64 * py + h0 as f64;
             let got = b.map.displacement(t).unwrap();
             worst = worst.max((got - want).abs());
         }
     }
-    assert!(worst <= bound, "largest error {worst} above the bound {bound}");
+    assert!(
+        worst <= bound,
+        "largest error {worst} above the bound {bound}"
+    );
 }
 
 #[test]
@@ -73,7 +84,12 @@ fn two_layers_give_the_outer_one() {
     let inner = big_plane(|_, _| 0.125, false);
     let outer = big_plane(|_, _| 0.375, false);
     for order in [[&inner, &outer], [&outer, &inner]] {
-        let b = bake(&concat(&[order[0].clone(), order[1].clone()]), 32, 1.0, false);
+        let b = bake(
+            &concat(&[order[0].clone(), order[1].clone()]),
+            32,
+            1.0,
+            false,
+        );
         for t in 0..b.map.owner.len() {
             assert_eq!(b.map.displacement(t), Some(0.375));
         }
@@ -85,7 +101,11 @@ fn ties_go_to_the_lowest_high_triangle() {
     let p = big_plane(|_, _| 0.25, false);
     let b = bake(&concat(&[p.clone(), p]), 32, 1.0, false);
     for t in 0..b.map.owner.len() {
-        assert!(b.map.winner[t] < 2, "texel {t} won by copy {}", b.map.winner[t]);
+        assert!(
+            b.map.winner[t] < 2,
+            "texel {t} won by copy {}",
+            b.map.winner[t]
+        );
     }
 }
 
@@ -101,14 +121,20 @@ fn backface_culling_drops_reversed_triangles() {
     let facing = bake(&big_plane(|_, _| 0.25, false), 32, 1.0, true);
     assert_eq!(facing.counts.hit, facing.counts.owned);
     // A reversed outer layer is skipped in favour of a facing inner one.
-    let both = concat(&[big_plane(|_, _| 0.125, false), big_plane(|_, _| 0.375, true)]);
+    let both = concat(&[
+        big_plane(|_, _| 0.125, false),
+        big_plane(|_, _| 0.375, true),
+    ]);
     let b = bake(&both, 32, 1.0, true);
     assert!((0..b.map.owner.len()).all(|t| b.map.displacement(t) == Some(0.125)));
 }
 
 #[test]
 fn rebake_reuses_the_tree_and_matches_a_fresh_baker() {
-    let high = concat(&[big_plane(|x, y| 0.1 * x - 0.05 * y, false), big_plane(|_, _| 0.3, true)]);
+    let high = concat(&[
+        big_plane(|x, y| 0.1 * x - 0.05 * y, false),
+        big_plane(|_, _| 0.3, true),
+    ]);
     let low = unit_square_low();
     let baker = Baker::new(Pair::new(&high, &low).unwrap(), TreeKind::Octree);
     let first = baker.bake(&BakeParams::new(32, 32, 1.0)).unwrap();

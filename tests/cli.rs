@@ -21,7 +21,10 @@ fn run(args: &[&str]) -> (i32, String, String) {
 
 fn files_in(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
-        .map(|r| r.map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect())
+        .map(|r| {
+            r.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                .collect()
+        })
         .unwrap_or_default();
     v.sort();
     v
@@ -56,11 +59,22 @@ fn bake_writes_the_maps_and_the_report() {
     assert!(stdout.contains("512 hit"), "{stdout}");
     assert_eq!(
         files_in(&out),
-        ["displacement.exr", "displacement.png", "hit.png", "owner.exr", "report.json", "winner.exr"]
+        [
+            "displacement.exr",
+            "displacement.png",
+            "hit.png",
+            "owner.exr",
+            "report.json",
+            "winner.exr"
+        ]
     );
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(r["max_dist"], 0.5);
-    assert_eq!((r["width"].as_u64(), r["height"].as_u64()), (Some(32), Some(16)));
+    assert_eq!(
+        (r["width"].as_u64(), r["height"].as_u64()),
+        (Some(32), Some(16))
+    );
     for k in ["owned", "hit", "miss", "overlap"] {
         assert!(r["texels"][k].is_u64(), "texels.{k}");
     }
@@ -68,7 +82,10 @@ fn bake_writes_the_maps_and_the_report() {
     assert_eq!(r["skipped_low_triangles"]["total"], 0);
     assert_eq!(r["skipped_high_triangles"], 0);
     for k in ["load", "tree", "bake"] {
-        assert!(r["timings_ms"][k].as_f64().unwrap() >= 0.0, "timings_ms.{k}");
+        assert!(
+            r["timings_ms"][k].as_f64().unwrap() >= 0.0,
+            "timings_ms.{k}"
+        );
     }
     // The EXR holds the displacement in world units.
     let exr = exr::prelude::read_first_flat_layer_from_file(out.join("displacement.exr")).unwrap();
@@ -76,7 +93,9 @@ fn bake_writes_the_maps_and_the_report() {
     let values: Vec<f32> = ch.sample_data.values_as_f32().collect();
     assert_eq!(values.len(), 512);
     assert!(values.iter().all(|&v| v == 0.1), "EXR values");
-    let png = image::open(out.join("displacement.png")).unwrap().into_luma16();
+    let png = image::open(out.join("displacement.png"))
+        .unwrap()
+        .into_luma16();
     let want = ((0.1f64 + 0.5) / 1.0 * 65535.0).round() as u16;
     assert!(png.pixels().all(|p| p.0[0] == want), "PNG values");
 }
@@ -86,12 +105,19 @@ fn bake_without_meshes_bakes_the_sphere_sample() {
     let dir = temp_dir("cli-sample");
     let (code, stdout, stderr) = run(&["bake", "--size", "64", "--out", dir.to_str().unwrap()]);
     assert_eq!(code, 0, "{stderr}");
-    assert!(stderr.contains("262144 triangles") && stderr.contains("16384 triangles"), "{stderr}");
+    assert!(
+        stderr.contains("262144 triangles") && stderr.contains("16384 triangles"),
+        "{stderr}"
+    );
     assert!(stderr.contains("D = "), "D is printed: {stderr}");
     assert!(stdout.contains("hit"), "{stdout}");
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
     assert!(r["texels"]["hit"].as_u64().unwrap() > 3000);
-    assert_eq!(files_in(&dir), ["displacement.exr", "displacement.png", "report.json"]);
+    assert_eq!(
+        files_in(&dir),
+        ["displacement.exr", "displacement.png", "report.json"]
+    );
 }
 
 #[test]
@@ -143,8 +169,14 @@ fn bad_meshes_fail_and_keep_existing_outputs() {
             out.to_str().unwrap(),
         ]);
         assert_eq!(code, 1, "{low}");
-        assert!(stderr.contains(want) && stderr.contains(low), "{low}: {stderr}");
-        assert_eq!(std::fs::read_to_string(out.join("displacement.exr")).unwrap(), "an earlier bake");
+        assert!(
+            stderr.contains(want) && stderr.contains(low),
+            "{low}: {stderr}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(out.join("displacement.exr")).unwrap(),
+            "an earlier bake"
+        );
         assert_eq!(files_in(&out), ["displacement.exr"], "no partial files");
     }
 }
@@ -153,7 +185,16 @@ fn bad_meshes_fail_and_keep_existing_outputs() {
 fn an_unwritable_output_folder_is_an_error() {
     let dir = temp_dir("cli-unwritable");
     std::fs::write(dir.join("file"), "not a folder").unwrap();
-    let (code, _, stderr) = run(&["bake", "--size", "8", "--out", dir.join("file/out").to_str().unwrap()]);
+    let (code, _, stderr) = run(&[
+        "bake",
+        "--size",
+        "8",
+        "--out",
+        dir.join("file/out").to_str().unwrap(),
+    ]);
     assert_eq!(code, 1);
-    assert!(stderr.contains("cannot write") && stderr.contains("file/out"), "{stderr}");
+    assert!(
+        stderr.contains("cannot write") && stderr.contains("file/out"),
+        "{stderr}"
+    );
 }

@@ -47,7 +47,11 @@ fn tiling(seed: u64, n: u32, size: u32, on_centres: bool) -> dispbake::Mesh {
                 [[a, b, d], [b, c, d]]
             };
             for t in pair {
-                triangles.push(if rng.next_u64() & 1 == 0 { t } else { [t[0], t[2], t[1]] });
+                triangles.push(if rng.next_u64() & 1 == 0 {
+                    t
+                } else {
+                    [t[0], t[2], t[1]]
+                });
             }
         }
     }
@@ -56,13 +60,21 @@ fn tiling(seed: u64, n: u32, size: u32, on_centres: bool) -> dispbake::Mesh {
 
 fn check_tiles(seed: u64, n: u32, size: u32, on_centres: bool) {
     // Rounding to half texels must not move vertices across each other.
-    let n = if on_centres { n.min(size / 2).max(1) } else { n };
+    let n = if on_centres {
+        n.min(size / 2).max(1)
+    } else {
+        n
+    };
     let low = tiling(seed, n, size, on_centres);
     let pair = Pair::new(&low, &low).unwrap();
     let setup = LowSetup::new(&pair.low, size, size);
     assert_eq!(setup.skips().total(), 0);
     if let Some(t) = setup.owner.iter().position(|&o| o == NONE) {
-        panic!("texel ({}, {}) owned by no triangle", t as u32 % size, t as u32 / size);
+        panic!(
+            "texel ({}, {}) owned by no triangle",
+            t as u32 % size,
+            t as u32 / size
+        );
     }
     assert_eq!(setup.overlap, 0, "texels covered twice");
 }

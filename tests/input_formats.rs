@@ -117,16 +117,38 @@ fn ply_ascii(mesh: &Mesh) -> String {
 
 fn ply_binary(mesh: &Mesh, big: bool) -> Vec<u8> {
     let uvs = mesh.uvs.as_ref().unwrap();
-    let order = if big { "binary_big_endian" } else { "binary_little_endian" };
+    let order = if big {
+        "binary_big_endian"
+    } else {
+        "binary_little_endian"
+    };
     let mut out = format!(
         "ply\nformat {order} 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\nproperty float u\nproperty float v\nelement face {}\nproperty list uchar uint vertex_index\nelement extra 1\nproperty short q\nend_header\n",
         mesh.positions.len(),
         mesh.triangles.len()
     )
     .into_bytes();
-    let f64b = |v: f64| if big { v.to_be_bytes() } else { v.to_le_bytes() };
-    let f32b = |v: f32| if big { v.to_be_bytes() } else { v.to_le_bytes() };
-    let u32b = |v: u32| if big { v.to_be_bytes() } else { v.to_le_bytes() };
+    let f64b = |v: f64| {
+        if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    };
+    let f32b = |v: f32| {
+        if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    };
+    let u32b = |v: u32| {
+        if big {
+            v.to_be_bytes()
+        } else {
+            v.to_le_bytes()
+        }
+    };
     for (p, t) in mesh.positions.iter().zip(uvs) {
         p.iter().for_each(|&c| out.extend(f64b(c as f64)));
         t.iter().for_each(|&c| out.extend(f32b(c)));
@@ -161,9 +183,17 @@ fn obj_is_triangulated_with_uvs() {
 fn glb_gives_the_same_mesh_placed_by_its_node() {
     let m = quad();
     let bytes = glb(&m, [0.0; 3]);
-    same(&m, &Mesh::from_bytes(Path::new("t.glb"), "glb", &bytes).unwrap(), [0.0; 3]);
+    same(
+        &m,
+        &Mesh::from_bytes(Path::new("t.glb"), "glb", &bytes).unwrap(),
+        [0.0; 3],
+    );
     let moved = glb(&m, [1.0, 2.0, 3.0]);
-    same(&m, &Mesh::from_bytes(Path::new("t.glb"), "glb", &moved).unwrap(), [1.0, 2.0, 3.0]);
+    same(
+        &m,
+        &Mesh::from_bytes(Path::new("t.glb"), "glb", &moved).unwrap(),
+        [1.0, 2.0, 3.0],
+    );
     // From disk, by extension.
     let dir = temp_dir("glb");
     std::fs::write(dir.join("q.glb"), &bytes).unwrap();
@@ -174,9 +204,21 @@ fn glb_gives_the_same_mesh_placed_by_its_node() {
 fn ply_ascii_and_binary_give_the_same_mesh() {
     let m = quad();
     let p = Path::new("t.ply");
-    same(&m, &Mesh::from_bytes(p, "ply", ply_ascii(&m).as_bytes()).unwrap(), [0.0; 3]);
-    same(&m, &Mesh::from_bytes(p, "ply", &ply_binary(&m, false)).unwrap(), [0.0; 3]);
-    same(&m, &Mesh::from_bytes(p, "ply", &ply_binary(&m, true)).unwrap(), [0.0; 3]);
+    same(
+        &m,
+        &Mesh::from_bytes(p, "ply", ply_ascii(&m).as_bytes()).unwrap(),
+        [0.0; 3],
+    );
+    same(
+        &m,
+        &Mesh::from_bytes(p, "ply", &ply_binary(&m, false)).unwrap(),
+        [0.0; 3],
+    );
+    same(
+        &m,
+        &Mesh::from_bytes(p, "ply", &ply_binary(&m, true)).unwrap(),
+        [0.0; 3],
+    );
 }
 
 #[test]
@@ -192,16 +234,29 @@ fn missing_uvs_are_an_error_that_says_so() {
 #[test]
 fn non_finite_numbers_name_the_line_or_vertex() {
     let e = message(obj("v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n"));
-    assert!(e.contains("test.obj") && e.contains("line 2") && e.contains("non-finite"), "{e}");
+    assert!(
+        e.contains("test.obj") && e.contains("line 2") && e.contains("non-finite"),
+        "{e}"
+    );
     let e = message(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 inf\nf 1 2 3\n"));
-    assert!(e.contains("line 4") && e.contains("non-finite texture coordinate"), "{e}");
+    assert!(
+        e.contains("line 4") && e.contains("non-finite texture coordinate"),
+        "{e}"
+    );
     let m = quad();
     let text = ply_ascii(&m).replace("1 1 0.5 7", "1 inf 0.5 7");
     let e = message(Mesh::from_bytes(Path::new("t.ply"), "ply", text.as_bytes()));
-    assert!(e.contains("t.ply") && e.contains("vertex 3") && e.contains("non-finite"), "{e}");
+    assert!(
+        e.contains("t.ply") && e.contains("vertex 3") && e.contains("non-finite"),
+        "{e}"
+    );
     let mut bad = m.clone();
     bad.positions[1][2] = f32::NAN;
-    let e = message(Mesh::from_bytes(Path::new("t.glb"), "glb", &glb(&bad, [0.0; 3])));
+    let e = message(Mesh::from_bytes(
+        Path::new("t.glb"),
+        "glb",
+        &glb(&bad, [0.0; 3]),
+    ));
     assert!(e.contains("t.glb"), "{e}");
 }
 
@@ -219,7 +274,10 @@ fn empty_meshes_are_refused() {
 fn only_degenerate_high_triangles_are_refused() {
     let flat = obj("v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n").unwrap();
     let e = Pair::new(&flat, &quad()).unwrap_err().to_string();
-    assert!(e.contains("all 2 triangles") && e.contains("zero area"), "{e}");
+    assert!(
+        e.contains("all 2 triangles") && e.contains("zero area"),
+        "{e}"
+    );
     // Some degenerate among good ones: skipped and counted.
     let mixed = obj("v 0 0 0\nv 1 0 0\nv 2 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 4\n").unwrap();
     let pair = Pair::new(&mixed, &quad()).unwrap();
@@ -230,17 +288,30 @@ fn only_degenerate_high_triangles_are_refused() {
 #[test]
 fn truncated_files_are_errors() {
     let e = message(obj(&QUAD_OBJ.replace("f 1/1 2/2 3/3 4/4\n", "f 1/1 2/2")));
-    assert!(e.contains("line 10") && e.contains("fewer than three"), "{e}");
+    assert!(
+        e.contains("line 10") && e.contains("fewer than three"),
+        "{e}"
+    );
     let e = message(obj("v 0 0 0\nv 1 0\n"));
-    assert!(e.contains("line 2") && e.contains("incomplete vertex position"), "{e}");
+    assert!(
+        e.contains("line 2") && e.contains("incomplete vertex position"),
+        "{e}"
+    );
     let m = quad();
     let bin = ply_binary(&m, false);
     for cut in [bin.len() - 3, bin.len() - 20, 200] {
         let e = message(Mesh::from_bytes(Path::new("t.ply"), "ply", &bin[..cut]));
-        assert!(e.contains("t.ply") && e.contains("truncated"), "cut at {cut}: {e}");
+        assert!(
+            e.contains("t.ply") && e.contains("truncated"),
+            "cut at {cut}: {e}"
+        );
     }
     let text = ply_ascii(&m);
-    let e = message(Mesh::from_bytes(Path::new("t.ply"), "ply", text[..text.len() - 4].as_bytes()));
+    let e = message(Mesh::from_bytes(
+        Path::new("t.ply"),
+        "ply",
+        &text.as_bytes()[..text.len() - 4],
+    ));
     assert!(e.contains("face 2 of 2") && e.contains("truncated"), "{e}");
     let g = glb(&m, [0.0; 3]);
     for cut in [g.len() - 8, 30, 5] {
@@ -254,7 +325,10 @@ fn bad_indices_name_the_line_or_face() {
     let e = message(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"));
     assert!(e.contains("line 4") && e.contains("vertex 9"), "{e}");
     let e = message(obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/2 3/1\n"));
-    assert!(e.contains("line 5") && e.contains("texture coordinate 2"), "{e}");
+    assert!(
+        e.contains("line 5") && e.contains("texture coordinate 2"),
+        "{e}"
+    );
     let text = ply_ascii(&quad()).replace("3 0 2 3", "3 0 2 17");
     let e = message(Mesh::from_bytes(Path::new("t.ply"), "ply", text.as_bytes()));
     assert!(e.contains("face 2") && e.contains("17"), "{e}");
@@ -264,9 +338,15 @@ fn bad_indices_name_the_line_or_face() {
 fn wrong_format_and_missing_files_say_what() {
     let dir = temp_dir("formats");
     let e = Mesh::load(&dir.join("mesh.stl")).unwrap_err().to_string();
-    assert!(e.contains("mesh.stl") && e.contains("unknown mesh format"), "{e}");
+    assert!(
+        e.contains("mesh.stl") && e.contains("unknown mesh format"),
+        "{e}"
+    );
     let e = Mesh::load(&dir.join("absent.obj")).unwrap_err();
-    assert!(matches!(e, Error::Io { .. }) && e.to_string().contains("absent.obj"), "{e}");
+    assert!(
+        matches!(e, Error::Io { .. }) && e.to_string().contains("absent.obj"),
+        "{e}"
+    );
     std::fs::write(dir.join("png.ply"), b"\x89PNG\r\n\x1a\n").unwrap();
     let e = Mesh::load(&dir.join("png.ply")).unwrap_err().to_string();
     assert!(e.contains("not a PLY file"), "{e}");

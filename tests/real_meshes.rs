@@ -46,7 +46,11 @@ fn check(split: bool, size: u32) {
     p.use_tree = false;
     p.threads = None;
     let culled_brute = baker.bake(&p).unwrap();
-    assert_same_bits(&culled.map, &culled_brute.map, "bunny culled: tree vs no tree");
+    assert_same_bits(
+        &culled.map,
+        &culled_brute.map,
+        "bunny culled: tree vs no tree",
+    );
 }
 
 #[test]

@@ -43,7 +43,9 @@ proptest! {
 #[test]
 fn the_random_pairs_do_hit() {
     // The property above means something only if bakes hit texels.
-    let hits: u64 = (0..20).map(|s| check(s, 200, 64, 0.3, false).counts.hit).sum();
+    let hits: u64 = (0..20)
+        .map(|s| check(s, 200, 64, 0.3, false).counts.hit)
+        .sum();
     assert!(hits > 10_000, "{hits} hits");
 }
 
@@ -59,7 +61,12 @@ fn octree_invariants_hold() {
     // A single triangle, and a mesh of identical triangles, build too.
     for m in [1, 50] {
         let one = Pair::new(
-            &mesh("h", vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], None, vec![[0, 1, 2]; m]),
+            &mesh(
+                "h",
+                vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+                None,
+                vec![[0, 1, 2]; m],
+            ),
             &low,
         )
         .unwrap();

@@ -147,7 +147,18 @@ pub fn bake(
         };
         let i = i as u32;
         let visit = |tri: &[[f32; 3]; 3], h: u32| {
-            bake_pair(lp, i, &rect, tri, h, max_dist, cull_backfaces, width, owner, out);
+            bake_pair(
+                lp,
+                i,
+                &rect,
+                tri,
+                h,
+                max_dist,
+                cull_backfaces,
+                width,
+                owner,
+                out,
+            );
         };
         match candidates {
             Candidates::All => {

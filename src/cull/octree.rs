@@ -283,11 +283,15 @@ impl Octree {
                 if (n.first, n.first + n.count) != (n.start, n.end) {
                     return Err(format!("leaf {i} has a triangle range apart from its run"));
                 }
-                for t in n.start as usize..n.end as usize {
-                    seen[t] += 1;
+                let run = n.start as usize..n.end as usize;
+                for (t, s) in run.clone().zip(&mut seen[run]) {
+                    *s += 1;
                     let (lo, hi) = tri_box(&self.tris[t]);
                     if !contains(n, lo, hi) {
-                        return Err(format!("leaf {i} does not contain triangle {}", self.ids[t]));
+                        return Err(format!(
+                            "leaf {i} does not contain triangle {}",
+                            self.ids[t]
+                        ));
                     }
                 }
             } else {

@@ -26,7 +26,10 @@ pub(super) fn parse_slice(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         match b.source() {
             gltf::buffer::Source::Bin => {
                 let blob = gltf.blob.clone().ok_or_else(|| {
-                    Error::invalid(path, format!("buffer {} refers to a missing GLB chunk", b.index()))
+                    Error::invalid(
+                        path,
+                        format!("buffer {} refers to a missing GLB chunk", b.index()),
+                    )
                 })?;
                 buffers.push(gltf::buffer::Data(blob));
             }
@@ -42,7 +45,12 @@ pub(super) fn parse_slice(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         if data.0.len() < b.length() {
             return Err(Error::invalid(
                 path,
-                format!("buffer {} holds {} bytes, fewer than the {} declared", b.index(), data.0.len(), b.length()),
+                format!(
+                    "buffer {} holds {} bytes, fewer than the {} declared",
+                    b.index(),
+                    data.0.len(),
+                    b.length()
+                ),
             ));
         }
     }
@@ -72,7 +80,10 @@ fn collect(path: &Path, doc: &gltf::Document, buffers: &[gltf::buffer::Data]) ->
     }
     while let Some((node, parent, depth)) = stack.pop() {
         if depth > 64 {
-            return Err(Error::invalid(path, format!("node {} is nested more than 64 deep", node.index())));
+            return Err(Error::invalid(
+                path,
+                format!("node {} is nested more than 64 deep", node.index()),
+            ));
         }
         let world = parent * glam::Mat4::from_cols_array_2d(&node.transform().matrix());
         if let Some(m) = node.mesh() {
@@ -96,13 +107,22 @@ fn add_mesh(
         if prim.mode() != gltf::mesh::Mode::Triangles {
             return Err(Error::Unsupported {
                 path: path.into(),
-                message: format!("{}: mode {:?}; only triangle lists are read", at(), prim.mode()),
+                message: format!(
+                    "{}: mode {:?}; only triangle lists are read",
+                    at(),
+                    prim.mode()
+                ),
             });
         }
         let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.0.as_slice()));
         let positions: Vec<[f32; 3]> = reader
             .read_positions()
-            .ok_or_else(|| Error::invalid(path, format!("{}: no POSITION attribute or unreadable buffer", at())))?
+            .ok_or_else(|| {
+                Error::invalid(
+                    path,
+                    format!("{}: no POSITION attribute or unreadable buffer", at()),
+                )
+            })?
             .map(|p| world.transform_point3(glam::Vec3::from(p)).to_array())
             .collect();
         let n = positions.len();
@@ -116,17 +136,26 @@ fn add_mesh(
             None => out.uvs = None,
         }
         if out.uvs.as_ref().is_some_and(|u| u.len() != base + n) {
-            return Err(Error::invalid(path, format!("{}: TEXCOORD_0 and POSITION differ in count", at())));
+            return Err(Error::invalid(
+                path,
+                format!("{}: TEXCOORD_0 and POSITION differ in count", at()),
+            ));
         }
         let indices: Vec<u32> = match reader.read_indices() {
             Some(i) => i.into_u32().collect(),
             None => (0..n as u32).collect(),
         };
         if indices.len() % 3 != 0 {
-            return Err(Error::invalid(path, format!("{}: {} indices, not a multiple of 3", at(), indices.len())));
+            return Err(Error::invalid(
+                path,
+                format!("{}: {} indices, not a multiple of 3", at(), indices.len()),
+            ));
         }
         if let Some(&i) = indices.iter().find(|&&i| i as usize >= n) {
-            return Err(Error::invalid(path, format!("{}: index {i} out of range ({n} vertices)", at())));
+            return Err(Error::invalid(
+                path,
+                format!("{}: index {i} out of range ({n} vertices)", at()),
+            ));
         }
         out.positions.extend(positions);
         let base = base as u32;

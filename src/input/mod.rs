@@ -117,11 +117,7 @@ impl Mesh {
             if uvs.len() != self.positions.len() {
                 return Err(Error::invalid(
                     path,
-                    format!(
-                        "{} UVs for {} vertices",
-                        uvs.len(),
-                        self.positions.len()
-                    ),
+                    format!("{} UVs for {} vertices", uvs.len(), self.positions.len()),
                 ));
             }
             if let Some((i, t)) = uvs
@@ -187,8 +183,7 @@ impl Mesh {
             let m = out.positions.len() as u32;
             let pa = self.positions[a as usize];
             let pb = self.positions[b as usize];
-            out.positions
-                .push([0, 1, 2].map(|j| 0.5 * (pa[j] + pb[j])));
+            out.positions.push([0, 1, 2].map(|j| 0.5 * (pa[j] + pb[j])));
             if let Some(uvs) = &mut out.uvs {
                 let (ua, ub) = (uvs[a as usize], uvs[b as usize]);
                 uvs.push([0.5 * (ua[0] + ub[0]), 0.5 * (ua[1] + ub[1])]);
@@ -311,12 +306,19 @@ impl Pair {
             ));
         };
         if high.triangles.len() >= (crate::owner::NONE - 1) as usize {
-            return Err(Error::invalid(&high.source, "too many triangles for 32-bit indices"));
+            return Err(Error::invalid(
+                &high.source,
+                "too many triangles for 32-bit indices",
+            ));
         }
         if low.triangles.len() > crate::owner::MAX_LOW_TRIANGLES {
             return Err(Error::invalid(
                 &low.source,
-                format!("{} triangles, more than the {} a low mesh may have", low.triangles.len(), crate::owner::MAX_LOW_TRIANGLES),
+                format!(
+                    "{} triangles, more than the {} a low mesh may have",
+                    low.triangles.len(),
+                    crate::owner::MAX_LOW_TRIANGLES
+                ),
             ));
         }
         let mut tris = Vec::with_capacity(high.triangles.len());

@@ -12,7 +12,11 @@ use crate::error::{Error, Result};
 
 pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     let text = std::str::from_utf8(bytes).map_err(|e| {
-        let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1;
+        let line = bytes[..e.valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1;
         Error::invalid(path, format!("line {line}: not UTF-8 text"))
     })?;
     scan_lines(path, text)?;
@@ -51,7 +55,11 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                 .map(|t| [base + t[0], base + t[1], base + t[2]]),
         );
     }
-    if mesh.uvs.as_ref().is_some_and(|u| u.len() != mesh.positions.len()) {
+    if mesh
+        .uvs
+        .as_ref()
+        .is_some_and(|u| u.len() != mesh.positions.len())
+    {
         mesh.uvs = None;
     }
     Ok(mesh)
@@ -78,7 +86,9 @@ fn scan_lines(path: &Path, text: &str) -> Result<()> {
                     Error::invalid(path, format!("line {}: {why}: '{}'", n + 1, line.trim()))
                 };
                 if corners.len() < 3 {
-                    return Err(fail("face with fewer than three vertices (truncated file?)".into()));
+                    return Err(fail(
+                        "face with fewer than three vertices (truncated file?)".into(),
+                    ));
                 }
                 for c in corners {
                     let mut parts = c.split('/');
@@ -90,7 +100,11 @@ fn scan_lines(path: &Path, text: &str) -> Result<()> {
                         let i: i64 = p
                             .parse()
                             .map_err(|_| fail(format!("malformed face corner '{c}'")))?;
-                        let what = if k == 0 { "vertex" } else { "texture coordinate" };
+                        let what = if k == 0 {
+                            "vertex"
+                        } else {
+                            "texture coordinate"
+                        };
                         if i == 0 || i > count || i < -count {
                             return Err(fail(format!(
                                 "face refers to {what} {i}, but only {count} are defined above it"

@@ -147,7 +147,11 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     let mut seen_vertex = false;
     for el in &elements {
         // The index of each property this reader wants.
-        let find = |names: &[&str]| el.props.iter().position(|p| names.contains(&p.name.as_str()));
+        let find = |names: &[&str]| {
+            el.props
+                .iter()
+                .position(|p| names.contains(&p.name.as_str()))
+        };
         let is_vertex = el.name == "vertex";
         let is_face = el.name == "face";
         let (xi, yi, zi) = (find(&["x"]), find(&["y"]), find(&["z"]));
@@ -158,13 +162,17 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         });
         if is_vertex {
             if xi.is_none() || yi.is_none() || zi.is_none() {
-                return Err(bad("element 'vertex' lacks one of the properties x, y, z".into()));
+                return Err(bad(
+                    "element 'vertex' lacks one of the properties x, y, z".into()
+                ));
             }
             has_uv = ui.is_some() && vi.is_some();
             seen_vertex = true;
         }
         if is_face && fi.is_none() {
-            return Err(bad("element 'face' has no list property 'vertex_indices'".into()));
+            return Err(bad(
+                "element 'face' has no list property 'vertex_indices'".into()
+            ));
         }
         let mut values = vec![0.0f64; el.props.len()];
         let mut face = Vec::new();
@@ -185,14 +193,14 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
             for (k, p) in el.props.iter().enumerate() {
                 match p.list {
                     None => {
-                        values[k] = body
-                            .next(p.ty)
-                            .ok_or_else(|| eof(&format!("missing or malformed '{}'", p.name), body.line))?;
+                        values[k] = body.next(p.ty).ok_or_else(|| {
+                            eof(&format!("missing or malformed '{}'", p.name), body.line)
+                        })?;
                     }
                     Some(count_ty) => {
-                        let n = body
-                            .next(count_ty)
-                            .ok_or_else(|| eof(&format!("missing list length of '{}'", p.name), body.line))?;
+                        let n = body.next(count_ty).ok_or_else(|| {
+                            eof(&format!("missing list length of '{}'", p.name), body.line)
+                        })?;
                         if !(0.0..=1e6).contains(&n) || n.fract() != 0.0 {
                             return Err(bad(format!(
                                 "{} {}: list '{}' has invalid length {n}",
@@ -206,9 +214,9 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                             face.clear();
                         }
                         for _ in 0..n as usize {
-                            let v = body
-                                .next(p.ty)
-                                .ok_or_else(|| eof(&format!("list '{}' ends early", p.name), body.line))?;
+                            let v = body.next(p.ty).ok_or_else(|| {
+                                eof(&format!("list '{}' ends early", p.name), body.line)
+                            })?;
                             if keep {
                                 face.push(v);
                             }
@@ -217,7 +225,11 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                 }
             }
             if is_vertex {
-                let (x, y, z) = (values[xi.unwrap()], values[yi.unwrap()], values[zi.unwrap()]);
+                let (x, y, z) = (
+                    values[xi.unwrap()],
+                    values[yi.unwrap()],
+                    values[zi.unwrap()],
+                );
                 let p = [x as f32, y as f32, z as f32];
                 if !p.iter().all(|c| c.is_finite()) {
                     return Err(bad(format!(
@@ -238,7 +250,11 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                     return Err(bad("element 'face' comes before element 'vertex'".into()));
                 }
                 if face.len() < 3 {
-                    return Err(bad(format!("face {}: {} vertices, at least 3 needed", item + 1, face.len())));
+                    return Err(bad(format!(
+                        "face {}: {} vertices, at least 3 needed",
+                        item + 1,
+                        face.len()
+                    )));
                 }
                 let n = mesh.positions.len() as f64;
                 if let Some(&i) = face.iter().find(|&&i| !(0.0..n).contains(&i)) {
@@ -274,7 +290,10 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
     let mut elements: Vec<Element> = Vec::new();
     loop {
         let Some(end) = bytes[pos..].iter().position(|&b| b == b'\n') else {
-            return Err(bad(lines + 1, "the header has no 'end_header' (truncated file?)"));
+            return Err(bad(
+                lines + 1,
+                "the header has no 'end_header' (truncated file?)",
+            ));
         };
         let raw = &bytes[pos..pos + end];
         pos += end + 1;
@@ -324,7 +343,8 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
                 });
             }
             ["property", ty, name] => {
-                let ty = Scalar::parse(ty).ok_or_else(|| bad(lines, &format!("unknown type '{ty}'")))?;
+                let ty =
+                    Scalar::parse(ty).ok_or_else(|| bad(lines, &format!("unknown type '{ty}'")))?;
                 let el = elements
                     .last_mut()
                     .ok_or_else(|| bad(lines, "property before any element"))?;

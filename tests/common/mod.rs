@@ -6,7 +6,12 @@ use std::path::PathBuf;
 use dispbake::{Mesh, TexelMap};
 
 /// A mesh from positions, UVs and triangles.
-pub fn mesh(name: &str, positions: Vec<[f32; 3]>, uvs: Option<Vec<[f32; 2]>>, triangles: Vec<[u32; 3]>) -> Mesh {
+pub fn mesh(
+    name: &str,
+    positions: Vec<[f32; 3]>,
+    uvs: Option<Vec<[f32; 2]>>,
+    triangles: Vec<[u32; 3]>,
+) -> Mesh {
     Mesh {
         source: PathBuf::from(name),
         positions,
@@ -19,7 +24,12 @@ pub fn mesh(name: &str, positions: Vec<[f32; 3]>, uvs: Option<Vec<[f32; 2]>>, tr
 pub fn unit_square_low() -> Mesh {
     mesh(
         "low",
-        vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]],
+        vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0],
+        ],
         Some(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
         vec![[0, 1, 2], [0, 2, 3]],
     )
@@ -55,13 +65,22 @@ pub fn assert_same_bits(a: &TexelMap, b: &TexelMap, what: &str) {
     assert_eq!((a.width, a.height), (b.width, b.height), "{what}: size");
     assert_eq!(a.max_dist.to_bits(), b.max_dist.to_bits(), "{what}: D");
     if let Some(t) = (0..a.owner.len()).find(|&t| a.owner[t] != b.owner[t]) {
-        panic!("{what}: owner differs at texel {t}: {} vs {}", a.owner[t], b.owner[t]);
+        panic!(
+            "{what}: owner differs at texel {t}: {} vs {}",
+            a.owner[t], b.owner[t]
+        );
     }
     if let Some(t) = (0..a.winner.len()).find(|&t| a.winner[t] != b.winner[t]) {
-        panic!("{what}: winner differs at texel {t}: {} vs {}", a.winner[t], b.winner[t]);
+        panic!(
+            "{what}: winner differs at texel {t}: {} vs {}",
+            a.winner[t], b.winner[t]
+        );
     }
     if let Some(t) = (0..a.depth.len()).find(|&t| a.depth[t].to_bits() != b.depth[t].to_bits()) {
-        panic!("{what}: depth differs at texel {t}: {} vs {}", a.depth[t], b.depth[t]);
+        panic!(
+            "{what}: depth differs at texel {t}: {} vs {}",
+            a.depth[t], b.depth[t]
+        );
     }
 }
 
@@ -108,7 +127,10 @@ pub fn adversarial_pair(seed: u64, n_high: usize) -> (Mesh, Mesh) {
             let y = j as f64 / n as f64 + rng.range(-0.1, 0.1) / n as f64;
             let z = rng.range(-0.05, 0.05);
             low.positions.push([x as f32, y as f32, z as f32]);
-            low.uvs.as_mut().unwrap().push([(x * su + ou) as f32, (y * sv + ov) as f32]);
+            low.uvs
+                .as_mut()
+                .unwrap()
+                .push([(x * su + ou) as f32, (y * sv + ov) as f32]);
         }
     }
     let at = |i: u32, j: u32| j * (n + 1) + i;
@@ -123,7 +145,11 @@ pub fn adversarial_pair(seed: u64, n_high: usize) -> (Mesh, Mesh) {
         let base = low.positions.len() as u32;
         let kind = rng.next_u64() % 5;
         for k in 0..3 {
-            let p = [rng.range(0.0, 1.0), rng.range(0.0, 1.0), rng.range(-0.1, 0.1)];
+            let p = [
+                rng.range(0.0, 1.0),
+                rng.range(0.0, 1.0),
+                rng.range(-0.1, 0.1),
+            ];
             let uv = match kind {
                 // Overlapping the grid.
                 0 => [rng.range(0.0, 1.0), rng.range(0.0, 1.0)],
@@ -149,24 +175,41 @@ pub fn adversarial_pair(seed: u64, n_high: usize) -> (Mesh, Mesh) {
     for _ in 0..n_high {
         let base = high.positions.len() as u32;
         let kind = rng.next_u64() % 4;
-        let (cx, cy, cz) = (rng.range(-0.2, 1.2), rng.range(-0.2, 1.2), rng.range(-0.3, 0.3));
+        let (cx, cy, cz) = (
+            rng.range(-0.2, 1.2),
+            rng.range(-0.2, 1.2),
+            rng.range(-0.3, 0.3),
+        );
         for _ in 0..3 {
             let p = match kind {
                 // On a low edge, at a random height.
                 0 | 1 => {
                     let t = &low.triangles[(rng.next_u64() % low.triangles.len() as u64) as usize];
                     let e = (rng.next_u64() % 3) as usize;
-                    let (a, b) = (low.positions[t[e] as usize], low.positions[t[(e + 1) % 3] as usize]);
-                    let s = if kind == 0 { rng.range(0.0, 1.0) } else { (rng.next_u64() % 3) as f64 / 2.0 };
+                    let (a, b) = (
+                        low.positions[t[e] as usize],
+                        low.positions[t[(e + 1) % 3] as usize],
+                    );
+                    let s = if kind == 0 {
+                        rng.range(0.0, 1.0)
+                    } else {
+                        (rng.next_u64() % 3) as f64 / 2.0
+                    };
                     let h = rng.range(-0.2, 0.2);
-                    [0, 1, 2].map(|k| a[k] as f64 + s * (b[k] as f64 - a[k] as f64) + if k == 2 { h } else { 0.0 })
+                    [0, 1, 2].map(|k| {
+                        a[k] as f64 + s * (b[k] as f64 - a[k] as f64) + if k == 2 { h } else { 0.0 }
+                    })
                 }
                 // Far away.
                 2 if rng.next_u64() % 2 == 0 => {
                     let r = 10f64.powf(rng.range(2.0, 9.0));
                     [rng.range(-r, r), rng.range(-r, r), rng.range(-0.3, 0.3)]
                 }
-                _ => [cx + rng.range(-0.2, 0.2), cy + rng.range(-0.2, 0.2), cz + rng.range(-0.1, 0.1)],
+                _ => [
+                    cx + rng.range(-0.2, 0.2),
+                    cy + rng.range(-0.2, 0.2),
+                    cz + rng.range(-0.1, 0.1),
+                ],
             };
             high.positions.push(p.map(|v| v as f32));
         }
