@@ -36,6 +36,9 @@ pub enum Error {
     /// A bake parameter is out of its range (map size, `D`, thread count).
     #[error("invalid parameter: {0}")]
     InvalidParams(String),
+    /// No GPU adapter could be had, or it lacks what the mode needs.
+    #[error("GPU: {0}")]
+    Gpu(String),
     /// An output file could not be written; nothing half-written is left.
     #[error("cannot write {}: {message}", path.display())]
     Output {

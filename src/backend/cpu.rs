@@ -38,24 +38,24 @@ struct Out {
 unsafe impl Sync for Out {}
 unsafe impl Send for Out {}
 
-/// The bake of one low triangle against one high triangle: project, snap,
-/// scan the texels it covers within `rect`, keep the smallest `(z, h)` at
-/// those that `i` owns.
+/// The bake of low triangle `i` against one high triangle: project, reject,
+/// snap, scan the texels it covers within `rect`, and call `sample(t, z)`
+/// at each that `i` owns with a depth in `[0, 1]`.
 ///
-/// The ordering of steps matches `shaders/bake.wgsl`.
+/// The ordering of steps matches `shaders/exact_setup.wgsl` and
+/// `shaders/exact_raster.wgsl`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn bake_pair(
+pub fn bake_pair(
     lp: &LowProjection,
     i: u32,
     rect: &Rect,
     tri: &[[f32; 3]; 3],
-    h: u32,
     max_dist: f64,
     cull_backfaces: bool,
     width: u32,
     owner: &[u32],
-    out: &Out,
+    mut sample: impl FnMut(usize, f64),
 ) {
     let p = tri.map(|v| lp.project(v));
     let z = p.map(|q| depth(q.2, max_dist));
@@ -90,19 +90,19 @@ fn bake_pair(
             return;
         }
         let zt = (e[0] * zs[0] + e[1] * zs[1] + e[2] * zs[2]) / area;
-        if !(0.0..=1.0).contains(&zt) {
-            return;
-        }
-        // SAFETY: texel t is owned by i, and only the task of i writes it.
-        unsafe {
-            let d = out.depth.add(t);
-            let w = out.winner.add(t);
-            if *w == NONE || zt < *d || (zt == *d && h < *w) {
-                *d = zt;
-                *w = h;
-            }
+        if (0.0..=1.0).contains(&zt) {
+            sample(t, zt);
         }
     });
+}
+
+/// Keeps the smallest `(z, h)` in a texel: the winner rule of SPEC 5.
+#[inline(always)]
+pub fn keep_min(depth: &mut f64, winner: &mut u32, z: f64, h: u32) {
+    if *winner == NONE || z < *depth || (z == *depth && h < *winner) {
+        *depth = z;
+        *winner = h;
+    }
 }
 
 /// Bakes every owned texel on the CPU. `progress` is called with the number
@@ -152,12 +152,15 @@ pub fn bake(
                 i,
                 &rect,
                 tri,
-                h,
                 max_dist,
                 cull_backfaces,
                 width,
                 owner,
-                out,
+                |t, z| {
+                    // SAFETY: texel t is owned by i, and only the task of i
+                    // touches it.
+                    unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) }
+                },
             );
         };
         match candidates {

@@ -2,3 +2,4 @@
 //! set-up (projections and owner map) and returns a [`crate::TexelMap`].
 
 pub mod cpu;
+pub mod gpu;

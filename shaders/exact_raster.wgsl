@@ -1,0 +1,141 @@
+// gpu-exact: the owner pass and the three depth passes. Follows
+// exact_common.wgsl.
+
+@group(0) @binding(5) var<storage, read> recs: array<PairRec>;
+
+struct VOut {
+    @builtin(position) pos: vec4<f32>,
+    @location(0) @interpolate(flat) item: u32,
+}
+
+// A snapped position (1/256 texel) in clip space, exactly: every step is a
+// power-of-two scale or an exact sum in f32 within the viewport.
+fn clip_position(x: i32, y: i32) -> vec4<f32> {
+    let sx = f32(x) / 256.0 - params.view_x0;
+    let sy = f32(y) / 256.0 - params.view_y0;
+    return vec4<f32>(sx * (2.0 / params.view_size) - 1.0, 1.0 - sy * (2.0 / params.view_size), 0.5, 1.0);
+}
+
+const NOWHERE: vec4<f32> = vec4<f32>(-2.0, -2.0, 0.5, 1.0);
+
+@vertex
+fn vs_pairs(@builtin(vertex_index) vi: u32) -> VOut {
+    let p = vi / 3u;
+    let j = vi % 3u;
+    var out: VOut;
+    out.item = p;
+    if recs[p].h == SKIP {
+        out.pos = NOWHERE;
+    } else {
+        out.pos = clip_position(recs[p].v[2u * j], recs[p].v[2u * j + 1u]);
+    }
+    return out;
+}
+
+@group(1) @binding(0) var<storage, read> owner: array<u32>;
+@group(1) @binding(1) var<storage, read_write> key_hi: array<atomic<u32>>;
+@group(1) @binding(2) var<storage, read_write> key_lo: array<atomic<u32>>;
+@group(1) @binding(3) var<storage, read_write> win: array<atomic<u32>>;
+
+fn texel(pos: vec4<f32>) -> u32 {
+    return u32(pos.y) * params.width + u32(pos.x);
+}
+
+// The depth at the texel centre: the edge functions (exact in f64 for
+// coordinates inside the guard band), then cpu.rs's one division.
+fn depth_at(p: u32, pos: vec4<f32>) -> f64 {
+    let px = f64(u32(pos.x)) * 256.0lf + 128.0lf;
+    let py = f64(u32(pos.y)) * 256.0lf + 128.0lf;
+    let r = recs[p];
+    let x0 = f64(r.v[0]);
+    let y0 = f64(r.v[1]);
+    let x1 = f64(r.v[2]);
+    let y1 = f64(r.v[3]);
+    let x2 = f64(r.v[4]);
+    let y2 = f64(r.v[5]);
+    let e0 = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1);
+    let e1 = (x0 - x2) * (py - y2) - (y0 - y2) * (px - x2);
+    let e2 = (x1 - x0) * (py - y0) - (y1 - y0) * (px - x0);
+    return (e0 * r.z[0] + e1 * r.z[1] + e2 * r.z[2]) / r.area;
+}
+
+// The texel and the depth bits of a fragment that takes part, or SKIP.
+fn candidate(in: VOut) -> vec3<u32> {
+    let t = texel(in.pos);
+    if owner[t] != recs[in.item].low {
+        return vec3<u32>(SKIP, 0u, 0u);
+    }
+    let z = depth_at(in.item, in.pos);
+    if !(z >= 0.0lf && z <= 1.0lf) {
+        return vec3<u32>(SKIP, 0u, 0u);
+    }
+    let bits = bitcast<u64>(z);
+    return vec3<u32>(t, u32(bits >> 32u), u32(bits & 0xfffffffflu));
+}
+
+@fragment
+fn fs_hi(in: VOut) {
+    let c = candidate(in);
+    if c.x != SKIP {
+        atomicMin(&key_hi[c.x], c.y);
+    }
+}
+
+@fragment
+fn fs_lo(in: VOut) {
+    let c = candidate(in);
+    if c.x != SKIP && atomicLoad(&key_hi[c.x]) == c.y {
+        atomicMin(&key_lo[c.x], c.z);
+    }
+}
+
+@fragment
+fn fs_win(in: VOut) {
+    let c = candidate(in);
+    if c.x != SKIP && atomicLoad(&key_hi[c.x]) == c.y && atomicLoad(&key_lo[c.x]) == c.z {
+        atomicMin(&win[c.x], recs[in.item].h);
+    }
+}
+
+// The owner map: low triangles at their CPU-snapped positions.
+@group(0) @binding(7) var<storage, read> low_fixed: array<vec2<i32>>;
+@group(1) @binding(4) var<storage, read_write> owner_rw: array<atomic<u32>>;
+@group(1) @binding(5) var<storage, read_write> cover: array<atomic<u32>>;
+
+@vertex
+fn vs_owner(@builtin(vertex_index) vi: u32) -> VOut {
+    var out: VOut;
+    let l = vi / 3u;
+    out.item = l;
+    if low[l * LOW_STRIDE + 15u] == 0.0lf {
+        out.pos = NOWHERE;
+    } else {
+        let v = low_fixed[vi];
+        out.pos = clip_position(v.x, v.y);
+    }
+    return out;
+}
+
+@fragment
+fn fs_owner(in: VOut) {
+    let t = texel(in.pos);
+    atomicMin(&owner_rw[t], in.item);
+    atomicAdd(&cover[t], 1u);
+}
+
+// Owner fragments of low triangles reaching outside the viewport, rasterized
+// on the CPU: pairs (texel, low index).
+@group(1) @binding(6) var<storage, read> extra: array<vec2<u32>>;
+
+@compute @workgroup_size(64)
+fn apply_owner(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= arrayLength(&extra) {
+        return;
+    }
+    let f = extra[gid.x];
+    if f.x == SKIP {
+        return;
+    }
+    atomicMin(&owner_rw[f.x], f.y);
+    atomicAdd(&cover[f.x], 1u);
+}

@@ -1,0 +1,119 @@
+// gpu-exact, pass 2: the projection of each (low, high) pair. Follows
+// exact_common.wgsl; read beside bake_pair in src/backend/cpu.rs.
+
+// Per high triangle: its three corners.
+@group(0) @binding(2) var<storage, read> high: array<f32>;
+@group(0) @binding(3) var<storage, read> high_ids: array<u32>;
+@group(0) @binding(4) var<storage, read> pairs: array<vec2<u32>>;
+@group(0) @binding(5) var<storage, read_write> recs: array<PairRec>;
+// [0]: count; then (low, high) of each pair reaching outside the viewport.
+@group(0) @binding(6) var<storage, read_write> fallback: array<atomic<u32>>;
+
+fn corner(k: u32, j: u32) -> vec3<f32> {
+    let t = k * 9u + j * 3u;
+    return vec3<f32>(high[t], high[t + 1u], high[t + 2u]);
+}
+
+// LowProjection::project: d = P - P0, each row's dot summed x, y, z.
+fn project(l: u32, p: vec3<f32>) -> vec3<f64> {
+    let b = l * LOW_STRIDE;
+    let dx = f64(p.x) - low[b];
+    let dy = f64(p.y) - low[b + 1u];
+    let dz = f64(p.z) - low[b + 2u];
+    let sx = low[b + 12u] + (low[b + 3u] * dx + low[b + 4u] * dy + low[b + 5u] * dz);
+    let sy = low[b + 13u] + (low[b + 6u] * dx + low[b + 7u] * dy + low[b + 8u] * dz);
+    let c = low[b + 9u] * dx + low[b + 10u] * dy + low[b + 11u] * dz;
+    return vec3<f64>(sx, sy, c);
+}
+
+// projection::depth
+fn depth(c: f64) -> f64 {
+    return (params.max_dist - c) / (2.0lf * params.max_dist);
+}
+
+fn outside_guard(v: f64) -> bool {
+    return !(abs(v) <= f64(params.guard));
+}
+
+@compute @workgroup_size(64)
+fn setup(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let p = gid.x;
+    if p >= params.n_pairs {
+        return;
+    }
+    var l: u32;
+    var k: u32;
+    if params.all_pairs != 0u {
+        // Every high triangle against the low triangles from first_pair on.
+        l = params.first_pair + p / params.n_high;
+        k = p % params.n_high;
+    } else {
+        let pr = pairs[p];
+        l = pr.x;
+        k = pr.y;
+    }
+    recs[p].h = SKIP;
+    recs[p].low = l;
+    if low[l * LOW_STRIDE + 14u] == 0.0lf {
+        return;
+    }
+    let a = corner(k, 0u);
+    let b = corner(k, 1u);
+    let c = corner(k, 2u);
+    let q0 = project(l, a);
+    let q1 = project(l, b);
+    let q2 = project(l, c);
+    var z = array<f64, 3>(depth(q0.z), depth(q1.z), depth(q2.z));
+    if (z[0] < 0.0lf && z[1] < 0.0lf && z[2] < 0.0lf)
+        || (z[0] > FAR_REJECT && z[1] > FAR_REJECT && z[2] > FAR_REJECT) {
+        return;
+    }
+    if params.cull != 0u {
+        // input::area_vector, then its dot with N, as glam computes them.
+        let v0 = vec3<f64>(f64(a.x), f64(a.y), f64(a.z));
+        let e1 = vec3<f64>(f64(b.x), f64(b.y), f64(b.z)) - v0;
+        let e2 = vec3<f64>(f64(c.x), f64(c.y), f64(c.z)) - v0;
+        let cx = e1.y * e2.z - e2.y * e1.z;
+        let cy = e1.z * e2.x - e2.z * e1.x;
+        let cz = e1.x * e2.y - e2.x * e1.y;
+        let nb = l * LOW_STRIDE + 9u;
+        if cx * low[nb] + cy * low[nb + 1u] + cz * low[nb + 2u] <= 0.0lf {
+            return;
+        }
+    }
+    // raster::snap: round to nearest, ties to even (WGSL's round).
+    let s = array<f64, 6>(
+        round(q0.x * 256.0lf), round(q0.y * 256.0lf),
+        round(q1.x * 256.0lf), round(q1.y * 256.0lf),
+        round(q2.x * 256.0lf), round(q2.y * 256.0lf),
+    );
+    for (var j = 0u; j < 6u; j++) {
+        if outside_guard(s[j]) {
+            // The viewport would clip it: the CPU bakes this pair.
+            let at = 1u + 2u * atomicAdd(&fallback[0], 1u);
+            if at + 1u < arrayLength(&fallback) {
+                atomicStore(&fallback[at], l);
+                atomicStore(&fallback[at + 1u], k);
+            }
+            return;
+        }
+    }
+    // raster::Setup::new: twice the signed area, exact in f64 here.
+    var v = array<f64, 6>(s[0], s[1], s[2], s[3], s[4], s[5]);
+    var area = (v[2] - v[0]) * (v[5] - v[1]) - (v[3] - v[1]) * (v[4] - v[0]);
+    if area == 0.0lf {
+        return;
+    }
+    if area < 0.0lf {
+        v = array<f64, 6>(s[0], s[1], s[4], s[5], s[2], s[3]);
+        z = array<f64, 3>(z[0], z[2], z[1]);
+        area = -area;
+    }
+    for (var j = 0u; j < 6u; j++) {
+        recs[p].v[j] = i32(v[j]);
+    }
+    recs[p].z = z;
+    recs[p].area = area;
+    recs[p].h = high_ids[k];
+}
+

@@ -1,0 +1,1154 @@
+//! The GPU backend on wgpu (SPEC 9): the same map as the CPU reference, on
+//! the hardware rasterizer.
+//!
+//! Two modes. [`GpuMode::Exact`] (`gpu-exact`) projects and recomputes every
+//! depth in 64-bit shader floats, in the CPU's order of operations, and is
+//! bit for bit with the CPU; it needs `SHADER_F64` and `SHADER_INT64`.
+//! [`GpuMode::Portable`] (`gpu`) does the same work in 32-bit floats on any
+//! adapter, within the portable bounds of SPEC 9.
+//!
+//! Per texel the winner is resolved with 32-bit atomics in fragment
+//! shaders, in passes over the same draw: the smallest depth's bits (high
+//! word, then low word in the exact mode), then the smallest high index
+//! among fragments of that depth. Positions reach the rasterizer already
+//! snapped to 1/256 texel, so it rounds nothing; the viewport is the largest
+//! the adapter allows, centred on the map, so nothing near the map is
+//! clipped. In the exact mode a pair reaching beyond the viewport would be
+//! clipped: the setup pass lists it, and the CPU reference bakes it and
+//! merges it in (in practice only UV slivers and vertices far outside the
+//! map do that). The pairs come from the culling tree, or from every low
+//! and high triangle in batches.
+
+use std::sync::OnceLock;
+use std::time::Instant;
+
+use rayon::prelude::*;
+use wgpu::util::DeviceExt;
+
+use super::cpu::{bake_pair, keep_min};
+use crate::cull::{Octree, Prism};
+use crate::error::{Error, Result};
+use crate::input::HighMesh;
+use crate::map::TexelMap;
+use crate::owner::{LowSetup, NONE};
+use crate::raster::Rect;
+
+/// The WGSL modules of the GPU backend, composed from `shaders/`:
+/// `(name, source, needs 64-bit floats)`.
+#[must_use]
+pub fn shaders() -> Vec<(&'static str, String, bool)> {
+    let common = include_str!("../../shaders/exact_common.wgsl");
+    vec![
+        (
+            "exact_setup",
+            format!(
+                "{common}\n{}",
+                include_str!("../../shaders/exact_setup.wgsl")
+            ),
+            true,
+        ),
+        (
+            "exact_raster",
+            format!(
+                "{common}\n{}",
+                include_str!("../../shaders/exact_raster.wgsl")
+            ),
+            true,
+        ),
+        (
+            "portable",
+            include_str!("../../shaders/portable.wgsl").to_string(),
+            false,
+        ),
+    ]
+}
+
+/// Which arithmetic the GPU bake uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GpuMode {
+    /// 32-bit floats, any adapter; within SPEC 9's portable bounds.
+    Portable,
+    /// 64-bit floats; bit for bit with the CPU.
+    Exact,
+}
+
+/// What to install when there is no adapter.
+pub const NO_ADAPTER_HELP: &str = "no GPU adapter found (Vulkan, Metal or DX12). \
+On Linux without a GPU, install Mesa's software Vulkan driver: \
+apt-get install mesa-vulkan-drivers libvulkan1";
+
+/// A device and queue for the GPU backend, with the pipelines built on it.
+pub struct Gpu {
+    /// The device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// The adapter it came from.
+    pub info: wgpu::AdapterInfo,
+    exact: OnceLock<Pipelines>,
+    portable: OnceLock<Pipelines>,
+}
+
+impl std::fmt::Debug for Gpu {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Gpu({} on {:?})", self.info.name, self.info.backend)
+    }
+}
+
+impl Gpu {
+    /// Acquires the default adapter (any backend but GL, whose `R32Float`
+    /// and storage support the bake cannot rely on) and a device with every
+    /// feature the exact mode and the timings can use.
+    ///
+    /// # Errors
+    /// [`Error::Gpu`] saying what to install when there is no adapter.
+    pub fn acquire() -> Result<Gpu> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        desc.backends &= wgpu::Backends::PRIMARY;
+        if desc.backends.is_empty() {
+            desc.backends = wgpu::Backends::PRIMARY;
+        }
+        let instance = wgpu::Instance::new(desc);
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            ..Default::default()
+        }))
+        .map_err(|e| Error::Gpu(format!("{NO_ADAPTER_HELP} ({e})")))?;
+        let wanted = wgpu::Features::SHADER_F64
+            | wgpu::Features::SHADER_INT64
+            | wgpu::Features::TIMESTAMP_QUERY;
+        let features = adapter.features() & wanted;
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("dispbake"),
+            required_features: features,
+            required_limits: adapter.limits(),
+            ..Default::default()
+        }))
+        .map_err(|e| {
+            Error::Gpu(format!(
+                "cannot open a device on {}: {e}",
+                adapter.get_info().name
+            ))
+        })?;
+        Ok(Gpu::from_device(device, queue, adapter.get_info()))
+    }
+
+    /// Wraps a device the caller already has. The exact mode needs it to
+    /// have `SHADER_F64` and `SHADER_INT64`; GPU time needs `TIMESTAMP_QUERY`.
+    #[must_use]
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue, info: wgpu::AdapterInfo) -> Gpu {
+        Gpu {
+            device,
+            queue,
+            info,
+            exact: OnceLock::new(),
+            portable: OnceLock::new(),
+        }
+    }
+
+    /// Whether the exact mode can run on this device.
+    #[must_use]
+    pub fn supports_exact(&self) -> bool {
+        self.device
+            .features()
+            .contains(wgpu::Features::SHADER_F64 | wgpu::Features::SHADER_INT64)
+    }
+
+    /// A one-line description: adapter, backend, driver.
+    #[must_use]
+    pub fn describe(&self) -> String {
+        format!(
+            "{} ({:?}, {} {})",
+            self.info.name, self.info.backend, self.info.driver, self.info.driver_info
+        )
+    }
+
+    fn pipelines(&self, mode: GpuMode) -> &Pipelines {
+        match mode {
+            GpuMode::Exact => self
+                .exact
+                .get_or_init(|| Pipelines::new(&self.device, mode)),
+            GpuMode::Portable => self
+                .portable
+                .get_or_init(|| Pipelines::new(&self.device, mode)),
+        }
+    }
+}
+
+/// Where the pairs come from.
+#[derive(Clone, Copy, Debug)]
+pub enum GpuPairs<'a> {
+    /// The culling tree's candidates, one list for all low triangles.
+    Tree(&'a Octree),
+    /// Every low triangle against every high one, in batches.
+    All,
+}
+
+/// Time spent in each stage of a GPU bake.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct GpuTimings {
+    /// Building the pair lists from the tree (CPU).
+    pub culling_ms: f64,
+    /// Creating and filling buffers.
+    pub upload_ms: f64,
+    /// GPU time from the first pass to the last, by timestamp queries when
+    /// the adapter has them, else the wall time of submission to completion.
+    pub gpu_ms: f64,
+    /// Whether `gpu_ms` comes from timestamp queries.
+    pub gpu_timestamps: bool,
+    /// Copying the results back and assembling the map.
+    pub readback_ms: f64,
+    /// Pairs drawn.
+    pub pairs: u64,
+    /// Batches (submissions).
+    pub batches: u32,
+    /// Pairs reaching beyond the viewport, baked on the CPU (exact mode).
+    pub fallback_pairs: u64,
+}
+
+/// A finished GPU bake.
+#[derive(Clone, Debug)]
+pub struct GpuBake {
+    /// The map.
+    pub map: TexelMap,
+    /// Texels covered by more than one low triangle.
+    pub overlap: u64,
+    /// Stage timings.
+    pub timings: GpuTimings,
+}
+
+const LOW_STRIDE: usize = 16;
+const REC_BYTES: u64 = 64;
+const WORKGROUP: u32 = 64;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ExactParams {
+    width: u32,
+    height: u32,
+    cull: u32,
+    all_pairs: u32,
+    n_high: u32,
+    first_pair: u32,
+    n_pairs: u32,
+    guard: u32,
+    max_dist: f64,
+    view_x0: f32,
+    view_y0: f32,
+    view_size: f32,
+    n_low: u32,
+    _pad: [u32; 2],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct PortableParams {
+    width: u32,
+    height: u32,
+    cull: u32,
+    all_pairs: u32,
+    n_high: u32,
+    first_pair: u32,
+    n_pairs: u32,
+    n_low: u32,
+    max_dist: f32,
+    view_x0: f32,
+    view_y0: f32,
+    view_size: f32,
+}
+
+struct Pipelines {
+    layout0: wgpu::BindGroupLayout,
+    bake1: wgpu::BindGroupLayout,
+    owner1: wgpu::BindGroupLayout,
+    setup: Option<(wgpu::BindGroupLayout, wgpu::ComputePipeline)>,
+    owner: wgpu::RenderPipeline,
+    apply_owner: Option<wgpu::ComputePipeline>,
+    /// The depth passes, in order.
+    passes: Vec<wgpu::RenderPipeline>,
+}
+
+fn storage(binding: u32, vis: wgpu::ShaderStages, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: vis,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+fn uniform(binding: u32, vis: wgpu::ShaderStages) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: vis,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+impl Pipelines {
+    fn new(device: &wgpu::Device, mode: GpuMode) -> Pipelines {
+        use wgpu::ShaderStages as S;
+        let raster = S::VERTEX | S::FRAGMENT;
+        let module = |name: &str, src: String| {
+            device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some(name),
+                source: wgpu::ShaderSource::Wgsl(src.into()),
+            })
+        };
+        let bgl = |label: &str, entries: &[wgpu::BindGroupLayoutEntry]| {
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some(label),
+                entries,
+            })
+        };
+        let mut sources = shaders().into_iter().map(|(n, s, _)| (n, s));
+        let (setup_src, raster_src, portable_src) = (
+            sources.next().unwrap().1,
+            sources.next().unwrap().1,
+            sources.next().unwrap().1,
+        );
+        let (layout0, bake1, owner1, raster_module, setup) = match mode {
+            GpuMode::Exact => {
+                let layout0 = bgl(
+                    "exact raster 0",
+                    &[
+                        uniform(0, raster),
+                        storage(1, raster, true),
+                        storage(5, raster, true),
+                        storage(7, raster, true),
+                    ],
+                );
+                let bake1 = bgl(
+                    "exact bake 1",
+                    &[
+                        storage(0, S::FRAGMENT, true),
+                        storage(1, S::FRAGMENT, false),
+                        storage(2, S::FRAGMENT, false),
+                        storage(3, S::FRAGMENT, false),
+                    ],
+                );
+                let owner1 = bgl(
+                    "exact owner 1",
+                    &[
+                        storage(4, S::FRAGMENT | S::COMPUTE, false),
+                        storage(5, S::FRAGMENT | S::COMPUTE, false),
+                        storage(6, S::COMPUTE, true),
+                    ],
+                );
+                let setup_bgl = bgl(
+                    "exact setup 0",
+                    &[
+                        uniform(0, S::COMPUTE),
+                        storage(1, S::COMPUTE, true),
+                        storage(2, S::COMPUTE, true),
+                        storage(3, S::COMPUTE, true),
+                        storage(4, S::COMPUTE, true),
+                        storage(5, S::COMPUTE, false),
+                        storage(6, S::COMPUTE, false),
+                    ],
+                );
+                let setup_module = module("exact setup", setup_src);
+                let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                    label: Some("exact setup"),
+                    bind_group_layouts: &[Some(&setup_bgl)],
+                    immediate_size: 0,
+                });
+                let setup = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some("exact setup"),
+                    layout: Some(&layout),
+                    module: &setup_module,
+                    entry_point: Some("setup"),
+                    compilation_options: Default::default(),
+                    cache: None,
+                });
+                (
+                    layout0,
+                    bake1,
+                    owner1,
+                    module("exact raster", raster_src),
+                    Some((setup_bgl, setup)),
+                )
+            }
+            GpuMode::Portable => {
+                let layout0 = bgl(
+                    "portable 0",
+                    &[
+                        uniform(0, raster),
+                        storage(1, raster, true),
+                        storage(2, raster, true),
+                        storage(3, raster, true),
+                        storage(4, raster, true),
+                        storage(5, raster, true),
+                    ],
+                );
+                let bake1 = bgl(
+                    "portable bake 1",
+                    &[
+                        storage(0, S::FRAGMENT, true),
+                        storage(1, S::FRAGMENT, false),
+                        storage(2, S::FRAGMENT, false),
+                    ],
+                );
+                let owner1 = bgl(
+                    "portable owner 1",
+                    &[
+                        storage(3, S::FRAGMENT, false),
+                        storage(4, S::FRAGMENT, false),
+                    ],
+                );
+                (
+                    layout0,
+                    bake1,
+                    owner1,
+                    module("portable", portable_src),
+                    None,
+                )
+            }
+        };
+        let layout = |second: &wgpu::BindGroupLayout| {
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: None,
+                bind_group_layouts: &[Some(&layout0), Some(second)],
+                immediate_size: 0,
+            })
+        };
+        let bake_layout = layout(&bake1);
+        let owner_layout = layout(&owner1);
+        let render = |vs: &str, fs: &str, layout: &wgpu::PipelineLayout| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(fs),
+                layout: Some(layout),
+                vertex: wgpu::VertexState {
+                    module: &raster_module,
+                    entry_point: Some(vs),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology: wgpu::PrimitiveTopology::TriangleList,
+                    cull_mode: None,
+                    ..Default::default()
+                },
+                depth_stencil: None,
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &raster_module,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: wgpu::TextureFormat::R8Unorm,
+                        blend: None,
+                        write_mask: wgpu::ColorWrites::empty(),
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let owner = render("vs_owner", "fs_owner", &owner_layout);
+        let passes = match mode {
+            GpuMode::Exact => ["fs_hi", "fs_lo", "fs_win"]
+                .iter()
+                .map(|f| render("vs_pairs", f, &bake_layout))
+                .collect(),
+            GpuMode::Portable => ["fs_key", "fs_win"]
+                .iter()
+                .map(|f| render("vs_pairs", f, &bake_layout))
+                .collect(),
+        };
+        let apply_owner = (mode == GpuMode::Exact).then(|| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("apply owner"),
+                layout: Some(&owner_layout),
+                module: &raster_module,
+                entry_point: Some("apply_owner"),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        });
+        Pipelines {
+            layout0,
+            bake1,
+            owner1,
+            setup,
+            owner,
+            apply_owner,
+            passes,
+        }
+    }
+}
+
+fn ms(since: Instant) -> f64 {
+    since.elapsed().as_secs_f64() * 1e3
+}
+
+/// The largest power of two no larger than `n`.
+fn floor_pow2(n: u32) -> u32 {
+    1 << (31 - n.max(1).leading_zeros())
+}
+
+/// Bakes on the GPU.
+///
+/// # Errors
+/// [`Error::Gpu`] when the device lacks what `mode` needs, when the map does
+/// not fit the device's limits, or when the device fails.
+#[allow(clippy::too_many_arguments)]
+pub fn bake(
+    gpu: &Gpu,
+    mode: GpuMode,
+    high: &HighMesh,
+    setup: &LowSetup,
+    pairs: GpuPairs<'_>,
+    max_dist: f64,
+    cull_backfaces: bool,
+) -> Result<GpuBake> {
+    if mode == GpuMode::Exact && !gpu.supports_exact() {
+        return Err(Error::Gpu(format!(
+            "the exact mode needs 64-bit shader floats and integers (SHADER_F64, SHADER_INT64), which {} lacks; use the portable mode",
+            gpu.describe()
+        )));
+    }
+    let device = &gpu.device;
+    let limits = device.limits();
+    let (width, height) = (setup.width, setup.height);
+    let texels = width as u64 * height as u64;
+    if texels * 4 > limits.max_storage_buffer_binding_size as u64
+        || texels * 4 > limits.max_buffer_size
+    {
+        return Err(Error::Gpu(format!(
+            "a {width}x{height} map needs {} MiB per buffer, more than this device allows ({} MiB)",
+            texels * 4 >> 20,
+            limits.max_storage_buffer_binding_size >> 20
+        )));
+    }
+    let view = floor_pow2(limits.max_texture_dimension_2d);
+    if width > view || height > view {
+        return Err(Error::Gpu(format!(
+            "a map side above {view} is beyond this device"
+        )));
+    }
+    let pipes = gpu.pipelines(mode);
+    let mut timings = GpuTimings::default();
+
+    // Pairs from the tree, on the CPU, ordered by low then by tree order.
+    let start = Instant::now();
+    let n_low = setup.projections.len();
+    let n_high = high.tris.len();
+    let pair_list: Option<Vec<[u32; 2]>> = match pairs {
+        GpuPairs::All => None,
+        GpuPairs::Tree(tree) => {
+            let mut compact = vec![u32::MAX; high.input_triangles];
+            for (k, &id) in high.ids.iter().enumerate() {
+                compact[id as usize] = k as u32;
+            }
+            let scale = {
+                let (lo, hi) = high.bounds;
+                (0..3)
+                    .map(|k| lo[k].abs().max(hi[k].abs()) as f64)
+                    .fold(0.0, f64::max)
+            };
+            let lists: Vec<Vec<[u32; 2]>> = (0..n_low)
+                .into_par_iter()
+                .map(|i| {
+                    let mut v = Vec::new();
+                    if let (Ok(lp), Some(_)) = (&setup.projections[i], setup.rects[i]) {
+                        tree.query(&Prism::new(lp, max_dist, scale), |_, h| {
+                            v.push([i as u32, compact[h as usize]]);
+                        });
+                    }
+                    v
+                })
+                .collect();
+            Some(lists.concat())
+        }
+    };
+    timings.culling_ms = ms(start);
+
+    // Upload.
+    let start = Instant::now();
+    let half_view = (view / 2) as f32;
+    let view_x0 = width as f32 / 2.0 - half_view;
+    let view_y0 = height as f32 / 2.0 - half_view;
+    // Inside the viewport, with a texel to spare: |snapped| <= guard.
+    let guard_texels = view / 2 - width.max(height).div_ceil(2) - 1;
+    let guard = guard_texels as i64 * 256;
+    let mut extra_owner: Vec<[u32; 2]> = Vec::new();
+    let storage_buf = |label: &str, contents: &[u8]| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: if contents.is_empty() {
+                &[0; 16]
+            } else {
+                contents
+            },
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+        })
+    };
+    let low_buf;
+    let mut low_fixed = Vec::with_capacity(n_low * 3);
+    let mut low_uv: Vec<[f32; 2]> = Vec::new();
+    match mode {
+        GpuMode::Exact => {
+            let mut data = vec![0f64; n_low * LOW_STRIDE];
+            for (i, p) in setup.projections.iter().enumerate() {
+                let d = &mut data[i * LOW_STRIDE..(i + 1) * LOW_STRIDE];
+                match p {
+                    Ok(lp) => {
+                        d[..14].copy_from_slice(&[
+                            lp.p0.x, lp.p0.y, lp.p0.z, lp.rx.x, lp.rx.y, lp.rx.z, lp.ry.x, lp.ry.y,
+                            lp.ry.z, lp.n.x, lp.n.y, lp.n.z, lp.s[0].x, lp.s[0].y,
+                        ]);
+                        d[14] = 1.0;
+                        let inside = lp.snapped.iter().flatten().all(|c| c.abs() <= guard);
+                        if inside {
+                            d[15] = 1.0;
+                        } else if let Some(r) = setup.rects[i] {
+                            lp.setup
+                                .scan(&r, |x, y, _| extra_owner.push([y * width + x, i as u32]));
+                        }
+                        for v in lp.snapped {
+                            let c = |c: i64| if c.abs() <= guard { c as i32 } else { 0 };
+                            low_fixed.push([c(v[0]), c(v[1])]);
+                        }
+                    }
+                    Err(_) => low_fixed.extend([[0i32; 2]; 3]),
+                }
+            }
+            low_buf = storage_buf("low", bytemuck::cast_slice(&data));
+        }
+        GpuMode::Portable => {
+            let mut data = vec![0f32; n_low * LOW_STRIDE];
+            for (i, p) in setup.projections.iter().enumerate() {
+                if let Ok(lp) = p {
+                    let v = [
+                        lp.p0.x, lp.p0.y, lp.p0.z, lp.rx.x, lp.rx.y, lp.rx.z, lp.ry.x, lp.ry.y,
+                        lp.ry.z, lp.n.x, lp.n.y, lp.n.z, lp.s[0].x, lp.s[0].y, 1.0, 0.0,
+                    ];
+                    for (d, v) in data[i * LOW_STRIDE..(i + 1) * LOW_STRIDE].iter_mut().zip(v) {
+                        *d = v as f32;
+                    }
+                }
+            }
+            low_buf = storage_buf("low", bytemuck::cast_slice(&data));
+        }
+    }
+    if mode == GpuMode::Portable {
+        // The portable owner pass works from the UVs themselves.
+        low_uv = vec![[0.0; 2]; n_low * 3];
+        for (i, t) in (0..n_low).zip(setup_uvs(setup)) {
+            low_uv[3 * i..3 * i + 3].copy_from_slice(&t);
+        }
+    }
+    let _ = &low_uv;
+    let high_flat: Vec<f32> = high.tris.iter().flatten().flatten().copied().collect();
+    let high_buf = storage_buf("high", bytemuck::cast_slice(&high_flat));
+    let ids_buf = storage_buf("high ids", bytemuck::cast_slice(&high.ids));
+    let fixed_buf = storage_buf("low fixed", bytemuck::cast_slice(&low_fixed));
+    let uv_buf = storage_buf("low uv", bytemuck::cast_slice(&low_uv));
+    let texel_buf = |label: &str, init: u32| {
+        storage_buf(label, bytemuck::cast_slice(&vec![init; texels as usize]))
+    };
+    let owner_buf = texel_buf("owner", NONE);
+    let cover_buf = texel_buf("cover", 0);
+    let key_hi = texel_buf("key hi", u32::MAX);
+    let key_lo = texel_buf("key lo", u32::MAX);
+    let win_buf = texel_buf("winner", NONE);
+    let extra_buf = storage_buf(
+        "extra owner",
+        bytemuck::cast_slice(if extra_owner.is_empty() {
+            &[[u32::MAX, 0u32]][..]
+        } else {
+            &extra_owner
+        }),
+    );
+
+    // Batches: as many pairs as the bindings hold.
+    let max_binding = limits
+        .max_storage_buffer_binding_size
+        .min(limits.max_buffer_size.min(u32::MAX as u64) as u64) as u64;
+    let cap = (max_binding / REC_BYTES)
+        .min(1 << 22)
+        .min(WORKGROUP as u64 * limits.max_compute_workgroups_per_dimension as u64)
+        as usize;
+    let cap = cap.min((limits.max_storage_buffer_binding_size as u64 / 8) as usize);
+    let mut batches: Vec<(u32, u32)> = Vec::new(); // (first, count): pair offset, or first low in All
+    match &pair_list {
+        Some(list) => {
+            let mut at = 0;
+            while at < list.len() {
+                let n = (list.len() - at).min(cap);
+                batches.push((at as u32, n as u32));
+                at += n;
+            }
+        }
+        None => {
+            let lows_per = (cap / n_high.max(1)).max(1);
+            if n_high > cap {
+                return Err(Error::Gpu(format!(
+                    "{n_high} high triangles are more than one batch of {cap} pairs holds; bake with the tree"
+                )));
+            }
+            let mut l = 0;
+            while l < n_low {
+                let n = (n_low - l).min(lows_per);
+                batches.push((l as u32, (n * n_high) as u32));
+                l += n;
+            }
+        }
+    }
+    let batch_pairs = batches.iter().map(|b| b.1).max().unwrap_or(1).max(1) as u64;
+    timings.pairs = batches.iter().map(|b| b.1 as u64).sum();
+    timings.batches = batches.len() as u32;
+    let pairs_buf = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("pairs"),
+        size: batch_pairs * 8,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let recs_buf = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("pair records"),
+        size: if mode == GpuMode::Exact {
+            batch_pairs * REC_BYTES
+        } else {
+            16
+        },
+        usage: wgpu::BufferUsages::STORAGE,
+        mapped_at_creation: false,
+    });
+    const FALLBACK_CAP: u64 = 1 << 16;
+    let fallback_buf = storage_buf(
+        "fallback",
+        bytemuck::cast_slice(&vec![0u32; (1 + 2 * FALLBACK_CAP) as usize]),
+    );
+    let params_buf = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("params"),
+        size: 64,
+        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let target = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("unused target"),
+        size: wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::R8Unorm,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+        view_formats: &[],
+    });
+    let target_view = target.create_view(&Default::default());
+    let bg = |layout: &wgpu::BindGroupLayout, entries: &[wgpu::BindGroupEntry]| {
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout,
+            entries,
+        })
+    };
+    let (group0, bake_group, owner_group) = match mode {
+        GpuMode::Exact => (
+            bg(
+                &pipes.layout0,
+                &[
+                    entry(0, &params_buf),
+                    entry(1, &low_buf),
+                    entry(5, &recs_buf),
+                    entry(7, &fixed_buf),
+                ],
+            ),
+            bg(
+                &pipes.bake1,
+                &[
+                    entry(0, &owner_buf),
+                    entry(1, &key_hi),
+                    entry(2, &key_lo),
+                    entry(3, &win_buf),
+                ],
+            ),
+            bg(
+                &pipes.owner1,
+                &[
+                    entry(4, &owner_buf),
+                    entry(5, &cover_buf),
+                    entry(6, &extra_buf),
+                ],
+            ),
+        ),
+        GpuMode::Portable => (
+            bg(
+                &pipes.layout0,
+                &[
+                    entry(0, &params_buf),
+                    entry(1, &low_buf),
+                    entry(2, &high_buf),
+                    entry(3, &ids_buf),
+                    entry(4, &pairs_buf),
+                    entry(5, &uv_buf),
+                ],
+            ),
+            bg(
+                &pipes.bake1,
+                &[entry(0, &owner_buf), entry(1, &key_hi), entry(2, &win_buf)],
+            ),
+            bg(&pipes.owner1, &[entry(3, &owner_buf), entry(4, &cover_buf)]),
+        ),
+    };
+    let setup_group = pipes.setup.as_ref().map(|(layout, _)| {
+        bg(
+            layout,
+            &[
+                entry(0, &params_buf),
+                entry(1, &low_buf),
+                entry(2, &high_buf),
+                entry(3, &ids_buf),
+                entry(4, &pairs_buf),
+                entry(5, &recs_buf),
+                entry(6, &fallback_buf),
+            ],
+        )
+    });
+    let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+    let query_set = timestamps.then(|| {
+        device.create_query_set(&wgpu::QuerySetDescriptor {
+            label: Some("timestamps"),
+            ty: wgpu::QueryType::Timestamp,
+            count: 2,
+        })
+    });
+    let params_bytes = |first: u32, n_pairs: u32, all: bool| -> Vec<u8> {
+        match mode {
+            GpuMode::Exact => bytemuck::bytes_of(&ExactParams {
+                width,
+                height,
+                cull: cull_backfaces as u32,
+                all_pairs: all as u32,
+                n_high: n_high as u32,
+                first_pair: first,
+                n_pairs,
+                guard: guard as u32,
+                max_dist,
+                view_x0,
+                view_y0,
+                view_size: view as f32,
+                n_low: n_low as u32,
+                _pad: [0; 2],
+            })
+            .to_vec(),
+            GpuMode::Portable => bytemuck::bytes_of(&PortableParams {
+                width,
+                height,
+                cull: cull_backfaces as u32,
+                all_pairs: all as u32,
+                n_high: n_high as u32,
+                first_pair: first,
+                n_pairs,
+                n_low: n_low as u32,
+                max_dist: max_dist as f32,
+                view_x0,
+                view_y0,
+                view_size: view as f32,
+            })
+            .to_vec(),
+        }
+    };
+    timings.upload_ms = ms(start);
+
+    let start = Instant::now();
+    let view_rect = [view_x0, view_y0, view as f32];
+    // The owner pass.
+    gpu.queue
+        .write_buffer(&params_buf, 0, &params_bytes(0, 0, false));
+    let mut enc = device.create_command_encoder(&Default::default());
+    {
+        let mut pass = begin_pass(
+            &mut enc,
+            &target_view,
+            "owner",
+            query_set.as_ref().map(|q| wgpu::RenderPassTimestampWrites {
+                query_set: q,
+                beginning_of_pass_write_index: Some(0),
+                end_of_pass_write_index: None,
+            }),
+            view_rect,
+            width,
+            height,
+        );
+        pass.set_pipeline(&pipes.owner);
+        pass.set_bind_group(0, &group0, &[]);
+        pass.set_bind_group(1, &owner_group, &[]);
+        pass.draw(0..(n_low * 3) as u32, 0..1);
+    }
+    if let Some(apply) = &pipes.apply_owner {
+        if !extra_owner.is_empty() {
+            let mut pass = enc.begin_compute_pass(&Default::default());
+            pass.set_pipeline(apply);
+            pass.set_bind_group(0, &group0, &[]);
+            pass.set_bind_group(1, &owner_group, &[]);
+            let groups = (extra_owner.len() as u32).div_ceil(WORKGROUP);
+            let max = limits.max_compute_workgroups_per_dimension;
+            pass.dispatch_workgroups(groups.min(max), groups.div_ceil(max), 1);
+        }
+    }
+    gpu.queue.submit([enc.finish()]);
+    for (b, &(first, count)) in batches.iter().enumerate() {
+        let all = pair_list.is_none();
+        if let Some(list) = &pair_list {
+            gpu.queue.write_buffer(
+                &pairs_buf,
+                0,
+                bytemuck::cast_slice(&list[first as usize..(first + count) as usize]),
+            );
+        }
+        gpu.queue
+            .write_buffer(&params_buf, 0, &params_bytes(first, count, all));
+        let mut enc = device.create_command_encoder(&Default::default());
+        if let (Some((_, setup_pipe)), Some(group)) = (&pipes.setup, &setup_group) {
+            let mut pass = enc.begin_compute_pass(&Default::default());
+            pass.set_pipeline(setup_pipe);
+            pass.set_bind_group(0, group, &[]);
+            pass.dispatch_workgroups(count.div_ceil(WORKGROUP), 1, 1);
+        }
+        let last_batch = b + 1 == batches.len();
+        for (k, pipe) in pipes.passes.iter().enumerate() {
+            let last = last_batch && k + 1 == pipes.passes.len();
+            let ts = query_set
+                .as_ref()
+                .filter(|_| last)
+                .map(|q| wgpu::RenderPassTimestampWrites {
+                    query_set: q,
+                    beginning_of_pass_write_index: None,
+                    end_of_pass_write_index: Some(1),
+                });
+            let mut pass = begin_pass(
+                &mut enc,
+                &target_view,
+                "depth",
+                ts,
+                view_rect,
+                width,
+                height,
+            );
+            pass.set_pipeline(pipe);
+            pass.set_bind_group(0, &group0, &[]);
+            pass.set_bind_group(1, &bake_group, &[]);
+            pass.draw(0..count * 3, 0..1);
+        }
+        gpu.queue.submit([enc.finish()]);
+    }
+    if batches.is_empty() && timestamps {
+        // Close the measurement with an empty pass.
+        let mut enc = device.create_command_encoder(&Default::default());
+        drop(begin_pass(
+            &mut enc,
+            &target_view,
+            "end",
+            query_set.as_ref().map(|q| wgpu::RenderPassTimestampWrites {
+                query_set: q,
+                beginning_of_pass_write_index: None,
+                end_of_pass_write_index: Some(1),
+            }),
+            view_rect,
+            width,
+            height,
+        ));
+        gpu.queue.submit([enc.finish()]);
+    }
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| Error::Gpu(format!("device lost: {e}")))?;
+    timings.gpu_ms = ms(start);
+
+    // Read back.
+    let start = Instant::now();
+    let mut reads: Vec<&wgpu::Buffer> = vec![&owner_buf, &cover_buf, &key_hi, &key_lo, &win_buf];
+    if mode == GpuMode::Exact {
+        reads.push(&fallback_buf);
+    }
+    let ts_buf = query_set.as_ref().map(|q| {
+        let resolve = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("timestamps"),
+            size: 16,
+            usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let mut enc = device.create_command_encoder(&Default::default());
+        enc.resolve_query_set(q, 0..2, &resolve, 0);
+        gpu.queue.submit([enc.finish()]);
+        resolve
+    });
+    if let Some(t) = &ts_buf {
+        reads.push(t);
+    }
+    let data = read_buffers(gpu, &reads)?;
+    let words = |k: usize| -> &[u32] { bytemuck::cast_slice(&data[k]) };
+    if let Some(_) = &ts_buf {
+        let t: &[u64] = bytemuck::cast_slice(&data[data.len() - 1]);
+        if t[1] > t[0] {
+            timings.gpu_ms = (t[1] - t[0]) as f64 * gpu.queue.get_timestamp_period() as f64 * 1e-6;
+            timings.gpu_timestamps = true;
+        }
+    }
+    let owner: Vec<u32> = words(0)[..texels as usize].to_vec();
+    let overlap = words(1)[..texels as usize]
+        .iter()
+        .filter(|&&c| c > 1)
+        .count() as u64;
+    let (hi, lo, win) = (words(2), words(3), words(4));
+    let mut winner: Vec<u32> = win[..texels as usize].to_vec();
+    let mut depth: Vec<f64> = (0..texels as usize)
+        .into_par_iter()
+        .map(|t| match (winner[t] != NONE, mode) {
+            (false, _) => f64::NAN,
+            (true, GpuMode::Exact) => f64::from_bits(((hi[t] as u64) << 32) | lo[t] as u64),
+            (true, GpuMode::Portable) => f32::from_bits(hi[t]) as f64,
+        })
+        .collect();
+    if mode == GpuMode::Exact {
+        let fb = words(5);
+        let count = fb[0] as u64;
+        if count > FALLBACK_CAP {
+            return Err(Error::Gpu(format!(
+                "{count} pairs reach beyond the viewport, more than the {FALLBACK_CAP} the exact mode hands to the CPU"
+            )));
+        }
+        timings.fallback_pairs = count;
+        for e in fb[1..1 + 2 * count as usize].chunks_exact(2) {
+            let (i, k) = (e[0] as usize, e[1] as usize);
+            if let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) {
+                let h = high.ids[k];
+                bake_pair(
+                    lp,
+                    i as u32,
+                    &rect,
+                    &high.tris[k],
+                    max_dist,
+                    cull_backfaces,
+                    width,
+                    &owner,
+                    |t, z| {
+                        keep_min(&mut depth[t], &mut winner[t], z, h);
+                    },
+                );
+            }
+        }
+    }
+    timings.readback_ms = ms(start);
+    let _ = Rect::full(width, height);
+    Ok(GpuBake {
+        map: TexelMap {
+            width,
+            height,
+            max_dist,
+            owner: std::sync::Arc::new(owner),
+            winner,
+            depth,
+        },
+        overlap,
+        timings,
+    })
+}
+
+fn entry(binding: u32, buf: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buf.as_entire_binding(),
+    }
+}
+
+/// A render pass over the map with the viewport centred on it.
+fn begin_pass<'e>(
+    enc: &'e mut wgpu::CommandEncoder,
+    target: &wgpu::TextureView,
+    label: &str,
+    ts: Option<wgpu::RenderPassTimestampWrites<'_>>,
+    view: [f32; 3],
+    width: u32,
+    height: u32,
+) -> wgpu::RenderPass<'e> {
+    let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view: target,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                store: wgpu::StoreOp::Discard,
+            },
+        })],
+        depth_stencil_attachment: None,
+        timestamp_writes: ts,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    });
+    pass.set_viewport(view[0], view[1], view[2], view[2], 0.0, 1.0);
+    pass.set_scissor_rect(0, 0, width, height);
+    pass
+}
+
+/// The UVs of every low triangle, from the set-up's screen positions.
+fn setup_uvs(setup: &LowSetup) -> Vec<[[f32; 2]; 3]> {
+    let (w, h) = (setup.width as f64, setup.height as f64);
+    setup
+        .projections
+        .iter()
+        .map(|p| match p {
+            Ok(lp) => lp.s.map(|s| [(s.x / w) as f32, (1.0 - s.y / h) as f32]),
+            Err(_) => [[0.0; 2]; 3],
+        })
+        .collect()
+}
+
+/// Copies buffers to mappable ones and reads them.
+fn read_buffers(gpu: &Gpu, bufs: &[&wgpu::Buffer]) -> Result<Vec<Vec<u8>>> {
+    let device = &gpu.device;
+    let mut enc = device.create_command_encoder(&Default::default());
+    let staging: Vec<wgpu::Buffer> = bufs
+        .iter()
+        .map(|b| {
+            let s = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("readback"),
+                size: b.size(),
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            enc.copy_buffer_to_buffer(b, 0, &s, 0, b.size());
+            s
+        })
+        .collect();
+    gpu.queue.submit([enc.finish()]);
+    for s in &staging {
+        s.slice(..).map_async(wgpu::MapMode::Read, |_| {});
+    }
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| Error::Gpu(format!("device lost: {e}")))?;
+    Ok(staging
+        .iter()
+        .map(|s| {
+            let v = s
+                .slice(..)
+                .get_mapped_range()
+                .map_err(|e| Error::Gpu(format!("cannot read back: {e}")))?
+                .to_vec();
+            s.unmap();
+            Ok(v)
+        })
+        .collect::<Result<Vec<_>>>()?)
+}
