@@ -22,6 +22,7 @@
 //! ```
 
 pub mod backend;
+pub mod compare;
 pub mod cull;
 pub mod error;
 pub mod input;

@@ -60,3 +60,160 @@ fn exact_mode_matches_the_cpu_on_random_pairs() {
         }
     }
 }
+
+use dispbake::compare::{compare, Bounds};
+use dispbake::Mesh;
+use proptest::prelude::*;
+
+fn cpu_and_gpu(seed: u64, n_high: usize, size: u32, d: f64, cull: bool, mode: GpuMode) {
+    let Some(gpu) = device() else { return };
+    // The portable bounds hold for surfaces whose triangles meet at edges;
+    // a soup of intersecting triangles has depth ties anywhere.
+    let (high, low) = match mode {
+        GpuMode::Exact => adversarial_pair(seed, n_high),
+        GpuMode::Portable => heightfield_pair(seed, 2 + n_high as u32 / 8),
+    };
+    let pair = Pair::new(&high, &low).unwrap();
+    let tree = Octree::build(&pair.high);
+    let setup = LowSetup::new(&pair.low, size, size);
+    let c = cpu::bake(
+        &pair.high,
+        &setup,
+        Candidates::Octree(&tree),
+        d,
+        cull,
+        &|_| {},
+    );
+    let g = gpu::bake(
+        gpu,
+        mode,
+        &pair.high,
+        &setup,
+        GpuPairs::Tree(&tree),
+        d,
+        cull,
+    )
+    .unwrap();
+    let bounds = if mode == GpuMode::Exact {
+        Bounds::EXACT
+    } else {
+        Bounds::PORTABLE
+    };
+    let cmp = compare(&c, &g.map, &pair, &setup, bounds);
+    assert!(
+        cmp.within_bounds,
+        "seed {seed} size {size} D {d} cull {cull} {mode:?}: {:?}",
+        cmp.failures
+    );
+    if mode == GpuMode::Exact {
+        assert_same_bits(&c, &g.map, "exact");
+        assert_eq!(g.overlap, setup.overlap);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(40))]
+    #[test]
+    fn gpu_exact_is_bit_for_bit(seed in any::<u64>(), n_high in 1usize..250, size in prop_oneof![1u32..16, 16u32..96], d in 0.02f64..0.5, cull in any::<bool>()) {
+        cpu_and_gpu(seed, n_high, size, d, cull, GpuMode::Exact);
+    }
+
+    #[test]
+    // D from 0.1: below it, steep surfaces break the displacement bound (see
+    // ARCHITECTURE.md, "The portable mode's known limit").
+    fn gpu_portable_is_within_the_portable_bounds(seed in any::<u64>(), n_high in 1usize..250, size in prop_oneof![Just(256u32), 16u32..128], d in 0.1f64..0.5, cull in any::<bool>()) {
+        cpu_and_gpu(seed, n_high, size, d, cull, GpuMode::Portable);
+    }
+}
+
+fn bunny() -> Option<Pair> {
+    let dir = meshes_dir()?;
+    let high = Mesh::load(&dir.join("stanford-bunny.obj"))
+        .unwrap()
+        .split_in_two();
+    let low = Mesh::load(&dir.join("bunny_low.obj")).unwrap();
+    Some(Pair::new(&high, &low).unwrap())
+}
+
+#[test]
+fn bunny_on_the_gpu_within_the_bounds_of_each_mode() {
+    let Some(gpu) = device() else { return };
+    let Some(pair) = bunny() else { return };
+    let tree = Octree::build(&pair.high);
+    let d = pair.default_max_dist();
+    for size in [256, 1024] {
+        let setup = LowSetup::new(&pair.low, size, size);
+        let c = cpu::bake(
+            &pair.high,
+            &setup,
+            Candidates::Octree(&tree),
+            d,
+            false,
+            &|_| {},
+        );
+        for (mode, bounds) in [
+            (GpuMode::Exact, Bounds::EXACT),
+            (GpuMode::Portable, Bounds::PORTABLE),
+        ] {
+            let g = gpu::bake(
+                gpu,
+                mode,
+                &pair.high,
+                &setup,
+                GpuPairs::Tree(&tree),
+                d,
+                false,
+            )
+            .unwrap();
+            let cmp = compare(&c, &g.map, &pair, &setup, bounds);
+            eprintln!(
+                "bunny {size} {mode:?}: owner {}/{} winner {}/{} p99.9 {:.3e} D max {:.3e} D",
+                cmp.owner_agree,
+                cmp.owned,
+                cmp.winner_agree,
+                cmp.hit_both,
+                cmp.p999_diff / d,
+                cmp.max_diff / d
+            );
+            assert!(
+                cmp.within_bounds,
+                "bunny {size} {mode:?}: {:?}",
+                cmp.failures
+            );
+        }
+    }
+}
+
+#[test]
+fn bunny_gpu_with_tree_equals_gpu_without() {
+    let Some(gpu) = device() else { return };
+    let Some(pair) = bunny() else { return };
+    let tree = Octree::build(&pair.high);
+    let d = pair.default_max_dist();
+    for (size, mode) in [(256, GpuMode::Exact), (256, GpuMode::Portable)] {
+        let setup = LowSetup::new(&pair.low, size, size);
+        let t = gpu::bake(
+            gpu,
+            mode,
+            &pair.high,
+            &setup,
+            GpuPairs::Tree(&tree),
+            d,
+            false,
+        )
+        .unwrap();
+        let start = std::time::Instant::now();
+        let a = gpu::bake(gpu, mode, &pair.high, &setup, GpuPairs::All, d, false).unwrap();
+        eprintln!(
+            "no tree {size} {mode:?}: {} pairs in {} batches, {:.0} ms",
+            a.timings.pairs,
+            a.timings.batches,
+            start.elapsed().as_secs_f64() * 1e3
+        );
+        assert_same_bits(
+            &t.map,
+            &a.map,
+            &format!("GPU {mode:?} tree vs no tree at {size}"),
+        );
+    }
+}

@@ -220,6 +220,7 @@ pub struct GpuBake {
 }
 
 const LOW_STRIDE: usize = 16;
+const PORTABLE_LOW_STRIDE: usize = 18;
 const REC_BYTES: u64 = 64;
 const WORKGROUP: u32 = 64;
 
@@ -630,14 +631,35 @@ pub fn bake(
             low_buf = storage_buf("low", bytemuck::cast_slice(&data));
         }
         GpuMode::Portable => {
-            let mut data = vec![0f32; n_low * LOW_STRIDE];
+            let mut data = vec![0f32; n_low * PORTABLE_LOW_STRIDE];
             for (i, p) in setup.projections.iter().enumerate() {
                 if let Ok(lp) = p {
+                    // Rows and S0 times 256 (exact); S0 split into fraction
+                    // and integer part.
+                    let (rx, ry, s0) = (lp.rx * 256.0, lp.ry * 256.0, lp.s[0] * 256.0);
+                    let (ix, iy) = (s0.x.floor(), s0.y.floor());
                     let v = [
-                        lp.p0.x, lp.p0.y, lp.p0.z, lp.rx.x, lp.rx.y, lp.rx.z, lp.ry.x, lp.ry.y,
-                        lp.ry.z, lp.n.x, lp.n.y, lp.n.z, lp.s[0].x, lp.s[0].y, 1.0, 0.0,
+                        lp.p0.x,
+                        lp.p0.y,
+                        lp.p0.z,
+                        lp.n.x,
+                        lp.n.y,
+                        lp.n.z,
+                        rx.x,
+                        rx.y,
+                        rx.z,
+                        ry.x,
+                        ry.y,
+                        ry.z,
+                        s0.x - ix,
+                        s0.y - iy,
+                        ix,
+                        iy,
+                        1.0,
+                        0.0,
                     ];
-                    for (d, v) in data[i * LOW_STRIDE..(i + 1) * LOW_STRIDE].iter_mut().zip(v) {
+                    let d = &mut data[i * PORTABLE_LOW_STRIDE..(i + 1) * PORTABLE_LOW_STRIDE];
+                    for (d, v) in d.iter_mut().zip(v) {
                         *d = v as f32;
                     }
                 }

@@ -115,8 +115,14 @@ pub fn temp_dir(name: &str) -> PathBuf {
 /// anywhere near the square, with corners exactly on low edges (at random
 /// heights), and with corners far away.
 pub fn adversarial_pair(seed: u64, n_high: usize) -> (Mesh, Mesh) {
-    use dispbake::samples::Rng;
-    let mut rng = Rng::new(seed);
+    let mut rng = dispbake::samples::Rng::new(seed);
+    let low = adversarial_low(&mut rng);
+    let high = soup_high(&mut rng, &low, n_high);
+    (high, low)
+}
+
+/// The low mesh of [`adversarial_pair`].
+pub fn adversarial_low(rng: &mut dispbake::samples::Rng) -> Mesh {
     let n = 1 + (rng.next_u64() % 4) as u32;
     let mut low = mesh("adversarial low", Vec::new(), Some(Vec::new()), Vec::new());
     let (su, sv) = (rng.range(0.6, 1.3), rng.range(0.6, 1.3));
@@ -171,6 +177,11 @@ pub fn adversarial_pair(seed: u64, n_high: usize) -> (Mesh, Mesh) {
         }
         low.triangles.push([base, base + 1, base + 2]);
     }
+    low
+}
+
+/// A soup of `n_high` triangles near, on the edges of, and far from `low`.
+pub fn soup_high(rng: &mut dispbake::samples::Rng, low: &Mesh, n_high: usize) -> Mesh {
     let mut high = mesh("adversarial high", Vec::new(), None, Vec::new());
     for _ in 0..n_high {
         let base = high.positions.len() as u32;
@@ -214,6 +225,37 @@ pub fn adversarial_pair(seed: u64, n_high: usize) -> (Mesh, Mesh) {
             high.positions.push(p.map(|v| v as f32));
         }
         high.triangles.push([base, base + 1, base + 2]);
+    }
+    high
+}
+
+/// The low mesh of [`adversarial_pair`] under a jittered heightfield of
+/// `2 n^2` triangles: a surface without self-intersections, whose
+/// triangles meet only at shared edges (what the portable bounds assume).
+pub fn heightfield_pair(seed: u64, n: u32) -> (Mesh, Mesh) {
+    let mut rng = dispbake::samples::Rng::new(seed);
+    let low = adversarial_low(&mut rng);
+    let (a, b, c) = (
+        rng.range(-0.1, 0.1),
+        rng.range(3.0, 12.0),
+        rng.range(3.0, 12.0),
+    );
+    let mut high = mesh("heightfield", Vec::new(), None, Vec::new());
+    for j in 0..=n {
+        for i in 0..=n {
+            let step = 1.6 / n as f64;
+            let x = -0.3 + step * (i as f64 + rng.range(-0.2, 0.2));
+            let y = -0.3 + step * (j as f64 + rng.range(-0.2, 0.2));
+            let z = a + 0.05 * (b * x).sin() * (c * y).cos();
+            high.positions.push([x as f32, y as f32, z as f32]);
+        }
+    }
+    let at = |i: u32, j: u32| j * (n + 1) + i;
+    for j in 0..n {
+        for i in 0..n {
+            let (p, q, r, s) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            high.triangles.extend([[p, q, r], [p, r, s]]);
+        }
     }
     (high, low)
 }

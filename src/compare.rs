@@ -1,0 +1,311 @@
+//! How far two bakes differ, against the bounds of SPEC 9.
+//!
+//! [`compare`] counts what SPEC 9 bounds (owner, winner, hit/miss and
+//! displacement agreement), checks the locality rules of the portable
+//! bounds (an owner difference must sit within 1/256 texel of a low UV
+//! edge, a winner difference within 1/256 texel of an edge the two winners
+//! share), and returns a [`Comparison`] that says whether the pair is within
+//! [`Bounds`], with a picture of where the two differ.
+
+use glam::DVec2;
+
+use crate::input::Pair;
+use crate::map::TexelMap;
+use crate::owner::{LowSetup, NONE};
+use crate::projection::LowProjection;
+
+/// The bounds one pair of backends must meet.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Bounds {
+    /// Everything bit for bit.
+    pub exact: bool,
+    /// Least share of owned texels whose owner agrees.
+    pub owner_agree: f64,
+    /// Least share of texels hit by both whose winner agrees.
+    pub winner_agree: f64,
+    /// Least share of owned texels whose hit/miss agrees.
+    pub hit_agree: f64,
+    /// Largest displacement difference, as a fraction of `D` ...
+    pub disp_tol: f64,
+    /// ... on at least this share of the texels where winners agree.
+    pub disp_share: f64,
+    /// Owner and winner differences must lie this close (texels) to an edge.
+    pub edge_dist: f64,
+}
+
+impl Bounds {
+    /// Bit for bit: CPU with and without the tree, CPU and GPU exact mode.
+    pub const EXACT: Bounds = Bounds {
+        exact: true,
+        owner_agree: 1.0,
+        winner_agree: 1.0,
+        hit_agree: 1.0,
+        disp_tol: 0.0,
+        disp_share: 1.0,
+        edge_dist: 0.0,
+    };
+    /// CPU against the GPU's portable mode.
+    pub const PORTABLE: Bounds = Bounds {
+        exact: false,
+        owner_agree: 0.9999,
+        winner_agree: 0.999,
+        hit_agree: 0.999,
+        disp_tol: 1e-4,
+        disp_share: 0.999,
+        edge_dist: 1.0 / 256.0,
+    };
+}
+
+/// The figures of one comparison. `#[must_use]`: look at
+/// [`Comparison::within_bounds`].
+#[must_use]
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Comparison {
+    /// The bounds applied.
+    pub bounds: Bounds,
+    /// Texels of the map.
+    pub texels: u64,
+    /// Texels owned in either map.
+    pub owned: u64,
+    /// Of those, owner equal.
+    pub owner_agree: u64,
+    /// Owner differences farther than `edge_dist` from every edge of both owners.
+    pub owner_far: u64,
+    /// Texels hit in both maps.
+    pub hit_both: u64,
+    /// Of those, winner equal.
+    pub winner_agree: u64,
+    /// Winner differences not at an edge the two winners share.
+    pub winner_far: u64,
+    /// Owned texels whose hit/miss agrees.
+    pub hit_agree: u64,
+    /// Of the texels where winners agree, those within `disp_tol * D`.
+    pub disp_within: u64,
+    /// Largest `|d_a - d_b|` where winners agree, world units.
+    pub max_diff: f64,
+    /// Its 99.9th percentile.
+    pub p999_diff: f64,
+    /// Texels whose depth bits differ where winners agree.
+    pub depth_bits_differ: u64,
+    /// Whether every bound holds.
+    pub within_bounds: bool,
+    /// The bounds broken, in words.
+    pub failures: Vec<String>,
+    /// Row-major RGB picture: grey where the maps agree, red an owner
+    /// difference, yellow a winner difference, blue hit against miss,
+    /// magenta a displacement beyond the tolerance.
+    #[serde(skip)]
+    pub picture: Vec<u8>,
+}
+
+/// Distance from `p` to the segment `a b`.
+fn seg_dist(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+    let ab = b - a;
+    let t = if ab.length_squared() > 0.0 {
+        ((p - a).dot(ab) / ab.length_squared()).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + t * ab - p).length()
+}
+
+fn near_low_edge(p: DVec2, lp: &LowProjection, dist: f64) -> bool {
+    (0..3).any(|k| seg_dist(p, lp.s[k], lp.s[(k + 1) % 3]) <= dist)
+}
+
+/// Compares `a` with `b` (baked from `pair` at the size of `setup`).
+pub fn compare(
+    a: &TexelMap,
+    b: &TexelMap,
+    pair: &Pair,
+    setup: &LowSetup,
+    bounds: Bounds,
+) -> Comparison {
+    assert_eq!(
+        (a.width, a.height),
+        (b.width, b.height),
+        "maps of different sizes"
+    );
+    let w = a.width as usize;
+    let n = a.owner.len();
+    let d = a.max_dist;
+    let mut c = Comparison {
+        bounds,
+        texels: n as u64,
+        owned: 0,
+        owner_agree: 0,
+        owner_far: 0,
+        hit_both: 0,
+        winner_agree: 0,
+        winner_far: 0,
+        hit_agree: 0,
+        disp_within: 0,
+        max_diff: 0.0,
+        p999_diff: 0.0,
+        depth_bits_differ: 0,
+        within_bounds: true,
+        failures: Vec::new(),
+        picture: vec![0; 3 * n],
+    };
+    let lookup = |h: u32| {
+        pair.high
+            .ids
+            .binary_search(&h)
+            .ok()
+            .map(|k| pair.high.tris[k])
+    };
+    let mut diffs = Vec::new();
+    for t in 0..n {
+        let centre = DVec2::new((t % w) as f64 + 0.5, (t / w) as f64 + 0.5);
+        let (oa, ob) = (a.owner[t], b.owner[t]);
+        let (wa, wb) = (a.winner[t], b.winner[t]);
+        let mut colour = [0u8; 3];
+        if oa != NONE || ob != NONE {
+            c.owned += 1;
+            colour = [96, 96, 96];
+            if oa == ob {
+                c.owner_agree += 1;
+            } else {
+                colour = [255, 0, 0];
+                let near = [oa, ob].iter().any(|&o| {
+                    o != NONE
+                        && setup.projections[o as usize]
+                            .as_ref()
+                            .is_ok_and(|lp| near_low_edge(centre, lp, bounds.edge_dist))
+                });
+                if !near {
+                    c.owner_far += 1;
+                }
+            }
+            if (wa == NONE) == (wb == NONE) {
+                c.hit_agree += 1;
+            } else if colour[0] != 255 {
+                colour = [0, 96, 255];
+            }
+        }
+        if wa != NONE && wb != NONE {
+            c.hit_both += 1;
+            if wa == wb {
+                c.winner_agree += 1;
+                let diff =
+                    (a.displacement(t).unwrap_or(0.0) - b.displacement(t).unwrap_or(0.0)).abs();
+                if a.depth[t].to_bits() != b.depth[t].to_bits() {
+                    c.depth_bits_differ += 1;
+                }
+                if diff <= bounds.disp_tol * d {
+                    c.disp_within += 1;
+                } else if colour == [96, 96, 96] {
+                    colour = [255, 0, 255];
+                }
+                diffs.push(diff);
+            } else {
+                if colour == [96, 96, 96] {
+                    colour = [255, 220, 0];
+                }
+                let shared =
+                    shared_edge_near(lookup(wa), lookup(wb), oa, setup, centre, bounds.edge_dist);
+                if !shared {
+                    c.winner_far += 1;
+                }
+            }
+        }
+        c.picture[3 * t..3 * t + 3].copy_from_slice(&colour);
+    }
+    diffs.sort_by(f64::total_cmp);
+    c.max_diff = diffs.last().copied().unwrap_or(0.0);
+    c.p999_diff = diffs
+        .get(((diffs.len() as f64 * 0.999).ceil() as usize).saturating_sub(1))
+        .copied()
+        .unwrap_or(0.0);
+    let share = |num: u64, den: u64| {
+        if den == 0 {
+            1.0
+        } else {
+            num as f64 / den as f64
+        }
+    };
+    let mut fail = |ok: bool, what: String| {
+        if !ok {
+            c.failures.push(what);
+        }
+    };
+    let owner_share = share(c.owner_agree, c.owned);
+    let winner_share = share(c.winner_agree, c.hit_both);
+    let hit_share = share(c.hit_agree, c.owned);
+    let disp_share = share(c.disp_within, c.winner_agree);
+    fail(
+        owner_share >= bounds.owner_agree,
+        format!(
+            "owner agrees on {:.4}% of owned texels",
+            100.0 * owner_share
+        ),
+    );
+    fail(
+        winner_share >= bounds.winner_agree,
+        format!(
+            "winner agrees on {:.4}% of texels hit by both",
+            100.0 * winner_share
+        ),
+    );
+    fail(
+        hit_share >= bounds.hit_agree,
+        format!(
+            "hit/miss agrees on {:.4}% of owned texels",
+            100.0 * hit_share
+        ),
+    );
+    fail(
+        disp_share >= bounds.disp_share,
+        format!(
+            "{:.4}% of displacements within {} D",
+            100.0 * disp_share,
+            bounds.disp_tol
+        ),
+    );
+    if bounds.exact {
+        fail(
+            c.depth_bits_differ == 0,
+            format!("{} depths differ in their bits", c.depth_bits_differ),
+        );
+    } else {
+        fail(
+            c.owner_far == 0,
+            format!("{} owner differences away from low UV edges", c.owner_far),
+        );
+        fail(
+            c.winner_far == 0,
+            format!("{} winner differences away from shared edges", c.winner_far),
+        );
+    }
+    c.within_bounds = c.failures.is_empty();
+    c
+}
+
+/// Whether the two winners share an edge whose projection onto the low
+/// triangle `owner` passes within `dist` of `centre`.
+fn shared_edge_near(
+    a: Option<[[f32; 3]; 3]>,
+    b: Option<[[f32; 3]; 3]>,
+    owner: u32,
+    setup: &LowSetup,
+    centre: DVec2,
+    dist: f64,
+) -> bool {
+    let (Some(a), Some(b)) = (a, b) else {
+        return false;
+    };
+    let Some(Ok(lp)) = setup.projections.get(owner as usize) else {
+        return false;
+    };
+    let common: Vec<[f32; 3]> = a.iter().filter(|p| b.contains(p)).copied().collect();
+    if common.len() < 2 {
+        return false;
+    }
+    let s = |p: [f32; 3]| {
+        let (x, y, _) = lp.project(p);
+        DVec2::new(x, y)
+    };
+    (0..common.len()).any(|i| {
+        (i + 1..common.len()).any(|j| seg_dist(centre, s(common[i]), s(common[j])) <= dist)
+    })
+}
