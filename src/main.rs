@@ -5,8 +5,10 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
+use dispbake::backend::gpu::{Gpu, GpuMode, GpuPairs};
 use dispbake::map::{self, write_atomic};
-use dispbake::report::{Report, SkipReport, Timings};
+use dispbake::report::{GpuReport, Report, SkipReport, Timings};
+use dispbake::{backend, compare as cmp};
 use dispbake::{samples, BakeParams, Baker, Error, Pair, TreeKind, NONE};
 
 /// Bakes displacement maps from a detailed mesh onto a simplified mesh with
@@ -24,6 +26,151 @@ enum Command {
     /// Bake a displacement map. Without --high and --low, bakes the built-in
     /// Sphere sample (262144 high, 16384 low triangles).
     Bake(BakeArgs),
+    /// Bake with two or more backends and measure how far they differ,
+    /// against the bounds of SPEC 9. Exits with status 2 when a pair is out
+    /// of bounds. Without --high and --low, compares on the Sphere sample.
+    Compare(CompareArgs),
+}
+
+#[derive(Args)]
+struct CompareArgs {
+    /// The detailed mesh.
+    #[arg(long, requires = "low")]
+    high: Option<PathBuf>,
+    /// The simplified mesh, with UVs.
+    #[arg(long, requires = "high")]
+    low: Option<PathBuf>,
+    /// Map size in texels.
+    #[arg(long, default_value_t = 256)]
+    size: u32,
+    /// D [default: 2% of the high mesh's bounding-box diagonal].
+    #[arg(long = "max-dist", value_name = "D", allow_negative_numbers = true)]
+    max_dist: Option<f64>,
+    /// Ignore high triangles facing away from the low triangle.
+    #[arg(long)]
+    cull_backfaces: bool,
+    /// Backends, comma-separated: cpu, cpu-notree, gpu, gpu-exact,
+    /// gpu-notree, gpu-exact-notree.
+    #[arg(long, value_delimiter = ',', default_value = "cpu,gpu")]
+    backends: Vec<BackendName>,
+    /// Output folder for compare.json and the difference pictures.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+}
+
+/// A backend as the command line names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum BackendName {
+    Cpu,
+    CpuNotree,
+    Gpu,
+    GpuExact,
+    GpuNotree,
+    GpuExactNotree,
+}
+
+impl BackendName {
+    fn label(self) -> &'static str {
+        match self {
+            BackendName::Cpu => "cpu",
+            BackendName::CpuNotree => "cpu-notree",
+            BackendName::Gpu => "gpu",
+            BackendName::GpuExact => "gpu-exact",
+            BackendName::GpuNotree => "gpu-notree",
+            BackendName::GpuExactNotree => "gpu-exact-notree",
+        }
+    }
+
+    /// The GPU mode, if a GPU backend.
+    fn gpu_mode(self) -> Option<GpuMode> {
+        match self {
+            BackendName::Gpu | BackendName::GpuNotree => Some(GpuMode::Portable),
+            BackendName::GpuExact | BackendName::GpuExactNotree => Some(GpuMode::Exact),
+            _ => None,
+        }
+    }
+
+    fn uses_tree(self) -> bool {
+        matches!(
+            self,
+            BackendName::Cpu | BackendName::Gpu | BackendName::GpuExact
+        )
+    }
+
+    /// Backends of one family compute the same bits.
+    fn exact_family(self) -> bool {
+        self.gpu_mode() != Some(GpuMode::Portable)
+    }
+}
+
+/// What one backend produced.
+struct Baked {
+    map: dispbake::TexelMap,
+    counts: dispbake::TexelCounts,
+    low_skips: dispbake::LowSkips,
+    bake_ms: f64,
+    setup_ms: f64,
+    gpu: Option<GpuReport>,
+}
+
+/// Runs one backend on a baker.
+fn run_backend(
+    name: BackendName,
+    baker: &Baker,
+    params: &BakeParams,
+    gpu: &mut Option<Gpu>,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Baked, Error> {
+    let Some(mode) = name.gpu_mode() else {
+        let mut p = params.clone();
+        p.use_tree = name.uses_tree();
+        let b = baker.bake_with_progress(&p, progress)?;
+        return Ok(Baked {
+            map: b.map,
+            counts: b.counts,
+            low_skips: b.low_skips,
+            bake_ms: b.timings.setup_ms + b.timings.raster_ms,
+            setup_ms: b.timings.setup_ms,
+            gpu: None,
+        });
+    };
+    params.validate()?;
+    if gpu.is_none() {
+        *gpu = Some(Gpu::acquire()?);
+    }
+    let device = gpu.as_ref().expect("acquired above");
+    let start = Instant::now();
+    let setup = baker.low_setup(params.width, params.height);
+    let setup_ms = ms(start);
+    let pairs = match (baker.tree(), name.uses_tree()) {
+        (Some(t), true) => GpuPairs::Tree(t),
+        _ => GpuPairs::All,
+    };
+    let start = Instant::now();
+    let g = backend::gpu::bake(
+        device,
+        mode,
+        &baker.pair().high,
+        &setup,
+        pairs,
+        params.max_dist,
+        params.cull_backfaces,
+    )?;
+    let bake_ms = ms(start) + setup_ms;
+    let mut counts = g.map.counts();
+    counts.overlap = g.overlap;
+    Ok(Baked {
+        map: g.map,
+        counts,
+        low_skips: setup.skips(),
+        bake_ms,
+        setup_ms,
+        gpu: Some(GpuReport {
+            adapter: device.describe(),
+            mode: name.label().to_string(),
+            timings_ms: g.timings,
+        }),
+    })
 }
 
 #[derive(Args)]
@@ -60,6 +207,10 @@ struct BakeArgs {
     /// Worker threads [default: one per core].
     #[arg(long)]
     threads: Option<usize>,
+    /// cpu (the reference), gpu (32-bit floats, any adapter) or gpu-exact
+    /// (64-bit shader floats, bit for bit with cpu).
+    #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu", "gpu-exact"])]
+    backend: String,
     /// Also write owner.exr, winner.exr (u32, 4294967295 for none) and
     /// hit.png (black: empty, grey: miss, white: hit).
     #[arg(long)]
@@ -72,10 +223,12 @@ struct BakeArgs {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Bake(args) => bake(&args),
+        Command::Bake(args) => bake(&args).map(|()| true),
+        Command::Compare(args) => compare(&args),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(2),
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::FAILURE
@@ -152,7 +305,16 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} low triangles {elapsed}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let baked = baker.bake_with_progress(&params, &|n| bar.set_position(n))?;
+    let name = match (args.backend.as_str(), args.no_tree) {
+        ("gpu", false) => BackendName::Gpu,
+        ("gpu", true) => BackendName::GpuNotree,
+        ("gpu-exact", false) => BackendName::GpuExact,
+        ("gpu-exact", true) => BackendName::GpuExactNotree,
+        (_, false) => BackendName::Cpu,
+        (_, true) => BackendName::CpuNotree,
+    };
+    let mut gpu = None;
+    let baked = run_backend(name, &baker, &params, &mut gpu, &|n| bar.set_position(n))?;
     bar.finish_and_clear();
 
     let start = Instant::now();
@@ -220,7 +382,7 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         generator: format!("dispbake {}", env!("CARGO_PKG_VERSION")),
         high: high_name,
         low: low_name,
-        backend: "cpu".into(),
+        backend: name.label().into(),
         max_dist,
         max_dist_source: source,
         width,
@@ -241,11 +403,12 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         timings_ms: Timings {
             load: load_ms,
             tree: baker.tree_ms(),
-            bake: baked.timings.setup_ms + baked.timings.raster_ms,
-            setup: baked.timings.setup_ms,
-            raster: baked.timings.raster_ms,
+            bake: baked.bake_ms,
+            setup: baked.setup_ms,
+            raster: baked.bake_ms - baked.setup_ms,
             output: output_ms,
         },
+        gpu: baked.gpu,
         outputs: files
             .iter()
             .map(|(n, _)| n.to_string())
@@ -285,4 +448,120 @@ fn prepare_out_dir(dir: &Path) -> Result<(), Error> {
     })?;
     let _ = std::fs::remove_file(&probe);
     Ok(())
+}
+
+fn compare(args: &CompareArgs) -> Result<bool, Error> {
+    let mut names = args.backends.clone();
+    names.dedup();
+    if names.len() < 2 {
+        return Err(Error::InvalidParams(
+            "compare needs at least two different backends".into(),
+        ));
+    }
+    let mut params = BakeParams::new(args.size, args.size, args.max_dist.unwrap_or(1.0));
+    params.validate()?;
+    prepare_out_dir(&args.out)?;
+    let (pair, high_name, low_name) = load_pair(args.high.as_deref(), args.low.as_deref())?;
+    params.max_dist = args.max_dist.unwrap_or_else(|| pair.default_max_dist());
+    params.cull_backfaces = args.cull_backfaces;
+    eprintln!(
+        "high: {high_name}, low: {low_name}, D = {}, map {}x{}",
+        params.max_dist, args.size, args.size
+    );
+    let baker = Baker::new(pair, TreeKind::Octree);
+    let mut gpu = None;
+    let mut baked = Vec::new();
+    for &name in &names {
+        let b = run_backend(name, &baker, &params, &mut gpu, &|_| {})?;
+        eprintln!(
+            "{:>17}: {} hit of {} owned, {:.1} ms",
+            name.label(),
+            b.counts.hit,
+            b.counts.owned,
+            b.bake_ms
+        );
+        baked.push((name, b));
+    }
+    let setup = baker.low_setup(args.size, args.size);
+    let mut all_within = true;
+    let mut pairs_json = Vec::new();
+    let mut files: Vec<(String, Vec<u8>)> = Vec::new();
+    for i in 0..baked.len() {
+        for j in i + 1..baked.len() {
+            let (na, a) = (&baked[i].0, &baked[i].1);
+            let (nb, b) = (&baked[j].0, &baked[j].1);
+            let bounds = if na.exact_family() == nb.exact_family() {
+                cmp::Bounds::EXACT
+            } else {
+                cmp::Bounds::PORTABLE
+            };
+            let c = cmp::compare(&a.map, &b.map, baker.pair(), &setup, bounds);
+            all_within &= c.within_bounds;
+            println!(
+                "{} vs {}: owner {}/{}, winner {}/{}, hit/miss {}/{}, |d| max {:.3e} D, p99.9 {:.3e} D: {}",
+                na.label(),
+                nb.label(),
+                c.owner_agree,
+                c.owned,
+                c.winner_agree,
+                c.hit_both,
+                c.hit_agree,
+                c.owned,
+                c.max_diff / params.max_dist,
+                c.p999_diff / params.max_dist,
+                if c.within_bounds {
+                    "within bounds".to_string()
+                } else {
+                    format!("OUT OF BOUNDS ({})", c.failures.join("; "))
+                }
+            );
+            let picture = format!("diff-{}-{}.png", na.label(), nb.label());
+            let png = map::encode_png_rgb(args.size, args.size, &c.picture).map_err(|message| {
+                Error::Output {
+                    path: args.out.join(&picture),
+                    message,
+                }
+            })?;
+            files.push((picture.clone(), png));
+            pairs_json.push(serde_json::json!({
+                "a": na.label(),
+                "b": nb.label(),
+                "comparison": c,
+                "picture": picture,
+            }));
+        }
+    }
+    let backends: Vec<_> = baked
+        .iter()
+        .map(|(n, b)| {
+            serde_json::json!({
+                "backend": n.label(),
+                "texels": dispbake::report::TexelReport::from(b.counts),
+                "bake_ms": b.bake_ms,
+                "gpu": b.gpu,
+            })
+        })
+        .collect();
+    let json = serde_json::json!({
+        "generator": format!("dispbake {}", env!("CARGO_PKG_VERSION")),
+        "high": high_name,
+        "low": low_name,
+        "max_dist": params.max_dist,
+        "width": args.size,
+        "height": args.size,
+        "cull_backfaces": params.cull_backfaces,
+        "backends": backends,
+        "pairs": pairs_json,
+        "within_bounds": all_within,
+        "legend": "grey: agree; red: owner differs; yellow: winner differs; blue: hit vs miss; magenta: displacement beyond the tolerance",
+    });
+    for (name, bytes) in &files {
+        write_atomic(&args.out.join(name), bytes)?;
+    }
+    let text = serde_json::to_string_pretty(&json).map_err(|e| Error::Output {
+        path: args.out.join("compare.json"),
+        message: e.to_string(),
+    })?;
+    write_atomic(&args.out.join("compare.json"), text.as_bytes())?;
+    Ok(all_within)
 }

@@ -2,6 +2,7 @@
 
 use serde::Serialize;
 
+use crate::backend::gpu::GpuTimings;
 use crate::cull::OctreeStats;
 use crate::map::TexelCounts;
 use crate::owner::LowSkips;
@@ -104,6 +105,19 @@ pub struct Report {
     pub padding: u32,
     /// Stage timings.
     pub timings_ms: Timings,
+    /// The GPU backend's adapter, mode and stage timings, when it baked.
+    pub gpu: Option<GpuReport>,
     /// Files written, relative to the output folder.
     pub outputs: Vec<String>,
+}
+
+/// What a GPU bake reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct GpuReport {
+    /// Adapter, backend and driver.
+    pub adapter: String,
+    /// `gpu` or `gpu-exact`.
+    pub mode: String,
+    /// Upload, culling, GPU time and readback, separately.
+    pub timings_ms: GpuTimings,
 }

@@ -524,12 +524,10 @@ pub fn bake(
     let limits = device.limits();
     let (width, height) = (setup.width, setup.height);
     let texels = width as u64 * height as u64;
-    if texels * 4 > limits.max_storage_buffer_binding_size as u64
-        || texels * 4 > limits.max_buffer_size
-    {
+    if texels * 4 > limits.max_storage_buffer_binding_size || texels * 4 > limits.max_buffer_size {
         return Err(Error::Gpu(format!(
             "a {width}x{height} map needs {} MiB per buffer, more than this device allows ({} MiB)",
-            texels * 4 >> 20,
+            (texels * 4) >> 20,
             limits.max_storage_buffer_binding_size >> 20
         )));
     }
@@ -700,12 +698,12 @@ pub fn bake(
     // Batches: as many pairs as the bindings hold.
     let max_binding = limits
         .max_storage_buffer_binding_size
-        .min(limits.max_buffer_size.min(u32::MAX as u64) as u64) as u64;
+        .min(limits.max_buffer_size.min(u32::MAX as u64));
     let cap = (max_binding / REC_BYTES)
         .min(1 << 22)
         .min(WORKGROUP as u64 * limits.max_compute_workgroups_per_dimension as u64)
         as usize;
-    let cap = cap.min((limits.max_storage_buffer_binding_size as u64 / 8) as usize);
+    let cap = cap.min((limits.max_storage_buffer_binding_size / 8) as usize);
     let mut batches: Vec<(u32, u32)> = Vec::new(); // (first, count): pair offset, or first low in All
     match &pair_list {
         Some(list) => {
@@ -1019,7 +1017,7 @@ pub fn bake(
     }
     let data = read_buffers(gpu, &reads)?;
     let words = |k: usize| -> &[u32] { bytemuck::cast_slice(&data[k]) };
-    if let Some(_) = &ts_buf {
+    if ts_buf.is_some() {
         let t: &[u64] = bytemuck::cast_slice(&data[data.len() - 1]);
         if t[1] > t[0] {
             timings.gpu_ms = (t[1] - t[0]) as f64 * gpu.queue.get_timestamp_period() as f64 * 1e-6;
@@ -1161,7 +1159,7 @@ fn read_buffers(gpu: &Gpu, bufs: &[&wgpu::Buffer]) -> Result<Vec<Vec<u8>>> {
     device
         .poll(wgpu::PollType::wait_indefinitely())
         .map_err(|e| Error::Gpu(format!("device lost: {e}")))?;
-    Ok(staging
+    staging
         .iter()
         .map(|s| {
             let v = s
@@ -1172,5 +1170,5 @@ fn read_buffers(gpu: &Gpu, bufs: &[&wgpu::Buffer]) -> Result<Vec<Vec<u8>>> {
             s.unmap();
             Ok(v)
         })
-        .collect::<Result<Vec<_>>>()?)
+        .collect()
 }
