@@ -1,4 +1,5 @@
-// gpu-exact, pass 2: the projection of each (low, high) pair. Follows
+// gpu-exact, pass 2: the projection of each (low, high) pair, compacted to
+// the pairs that can cover a texel. Follows
 // exact_common.wgsl; read beside bake_pair in src/backend/cpu.rs.
 
 // Per high triangle: its three corners.
@@ -6,6 +7,8 @@
 @group(0) @binding(3) var<storage, read> high_ids: array<u32>;
 @group(0) @binding(4) var<storage, read> pairs: array<vec2<u32>>;
 @group(0) @binding(5) var<storage, read_write> recs: array<PairRec>;
+// The indirect draw of the depth passes: vertex count (3 per record), 1, 0, 0.
+@group(0) @binding(7) var<storage, read_write> draw: array<atomic<u32>, 4>;
 // [0]: count; then (low, high) of each pair reaching outside the viewport.
 @group(0) @binding(6) var<storage, read_write> fallback: array<atomic<u32>>;
 
@@ -52,8 +55,6 @@ fn setup(@builtin(global_invocation_id) gid: vec3<u32>) {
         l = pr.x;
         k = pr.y;
     }
-    recs[p].h = SKIP;
-    recs[p].low = l;
     if low[l * LOW_STRIDE + 14u] == 0.0lf {
         return;
     }
@@ -109,11 +110,17 @@ fn setup(@builtin(global_invocation_id) gid: vec3<u32>) {
         z = array<f64, 3>(z[0], z[2], z[1]);
         area = -area;
     }
+    // Survivors only are drawn: each takes the next record and adds its
+    // three vertices to the indirect draw.
+    let slot = atomicAdd(&draw[0], 3u) / 3u;
+    var rec: PairRec;
     for (var j = 0u; j < 6u; j++) {
-        recs[p].v[j] = i32(v[j]);
+        rec.v[j] = i32(v[j]);
     }
-    recs[p].z = z;
-    recs[p].area = area;
-    recs[p].h = high_ids[k];
+    rec.h = high_ids[k];
+    rec.low = l;
+    rec.z = z;
+    rec.area = area;
+    recs[slot] = rec;
 }
 

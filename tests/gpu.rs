@@ -190,7 +190,9 @@ fn bunny_gpu_with_tree_equals_gpu_without() {
     let Some(pair) = bunny() else { return };
     let tree = Octree::build(&pair.high);
     let d = pair.default_max_dist();
-    for (size, mode) in [(256, GpuMode::Exact), (256, GpuMode::Portable)] {
+    // The portable mode draws every pair without the tree: 236 million on a
+    // software rasterizer is minutes, so it is checked on random pairs below.
+    for (size, mode) in [(256, GpuMode::Exact)] {
         let setup = LowSetup::new(&pair.low, size, size);
         let t = gpu::bake(
             gpu,
@@ -215,5 +217,44 @@ fn bunny_gpu_with_tree_equals_gpu_without() {
             &a.map,
             &format!("GPU {mode:?} tree vs no tree at {size}"),
         );
+    }
+}
+
+#[test]
+fn gpu_with_tree_equals_gpu_without_on_random_pairs() {
+    let Some(gpu) = device() else { return };
+    for seed in 0..8 {
+        for mode in [GpuMode::Exact, GpuMode::Portable] {
+            let (high, low) = heightfield_pair(seed, 12);
+            let pair = Pair::new(&high, &low).unwrap();
+            let tree = Octree::build(&pair.high);
+            let setup = LowSetup::new(&pair.low, 96, 96);
+            let t = gpu::bake(
+                gpu,
+                mode,
+                &pair.high,
+                &setup,
+                GpuPairs::Tree(&tree),
+                0.2,
+                seed % 2 == 0,
+            )
+            .unwrap();
+            let a = gpu::bake(
+                gpu,
+                mode,
+                &pair.high,
+                &setup,
+                GpuPairs::All,
+                0.2,
+                seed % 2 == 0,
+            )
+            .unwrap();
+            assert!(t.map.winner.iter().any(|&w| w != dispbake::NONE));
+            assert_same_bits(
+                &t.map,
+                &a.map,
+                &format!("seed {seed} {mode:?}: tree vs no tree"),
+            );
+        }
     }
 }

@@ -357,6 +357,7 @@ impl Pipelines {
                         storage(4, S::COMPUTE, true),
                         storage(5, S::COMPUTE, false),
                         storage(6, S::COMPUTE, false),
+                        storage(7, S::COMPUTE, false),
                     ],
                 );
                 let setup_module = module("exact setup", setup_src);
@@ -753,6 +754,14 @@ pub fn bake(
         "fallback",
         bytemuck::cast_slice(&vec![0u32; (1 + 2 * FALLBACK_CAP) as usize]),
     );
+    let indirect_buf = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("indirect draw"),
+        size: 16,
+        usage: wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::INDIRECT
+            | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
     let params_buf = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("params"),
         size: 64,
@@ -840,6 +849,7 @@ pub fn bake(
                 entry(4, &pairs_buf),
                 entry(5, &recs_buf),
                 entry(6, &fallback_buf),
+                entry(7, &indirect_buf),
             ],
         )
     });
@@ -937,6 +947,8 @@ pub fn bake(
         }
         gpu.queue
             .write_buffer(&params_buf, 0, &params_bytes(first, count, all));
+        gpu.queue
+            .write_buffer(&indirect_buf, 0, bytemuck::cast_slice(&[0u32, 1, 0, 0]));
         let mut enc = device.create_command_encoder(&Default::default());
         if let (Some((_, setup_pipe)), Some(group)) = (&pipes.setup, &setup_group) {
             let mut pass = enc.begin_compute_pass(&Default::default());
@@ -967,7 +979,11 @@ pub fn bake(
             pass.set_pipeline(pipe);
             pass.set_bind_group(0, &group0, &[]);
             pass.set_bind_group(1, &bake_group, &[]);
-            pass.draw(0..count * 3, 0..1);
+            if mode == GpuMode::Exact {
+                pass.draw_indirect(&indirect_buf, 0);
+            } else {
+                pass.draw(0..count * 3, 0..1);
+            }
         }
         gpu.queue.submit([enc.finish()]);
     }
