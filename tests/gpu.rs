@@ -192,7 +192,7 @@ fn bunny_gpu_with_tree_equals_gpu_without() {
     let d = pair.default_max_dist();
     // The portable mode draws every pair without the tree: 236 million on a
     // software rasterizer is minutes, so it is checked on random pairs below.
-    for (size, mode) in [(256, GpuMode::Exact)] {
+    for (size, mode) in [(256, GpuMode::Exact), (1024, GpuMode::Exact)] {
         let setup = LowSetup::new(&pair.low, size, size);
         let t = gpu::bake(
             gpu,
