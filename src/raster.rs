@@ -3,7 +3,7 @@
 //!
 //! One routine serves the owner map (low triangles) and the CPU bake (high
 //! triangles projected onto a low triangle), so the two can never disagree
-//! about which texel centres a triangle covers. `shaders/bake.wgsl` follows
+//! about which texel centres a triangle covers. `shaders/exact_*.wgsl` follow
 //! the same steps in the same order.
 //!
 //! Edge functions are exact: in `i64` when every snapped coordinate is
