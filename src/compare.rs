@@ -29,7 +29,8 @@ pub struct Bounds {
     pub disp_tol: f64,
     /// ... on at least this share of the texels where winners agree.
     pub disp_share: f64,
-    /// Owner and winner differences must lie this close (texels) to an edge.
+    /// Owner and winner differences must lie this close (texels) to an
+    /// edge; infinite where their places are not bounded.
     pub edge_dist: f64,
 }
 
@@ -43,6 +44,17 @@ impl Bounds {
         disp_tol: 0.0,
         disp_share: 1.0,
         edge_dist: 0.0,
+    };
+    /// The rasterizer against the ray-cast oracle: winners on 99.5% of the
+    /// texels hit by both, displacements within `1e-4 D` where they agree.
+    pub const RAY: Bounds = Bounds {
+        exact: false,
+        owner_agree: 1.0,
+        winner_agree: 0.995,
+        hit_agree: 0.0,
+        disp_tol: 1e-4,
+        disp_share: 1.0,
+        edge_dist: f64::INFINITY,
     };
     /// CPU against the GPU's portable mode.
     pub const PORTABLE: Bounds = Bounds {
@@ -267,7 +279,7 @@ pub fn compare(
             c.depth_bits_differ == 0,
             format!("{} depths differ in their bits", c.depth_bits_differ),
         );
-    } else {
+    } else if bounds.edge_dist.is_finite() {
         fail(
             c.owner_far == 0,
             format!("{} owner differences away from low UV edges", c.owner_far),

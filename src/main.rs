@@ -50,7 +50,7 @@ struct CompareArgs {
     #[arg(long)]
     cull_backfaces: bool,
     /// Backends, comma-separated: cpu, cpu-notree, gpu, gpu-exact,
-    /// gpu-notree, gpu-exact-notree.
+    /// gpu-notree, gpu-exact-notree, ray (the ray-cast oracle).
     #[arg(long, value_delimiter = ',', default_value = "cpu,gpu")]
     backends: Vec<BackendName>,
     /// Output folder for compare.json and the difference pictures.
@@ -67,6 +67,7 @@ enum BackendName {
     GpuExact,
     GpuNotree,
     GpuExactNotree,
+    Ray,
 }
 
 impl BackendName {
@@ -78,6 +79,7 @@ impl BackendName {
             BackendName::GpuExact => "gpu-exact",
             BackendName::GpuNotree => "gpu-notree",
             BackendName::GpuExactNotree => "gpu-exact-notree",
+            BackendName::Ray => "ray",
         }
     }
 
@@ -101,6 +103,21 @@ impl BackendName {
     fn exact_family(self) -> bool {
         self.gpu_mode() != Some(GpuMode::Portable)
     }
+
+    /// The bounds of SPEC 9 between two backends.
+    fn bounds(self, other: BackendName) -> cmp::Bounds {
+        if self == BackendName::Ray || other == BackendName::Ray {
+            if self == other {
+                cmp::Bounds::EXACT
+            } else {
+                cmp::Bounds::RAY
+            }
+        } else if self.exact_family() == other.exact_family() {
+            cmp::Bounds::EXACT
+        } else {
+            cmp::Bounds::PORTABLE
+        }
+    }
 }
 
 /// What one backend produced.
@@ -121,6 +138,37 @@ fn run_backend(
     gpu: &mut Option<Gpu>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Baked, Error> {
+    if name == BackendName::Ray {
+        params.validate()?;
+        let start = Instant::now();
+        let setup = baker.low_setup(params.width, params.height);
+        let setup_ms = ms(start);
+        let start = Instant::now();
+        let oracle = backend::ray::RayOracle::build(&baker.pair().high);
+        let bvh_ms = ms(start);
+        let start = Instant::now();
+        let (map, rays) = oracle.bake(
+            &baker.pair().high,
+            &setup,
+            params.max_dist,
+            params.cull_backfaces,
+        );
+        let cast_ms = ms(start);
+        eprintln!(
+            "ray: BVH {bvh_ms:.1} ms, {rays} rays in {cast_ms:.1} ms ({:.1} million rays/s)",
+            rays as f64 / cast_ms.max(1e-9) / 1e3
+        );
+        let mut counts = map.counts();
+        counts.overlap = setup.overlap;
+        return Ok(Baked {
+            map,
+            counts,
+            low_skips: setup.skips(),
+            bake_ms: setup_ms + cast_ms,
+            setup_ms,
+            gpu: None,
+        });
+    }
     let Some(mode) = name.gpu_mode() else {
         let mut p = params.clone();
         p.use_tree = name.uses_tree();
@@ -490,11 +538,7 @@ fn compare(args: &CompareArgs) -> Result<bool, Error> {
         for j in i + 1..baked.len() {
             let (na, a) = (&baked[i].0, &baked[i].1);
             let (nb, b) = (&baked[j].0, &baked[j].1);
-            let bounds = if na.exact_family() == nb.exact_family() {
-                cmp::Bounds::EXACT
-            } else {
-                cmp::Bounds::PORTABLE
-            };
+            let bounds = na.bounds(*nb);
             let c = cmp::compare(&a.map, &b.map, baker.pair(), &setup, bounds);
             all_within &= c.within_bounds;
             println!(

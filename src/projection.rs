@@ -34,6 +34,8 @@ pub struct LowProjection {
     pub ry: DVec3,
     /// Unit face normal, oriented by the winding (SPEC 3).
     pub n: DVec3,
+    /// The corners in world space.
+    pub corners: [DVec3; 3],
     /// Screen positions of the corners, in texels, before snapping.
     pub s: [DVec2; 3],
     /// Screen positions after snapping (1/256 texel).
@@ -107,6 +109,7 @@ impl LowProjection {
             rx,
             ry,
             n,
+            corners: p,
             s,
             snapped,
             setup,

@@ -149,3 +149,28 @@ fn rebake_reuses_the_tree_and_matches_a_fresh_baker() {
         assert_same_bits(&again.map, &fresh.map, "re-bake vs fresh");
     }
 }
+
+#[test]
+fn the_ray_oracle_finds_the_analytic_planes() {
+    use dispbake::backend::ray::RayOracle;
+    for (h, flip, cull, want_hit) in [
+        (0.25f32, false, false, true),
+        (-0.125, false, true, true),
+        (0.25, true, true, false),
+        (0.6, false, false, false),
+    ] {
+        let pair = Pair::new(&big_plane(|_, _| h, flip), &unit_square_low()).unwrap();
+        let setup = dispbake::LowSetup::new(&pair.low, 32, 32);
+        let (map, rays) = RayOracle::build(&pair.high).bake(&pair.high, &setup, 0.5, cull);
+        assert_eq!(rays, 32 * 32);
+        for t in 0..map.owner.len() {
+            match map.displacement(t) {
+                Some(d) => {
+                    assert!(want_hit, "h = {h}: unexpected hit");
+                    assert!((d - h as f64).abs() < 1e-12, "h = {h}: d = {d}");
+                }
+                None => assert!(!want_hit, "h = {h}: texel {t} missed"),
+            }
+        }
+    }
+}
