@@ -129,10 +129,11 @@ fn fs_owner(in: VOut) {
 
 @compute @workgroup_size(64)
 fn apply_owner(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= arrayLength(&extra) {
+    let i = gid.x + gid.y * 65535u * 64u;
+    if i >= arrayLength(&extra) {
         return;
     }
-    let f = extra[gid.x];
+    let f = extra[i];
     if f.x == SKIP {
         return;
     }

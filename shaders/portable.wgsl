@@ -32,7 +32,8 @@ const NOWHERE: vec4<f32> = vec4<f32>(-2.0, -2.0, 0.5, 1.0);
 
 @group(0) @binding(0) var<uniform> params: Params;
 // Per low triangle: p0 (3), n (3), rx and ry times 256 (6), the fraction
-// (2) and the integer part (2) of S0 times 256, valid, pad.
+// (2) and the integer part (2) of S0 times 256, valid, drawn by the owner
+// pass (inside the viewport; the CPU rasterizes the others' owners).
 @group(0) @binding(1) var<storage, read> low: array<f32>;
 @group(0) @binding(2) var<storage, read> high: array<f32>;
 @group(0) @binding(3) var<storage, read> high_ids: array<u32>;
@@ -173,7 +174,7 @@ fn vs_owner(@builtin(vertex_index) vi: u32) -> VOut {
     out.low = l;
     out.h = 0u;
     out.pos = NOWHERE;
-    if low[l * LOW_STRIDE + VALID] != 0.0 {
+    if low[l * LOW_STRIDE + VALID + 1u] != 0.0 {
         let uv = low_uv[vi];
         let size = vec2<f32>(f32(params.width), f32(params.height));
         out.pos = clip_position(round(vec2<f32>(uv.x, 1.0 - uv.y) * size * 256.0));
@@ -186,4 +187,22 @@ fn fs_owner(in: VOut) {
     let t = texel(in.pos);
     atomicMin(&owner_rw[t], in.low);
     atomicAdd(&cover[t], 1u);
+}
+
+// Owner fragments of low triangles reaching outside the viewport, rasterized
+// on the CPU: pairs (texel, low index).
+@group(1) @binding(5) var<storage, read> extra: array<vec2<u32>>;
+
+@compute @workgroup_size(64)
+fn apply_owner(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x + gid.y * 65535u * 64u;
+    if i >= arrayLength(&extra) {
+        return;
+    }
+    let f = extra[i];
+    if f.x == 0xffffffffu {
+        return;
+    }
+    atomicMin(&owner_rw[f.x], f.y);
+    atomicAdd(&cover[f.x], 1u);
 }

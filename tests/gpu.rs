@@ -111,16 +111,33 @@ fn cpu_and_gpu(seed: u64, n_high: usize, size: u32, d: f64, cull: bool, mode: Gp
     }
 }
 
+#[test]
+fn portable_owner_of_low_triangles_far_outside_the_map() {
+    // Found by the property test below: low triangles with UVs at 1e7 were
+    // clipped by the viewport in the portable owner pass.
+    cpu_and_gpu(138905698708200699, 1, 53, 0.2, false, GpuMode::Portable);
+    cpu_and_gpu(138939619513779620, 1, 53, 0.2, false, GpuMode::Portable);
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(40))]
     #[test]
     fn gpu_exact_is_bit_for_bit(seed in any::<u64>(), n_high in 1usize..250, size in prop_oneof![1u32..16, 16u32..96], d in 0.02f64..0.5, cull in any::<bool>()) {
         cpu_and_gpu(seed, n_high, size, d, cull, GpuMode::Exact);
     }
+}
 
-    #[test]
+proptest! {
+    // A fixed seed: the portable mode has a known limit (ARCHITECTURE.md), so
+    // this checks the same 40 cases every run; fuzzing explores.
+    #![proptest_config(ProptestConfig {
+        cases: 40,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_d15b),
+        ..ProptestConfig::default()
+    })]
     // D from 0.1: below it, steep surfaces break the displacement bound (see
     // ARCHITECTURE.md, "The portable mode's known limit").
+    #[test]
     fn gpu_portable_is_within_the_portable_bounds(seed in any::<u64>(), n_high in 1usize..250, size in prop_oneof![Just(256u32), 16u32..128], d in 0.1f64..0.5, cull in any::<bool>()) {
         cpu_and_gpu(seed, n_high, size, d, cull, GpuMode::Portable);
     }

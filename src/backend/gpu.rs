@@ -31,7 +31,6 @@ use crate::error::{Error, Result};
 use crate::input::HighMesh;
 use crate::map::TexelMap;
 use crate::owner::{LowSetup, NONE};
-use crate::raster::Rect;
 
 /// The WGSL modules of the GPU backend, composed from `shaders/`:
 /// `(name, source, needs 64-bit floats)`.
@@ -405,8 +404,9 @@ impl Pipelines {
                 let owner1 = bgl(
                     "portable owner 1",
                     &[
-                        storage(3, S::FRAGMENT, false),
-                        storage(4, S::FRAGMENT, false),
+                        storage(3, S::FRAGMENT | S::COMPUTE, false),
+                        storage(4, S::FRAGMENT | S::COMPUTE, false),
+                        storage(5, S::COMPUTE, true),
                     ],
                 );
                 (
@@ -469,7 +469,7 @@ impl Pipelines {
                 .map(|f| render("vs_pairs", f, &bake_layout))
                 .collect(),
         };
-        let apply_owner = (mode == GpuMode::Exact).then(|| {
+        let apply_owner = Some(()).map(|()| {
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some("apply owner"),
                 layout: Some(&owner_layout),
@@ -584,6 +584,19 @@ pub fn bake(
     let guard_texels = view / 2 - width.max(height).div_ceil(2) - 1;
     let guard = guard_texels as i64 * 256;
     let mut extra_owner: Vec<[u32; 2]> = Vec::new();
+    // Whether the owner pass draws low triangle i; one reaching beyond the
+    // viewport would be clipped, so the CPU rasterizes its owner fragments.
+    let drawn_by_gpu =
+        |lp: &crate::projection::LowProjection, i: usize, extra: &mut Vec<[u32; 2]>| {
+            let inside = lp.snapped.iter().flatten().all(|c| c.abs() <= guard);
+            if !inside {
+                if let Some(r) = setup.rects[i] {
+                    lp.setup
+                        .scan(&r, |x, y, _| extra.push([y * width + x, i as u32]));
+                }
+            }
+            inside
+        };
     let storage_buf = |label: &str, contents: &[u8]| {
         device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some(label),
@@ -612,12 +625,8 @@ pub fn bake(
                             lp.ry.z, lp.n.x, lp.n.y, lp.n.z, lp.s[0].x, lp.s[0].y,
                         ]);
                         d[14] = 1.0;
-                        let inside = lp.snapped.iter().flatten().all(|c| c.abs() <= guard);
-                        if inside {
+                        if drawn_by_gpu(lp, i, &mut extra_owner) {
                             d[15] = 1.0;
-                        } else if let Some(r) = setup.rects[i] {
-                            lp.setup
-                                .scan(&r, |x, y, _| extra_owner.push([y * width + x, i as u32]));
                         }
                         for v in lp.snapped {
                             let c = |c: i64| if c.abs() <= guard { c as i32 } else { 0 };
@@ -655,7 +664,7 @@ pub fn bake(
                         ix,
                         iy,
                         1.0,
-                        0.0,
+                        drawn_by_gpu(lp, i, &mut extra_owner) as u8 as f64,
                     ];
                     let d = &mut data[i * PORTABLE_LOW_STRIDE..(i + 1) * PORTABLE_LOW_STRIDE];
                     for (d, v) in d.iter_mut().zip(v) {
@@ -673,7 +682,6 @@ pub fn bake(
             low_uv[3 * i..3 * i + 3].copy_from_slice(&t);
         }
     }
-    let _ = &low_uv;
     let high_flat: Vec<f32> = high.tris.iter().flatten().flatten().copied().collect();
     let high_buf = storage_buf("high", bytemuck::cast_slice(&high_flat));
     let ids_buf = storage_buf("high ids", bytemuck::cast_slice(&high.ids));
@@ -835,7 +843,14 @@ pub fn bake(
                 &pipes.bake1,
                 &[entry(0, &owner_buf), entry(1, &key_hi), entry(2, &win_buf)],
             ),
-            bg(&pipes.owner1, &[entry(3, &owner_buf), entry(4, &cover_buf)]),
+            bg(
+                &pipes.owner1,
+                &[
+                    entry(3, &owner_buf),
+                    entry(4, &cover_buf),
+                    entry(5, &extra_buf),
+                ],
+            ),
         ),
     };
     let setup_group = pipes.setup.as_ref().map(|(layout, _)| {
@@ -931,7 +946,8 @@ pub fn bake(
             pass.set_bind_group(0, &group0, &[]);
             pass.set_bind_group(1, &owner_group, &[]);
             let groups = (extra_owner.len() as u32).div_ceil(WORKGROUP);
-            let max = limits.max_compute_workgroups_per_dimension;
+            // Rows of 65535 workgroups, as the shaders index them.
+            let max = 65535;
             pass.dispatch_workgroups(groups.min(max), groups.div_ceil(max), 1);
         }
     }
@@ -1085,7 +1101,6 @@ pub fn bake(
         }
     }
     timings.readback_ms = ms(start);
-    let _ = Rect::full(width, height);
     Ok(GpuBake {
         map: TexelMap {
             width,
