@@ -131,12 +131,7 @@ pub fn bake(
         winner: winner.as_mut_ptr(),
     };
     // A bound on the coordinates, for the prisms' rounding margins.
-    let scale = {
-        let (lo, hi) = high.bounds;
-        (0..3)
-            .map(|k| lo[k].abs().max(hi[k].abs()) as f64)
-            .fold(0.0, f64::max)
-    };
+    let scale = high.coordinate_bound();
     let done = AtomicU64::new(0);
     let owner = &setup.owner[..];
     // Borrowed whole: the closure must capture the Sync wrapper, not its fields.
@@ -169,7 +164,9 @@ pub fn bake(
                     visit(tri, h);
                 }
             }
-            Candidates::Octree(tree) => tree.query(&Prism::new(lp, max_dist, scale), visit),
+            Candidates::Octree(tree) => tree.query(&Prism::new(lp, max_dist, scale), |tri, k| {
+                visit(tri, high.ids[k as usize])
+            }),
         }
         let d = done.fetch_add(1, Ordering::Relaxed) + 1;
         if d % 64 == 0 {

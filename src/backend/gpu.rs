@@ -548,23 +548,14 @@ pub fn bake(
     let pair_list: Option<Vec<[u32; 2]>> = match pairs {
         GpuPairs::All => None,
         GpuPairs::Tree(tree) => {
-            let mut compact = vec![u32::MAX; high.input_triangles];
-            for (k, &id) in high.ids.iter().enumerate() {
-                compact[id as usize] = k as u32;
-            }
-            let scale = {
-                let (lo, hi) = high.bounds;
-                (0..3)
-                    .map(|k| lo[k].abs().max(hi[k].abs()) as f64)
-                    .fold(0.0, f64::max)
-            };
+            let scale = high.coordinate_bound();
             let lists: Vec<Vec<[u32; 2]>> = (0..n_low)
                 .into_par_iter()
                 .map(|i| {
                     let mut v = Vec::new();
                     if let (Ok(lp), Some(_)) = (&setup.projections[i], setup.rects[i]) {
-                        tree.query(&Prism::new(lp, max_dist, scale), |_, h| {
-                            v.push([i as u32, compact[h as usize]]);
+                        tree.query(&Prism::new(lp, max_dist, scale), |_, k| {
+                            v.push([i as u32, k]);
                         });
                     }
                     v

@@ -102,16 +102,6 @@ impl Prism {
         Prism { planes }
     }
 
-    /// Classifies the box `[lo, hi]`.
-    #[inline]
-    #[must_use]
-    pub fn classify_box(&self, lo: [f32; 3], hi: [f32; 3]) -> Side {
-        self.classify(
-            [0, 1, 2].map(|k| 0.5 * (lo[k] as f64 + hi[k] as f64)),
-            [0, 1, 2].map(|k| 0.5 * (hi[k] as f64 - lo[k] as f64)),
-        )
-    }
-
     /// Classifies the box of centre `c` and half extent `h`.
     #[inline]
     #[must_use]

@@ -45,8 +45,8 @@ pub struct Octree {
     boxes: Vec<QueryBox>,
     /// Triangle corners in tree order.
     tris: Vec<[[f32; 3]; 3]>,
-    /// Input index of each triangle in tree order.
-    ids: Vec<u32>,
+    /// Index in the `HighMesh` arrays of each triangle in tree order.
+    index: Vec<u32>,
 }
 
 /// Sizes of a built tree, for reports.
@@ -120,14 +120,13 @@ impl Octree {
         let order: Vec<u32> = keyed.iter().map(|k| *k as u32).collect();
         let codes: Vec<u32> = keyed.iter().map(|k| (k >> 32) as u32).collect();
         let tris: Vec<[[f32; 3]; 3]> = order.par_iter().map(|&i| high.tris[i as usize]).collect();
-        let ids: Vec<u32> = order.par_iter().map(|&i| high.ids[i as usize]).collect();
         let boxes: Vec<([f32; 3], [f32; 3])> = tris.par_iter().map(tri_box).collect();
 
         let mut tree = Octree {
             nodes: Vec::with_capacity(2 * tris.len() / LEAF_SIZE + 1),
             boxes: Vec::new(),
             tris,
-            ids,
+            index: order,
         };
         tree.nodes.push(Node {
             lo: [0.0; 3],
@@ -203,9 +202,10 @@ impl Octree {
         node.leaf = false;
     }
 
-    /// Calls `f(corners, id)` for every triangle that may project onto the
+    /// Calls `f(corners, k)` for every triangle that may project onto the
     /// prism's triangle: those in nodes not wholly outside a plane, and not
-    /// themselves wholly outside one.
+    /// themselves wholly outside one. `k` indexes the `HighMesh` arrays; the
+    /// input index is `high.ids[k]`.
     #[inline]
     pub fn query(&self, prism: &Prism, mut f: impl FnMut(&[[f32; 3]; 3], u32)) {
         let mut stack = Vec::with_capacity(64);
@@ -217,13 +217,13 @@ impl Octree {
                 Side::Outside => {}
                 Side::Inside => {
                     for t in node.start as usize..node.end as usize {
-                        f(&self.tris[t], self.ids[t]);
+                        f(&self.tris[t], self.index[t]);
                     }
                 }
                 Side::Partial if node.leaf => {
                     for t in node.first as usize..(node.first + node.count) as usize {
                         if prism.may_touch(&self.tris[t]) {
-                            f(&self.tris[t], self.ids[t]);
+                            f(&self.tris[t], self.index[t]);
                         }
                     }
                 }
@@ -265,9 +265,9 @@ impl Octree {
     /// A description of the first broken invariant.
     pub fn validate(&self) -> Result<(), String> {
         let mut seen = vec![0u8; self.tris.len()];
-        let mut ids = self.ids.clone();
-        ids.sort_unstable();
-        if ids.windows(2).any(|w| w[0] == w[1]) {
+        let mut index = self.index.clone();
+        index.sort_unstable();
+        if index.windows(2).any(|w| w[0] == w[1]) {
             return Err("a triangle id appears twice".into());
         }
         let contains = |n: &Node, lo: [f32; 3], hi: [f32; 3]| {
@@ -290,7 +290,7 @@ impl Octree {
                     if !contains(n, lo, hi) {
                         return Err(format!(
                             "leaf {i} does not contain triangle {}",
-                            self.ids[t]
+                            self.index[t]
                         ));
                     }
                 }
@@ -316,7 +316,10 @@ impl Octree {
             }
         }
         if let Some(t) = seen.iter().position(|&s| s != 1) {
-            return Err(format!("triangle {} is in {} leaves", self.ids[t], seen[t]));
+            return Err(format!(
+                "triangle {} is in {} leaves",
+                self.index[t], seen[t]
+            ));
         }
         Ok(())
     }
@@ -348,7 +351,7 @@ mod tests {
     #[test]
     fn validate_catches_a_lost_or_doubled_triangle() {
         let mut t = tree();
-        t.ids[1] = t.ids[0];
+        t.index[1] = t.index[0];
         assert!(t.validate().unwrap_err().contains("twice"));
         let mut t = tree();
         let inner = t.nodes.iter().position(|n| !n.leaf).unwrap();

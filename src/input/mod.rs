@@ -257,6 +257,16 @@ pub struct HighMesh {
 }
 
 impl HighMesh {
+    /// The largest magnitude of any coordinate: what the culling planes'
+    /// rounding margins scale with.
+    #[must_use]
+    pub fn coordinate_bound(&self) -> f64 {
+        let (lo, hi) = self.bounds;
+        (0..3)
+            .map(|k| lo[k].abs().max(hi[k].abs()) as f64)
+            .fold(0.0, f64::max)
+    }
+
     /// Length of the bounding-box diagonal.
     #[must_use]
     pub fn diagonal(&self) -> f64 {
