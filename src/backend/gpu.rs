@@ -223,6 +223,7 @@ const PORTABLE_LOW_STRIDE: usize = 18;
 const REC_BYTES: u64 = 64;
 const WORKGROUP: u32 = 64;
 
+/// Twin of `Params` in `shaders/exact_common.wgsl`: keep them in step.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct ExactParams {
@@ -242,6 +243,7 @@ struct ExactParams {
     _pad: [u32; 2],
 }
 
+/// Twin of `Params` in `shaders/portable.wgsl`: keep them in step.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct PortableParams {
