@@ -128,17 +128,11 @@ proptest! {
 }
 
 proptest! {
-    // A fixed seed: the portable mode has a known limit (ARCHITECTURE.md), so
-    // this checks the same 40 cases every run; fuzzing explores.
-    #![proptest_config(ProptestConfig {
-        cases: 40,
-        rng_seed: proptest::test_runner::RngSeed::Fixed(0x5eed_d15b),
-        ..ProptestConfig::default()
-    })]
-    // D from 0.1: below it, steep surfaces break the displacement bound (see
-    // ARCHITECTURE.md, "The portable mode's known limit").
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    // D down to 1% of the unit-square scene: surfaces steep against D, where
+    // one corner snapped a unit away from the CPU's breaks the bound.
     #[test]
-    fn gpu_portable_is_within_the_portable_bounds(seed in any::<u64>(), n_high in 1usize..250, size in prop_oneof![Just(256u32), 16u32..128], d in 0.1f64..0.5, cull in any::<bool>()) {
+    fn gpu_portable_is_within_the_portable_bounds(seed in any::<u64>(), n_high in 1usize..250, size in prop_oneof![Just(256u32), 16u32..128], d in 0.01f64..0.5, cull in any::<bool>()) {
         cpu_and_gpu(seed, n_high, size, d, cull, GpuMode::Portable);
     }
 }
@@ -207,9 +201,11 @@ fn bunny_gpu_with_tree_equals_gpu_without() {
     let Some(pair) = bunny() else { return };
     let tree = Octree::build(&pair.high);
     let d = pair.default_max_dist();
-    // The portable mode draws every pair without the tree: 236 million on a
-    // software rasterizer is minutes, so it is checked on random pairs below.
-    for (size, mode) in [(256, GpuMode::Exact), (1024, GpuMode::Exact)] {
+    for (size, mode) in [
+        (256, GpuMode::Exact),
+        (1024, GpuMode::Exact),
+        (256, GpuMode::Portable),
+    ] {
         let setup = LowSetup::new(&pair.low, size, size);
         let t = gpu::bake(
             gpu,

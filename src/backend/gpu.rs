@@ -4,8 +4,10 @@
 //! Two modes. [`GpuMode::Exact`] (`gpu-exact`) projects and recomputes every
 //! depth in 64-bit shader floats, in the CPU's order of operations, and is
 //! bit for bit with the CPU; it needs `SHADER_F64` and `SHADER_INT64`.
-//! [`GpuMode::Portable`] (`gpu`) does the same work in 32-bit floats on any
-//! adapter, within the portable bounds of SPEC 9.
+//! [`GpuMode::Portable`] (`gpu`) does the same work on any adapter with
+//! 32-bit floats for depths and 32-bit integers for the projection, so that
+//! corners snap where the CPU's do; it stays within the portable bounds of
+//! SPEC 9.
 //!
 //! Per texel the winner is resolved with 32-bit atomics in fragment
 //! shaders, in passes over the same draw: the smallest depth's bits (high
@@ -13,8 +15,8 @@
 //! among fragments of that depth. Positions reach the rasterizer already
 //! snapped to 1/256 texel, so it rounds nothing; the viewport is the largest
 //! the adapter allows, centred on the map, so nothing near the map is
-//! clipped. In the exact mode a pair reaching beyond the viewport would be
-//! clipped: the setup pass lists it, and the CPU reference bakes it and
+//! clipped. A pair reaching beyond the viewport would be clipped: the
+//! set-up pass lists it, and the CPU reference bakes it and
 //! merges it in (in practice only UV slivers and vertices far outside the
 //! map do that). The pairs come from the culling tree, or from every low
 //! and high triangle in batches.
@@ -36,12 +38,14 @@ use crate::owner::{LowSetup, NONE};
 /// `(name, source, needs 64-bit floats)`.
 #[must_use]
 pub fn shaders() -> Vec<(&'static str, String, bool)> {
-    let common = include_str!("../../shaders/exact_common.wgsl");
+    let exact = include_str!("../../shaders/exact_common.wgsl");
+    let portable = include_str!("../../shaders/portable_common.wgsl");
+    let owner = include_str!("../../shaders/owner.wgsl");
     vec![
         (
             "exact_setup",
             format!(
-                "{common}\n{}",
+                "{exact}\n{}",
                 include_str!("../../shaders/exact_setup.wgsl")
             ),
             true,
@@ -49,14 +53,25 @@ pub fn shaders() -> Vec<(&'static str, String, bool)> {
         (
             "exact_raster",
             format!(
-                "{common}\n{}",
+                "{exact}\n{}\n{owner}",
                 include_str!("../../shaders/exact_raster.wgsl")
             ),
             true,
         ),
         (
-            "portable",
-            include_str!("../../shaders/portable.wgsl").to_string(),
+            "portable_setup",
+            format!(
+                "{portable}\n{}",
+                include_str!("../../shaders/portable_setup.wgsl")
+            ),
+            false,
+        ),
+        (
+            "portable_raster",
+            format!(
+                "{portable}\n{}\n{owner}",
+                include_str!("../../shaders/portable_raster.wgsl")
+            ),
             false,
         ),
     ]
@@ -203,7 +218,7 @@ pub struct GpuTimings {
     pub pairs: u64,
     /// Batches (submissions).
     pub batches: u32,
-    /// Pairs reaching beyond the viewport, baked on the CPU (exact mode).
+    /// Pairs reaching beyond the viewport, baked on the CPU.
     pub fallback_pairs: u64,
 }
 
@@ -219,8 +234,14 @@ pub struct GpuBake {
 }
 
 const LOW_STRIDE: usize = 16;
-const PORTABLE_LOW_STRIDE: usize = 18;
-const REC_BYTES: u64 = 64;
+const PORTABLE_LOW_STRIDE: usize = 24;
+/// Bytes of one `PairRec` in each mode's shaders.
+const fn rec_bytes(mode: GpuMode) -> u64 {
+    match mode {
+        GpuMode::Exact => 64,
+        GpuMode::Portable => 48,
+    }
+}
 const WORKGROUP: u32 = 64;
 
 /// Twin of `Params` in `shaders/exact_common.wgsl`: keep them in step.
@@ -243,7 +264,7 @@ struct ExactParams {
     _pad: [u32; 2],
 }
 
-/// Twin of `Params` in `shaders/portable.wgsl`: keep them in step.
+/// Twin of `Params` in `shaders/portable_common.wgsl`: keep them in step.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct PortableParams {
@@ -259,15 +280,94 @@ struct PortableParams {
     view_x0: f32,
     view_y0: f32,
     view_size: f32,
+    fixed_exp: i32,
+    guard: u32,
+    _pad: [u32; 2],
+}
+
+/// The integer projection of the portable mode (shaders/portable_setup.wgsl):
+/// world positions as 64-bit integers times `2^-exp`, so that differences
+/// are exact, with `|position| < 2^61`.
+struct FixedGrid {
+    exp: i32,
+}
+
+impl FixedGrid {
+    fn new(high: &HighMesh, setup: &LowSetup) -> FixedGrid {
+        let (lo, hi) = high.bounds;
+        let mut big = lo
+            .iter()
+            .chain(&hi)
+            .fold(0f64, |m, &c| m.max((c as f64).abs()));
+        for lp in setup.projections.iter().flatten() {
+            big = big.max(lp.p0.abs().max_element());
+        }
+        // |c| < 2^(e + 1) <= 2^61 after scaling by 2^(60 - e).
+        let exp = if big > 0.0 { 60 - exponent(big) } else { 0 };
+        FixedGrid { exp }
+    }
+
+    /// A coordinate as two's complement limbs, low first.
+    fn limbs(&self, c: f64) -> [u32; 2] {
+        let q = (c * pow2(self.exp)).round_ties_even() as i64;
+        [q as u32, (q >> 32) as u32]
+    }
+
+    /// The shader's record of one low triangle (`LOW_STRIDE` words).
+    fn low_record(&self, lp: &crate::projection::LowProjection, out: &mut [u32]) {
+        for (k, c) in lp.p0.to_array().into_iter().enumerate() {
+            out[2 * k..2 * k + 2].copy_from_slice(&self.limbs(c));
+        }
+        for (k, c) in lp.n.to_array().into_iter().enumerate() {
+            out[6 + k] = (c as f32).to_bits();
+        }
+        for (row, (r, s0)) in [(lp.rx, lp.s[0].x), (lp.ry, lp.s[0].y)]
+            .into_iter()
+            .enumerate()
+        {
+            // The row in units (1/256 texel) per world unit, as 31-bit
+            // integers times 2^-f; products carry exp + f fraction bits,
+            // shifted down to 32.
+            let r = r * 256.0;
+            let big = r.abs().max_element();
+            let mut f = if big > 0.0 { 30 - exponent(big) } else { 0 };
+            // Only for a row beyond 2^(exp - 2) units per world unit, that
+            // is never for triangles that f32 positions can tell apart.
+            f = f.max(32 - self.exp);
+            for (k, c) in r.to_array().into_iter().enumerate() {
+                let m = (c * pow2(f)).round_ties_even();
+                out[9 + 3 * row + k] = (m.clamp(-(i32::MAX as f64), i32::MAX as f64) as i32) as u32;
+            }
+            out[15 + row] = (self.exp + f - 32).clamp(0, 95) as u32;
+            let s = (s0 * 256.0 * pow2(32)).round_ties_even() as i128;
+            out[17 + 3 * row..20 + 3 * row].copy_from_slice(&[
+                s as u32,
+                (s >> 32) as u32,
+                (s >> 64) as u32,
+            ]);
+        }
+        out[23] = 1;
+    }
+}
+
+/// `floor(log2(x))` of a positive finite `x`.
+fn exponent(x: f64) -> i32 {
+    x.log2().floor() as i32
+}
+
+/// `2^e` for any `e` of an `f64` exponent's range.
+fn pow2(e: i32) -> f64 {
+    2f64.powi(e)
 }
 
 struct Pipelines {
     layout0: wgpu::BindGroupLayout,
     bake1: wgpu::BindGroupLayout,
     owner1: wgpu::BindGroupLayout,
-    setup: Option<(wgpu::BindGroupLayout, wgpu::ComputePipeline)>,
+    setup_layout: wgpu::BindGroupLayout,
+    setup: wgpu::ComputePipeline,
     owner: wgpu::RenderPipeline,
-    apply_owner: Option<wgpu::ComputePipeline>,
+    apply_owner: wgpu::ComputePipeline,
     /// The depth passes, in order.
     passes: Vec<wgpu::RenderPipeline>,
 }
@@ -314,112 +414,66 @@ impl Pipelines {
                 entries,
             })
         };
-        let mut sources = shaders().into_iter().map(|(n, s, _)| (n, s));
-        let (setup_src, raster_src, portable_src) = (
-            sources.next().unwrap().1,
-            sources.next().unwrap().1,
-            sources.next().unwrap().1,
-        );
-        let (layout0, bake1, owner1, raster_module, setup) = match mode {
-            GpuMode::Exact => {
-                let layout0 = bgl(
-                    "exact raster 0",
-                    &[
-                        uniform(0, raster),
-                        storage(1, raster, true),
-                        storage(5, raster, true),
-                        storage(7, raster, true),
-                    ],
-                );
-                let bake1 = bgl(
-                    "exact bake 1",
-                    &[
-                        storage(0, S::FRAGMENT, true),
-                        storage(1, S::FRAGMENT, false),
-                        storage(2, S::FRAGMENT, false),
-                        storage(3, S::FRAGMENT, false),
-                    ],
-                );
-                let owner1 = bgl(
-                    "exact owner 1",
-                    &[
-                        storage(4, S::FRAGMENT | S::COMPUTE, false),
-                        storage(5, S::FRAGMENT | S::COMPUTE, false),
-                        storage(6, S::COMPUTE, true),
-                    ],
-                );
-                let setup_bgl = bgl(
-                    "exact setup 0",
-                    &[
-                        uniform(0, S::COMPUTE),
-                        storage(1, S::COMPUTE, true),
-                        storage(2, S::COMPUTE, true),
-                        storage(3, S::COMPUTE, true),
-                        storage(4, S::COMPUTE, true),
-                        storage(5, S::COMPUTE, false),
-                        storage(6, S::COMPUTE, false),
-                        storage(7, S::COMPUTE, false),
-                    ],
-                );
-                let setup_module = module("exact setup", setup_src);
-                let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                    label: Some("exact setup"),
-                    bind_group_layouts: &[Some(&setup_bgl)],
-                    immediate_size: 0,
-                });
-                let setup = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some("exact setup"),
-                    layout: Some(&layout),
-                    module: &setup_module,
-                    entry_point: Some("setup"),
-                    compilation_options: Default::default(),
-                    cache: None,
-                });
-                (
-                    layout0,
-                    bake1,
-                    owner1,
-                    module("exact raster", raster_src),
-                    Some((setup_bgl, setup)),
-                )
-            }
-            GpuMode::Portable => {
-                let layout0 = bgl(
-                    "portable 0",
-                    &[
-                        uniform(0, raster),
-                        storage(1, raster, true),
-                        storage(2, raster, true),
-                        storage(3, raster, true),
-                        storage(4, raster, true),
-                        storage(5, raster, true),
-                    ],
-                );
-                let bake1 = bgl(
-                    "portable bake 1",
-                    &[
-                        storage(0, S::FRAGMENT, true),
-                        storage(1, S::FRAGMENT, false),
-                        storage(2, S::FRAGMENT, false),
-                    ],
-                );
-                let owner1 = bgl(
-                    "portable owner 1",
-                    &[
-                        storage(3, S::FRAGMENT | S::COMPUTE, false),
-                        storage(4, S::FRAGMENT | S::COMPUTE, false),
-                        storage(5, S::COMPUTE, true),
-                    ],
-                );
-                (
-                    layout0,
-                    bake1,
-                    owner1,
-                    module("portable", portable_src),
-                    None,
-                )
-            }
+        let sources: Vec<String> = shaders().into_iter().map(|(_, s, _)| s).collect();
+        let (setup_src, raster_src, name) = match mode {
+            GpuMode::Exact => (&sources[0], &sources[1], "exact"),
+            GpuMode::Portable => (&sources[2], &sources[3], "portable"),
         };
+        // Both modes bind the same buffers but the depth keys: two words
+        // of f64 bits in the exact mode, one of f32 bits in the portable.
+        let layout0 = bgl(
+            name,
+            &[
+                uniform(0, raster),
+                storage(1, raster, true),
+                storage(5, raster, true),
+                storage(7, raster, true),
+            ],
+        );
+        let keys: &[u32] = match mode {
+            GpuMode::Exact => &[1, 2, 3],
+            GpuMode::Portable => &[1, 2],
+        };
+        let bake1_entries: Vec<_> = std::iter::once(storage(0, S::FRAGMENT, true))
+            .chain(keys.iter().map(|&b| storage(b, S::FRAGMENT, false)))
+            .collect();
+        let bake1 = bgl(name, &bake1_entries);
+        let owner1 = bgl(
+            name,
+            &[
+                storage(4, S::FRAGMENT | S::COMPUTE, false),
+                storage(5, S::FRAGMENT | S::COMPUTE, false),
+                storage(6, S::COMPUTE, true),
+            ],
+        );
+        let setup_bgl = bgl(
+            name,
+            &[
+                uniform(0, S::COMPUTE),
+                storage(1, S::COMPUTE, true),
+                storage(2, S::COMPUTE, true),
+                storage(3, S::COMPUTE, true),
+                storage(4, S::COMPUTE, true),
+                storage(5, S::COMPUTE, false),
+                storage(6, S::COMPUTE, false),
+                storage(7, S::COMPUTE, false),
+            ],
+        );
+        let setup_module = module(name, setup_src.clone());
+        let setup_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(name),
+            bind_group_layouts: &[Some(&setup_bgl)],
+            immediate_size: 0,
+        });
+        let setup = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(name),
+            layout: Some(&setup_layout),
+            module: &setup_module,
+            entry_point: Some("setup"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        let raster_module = module(name, raster_src.clone());
         let layout = |second: &wgpu::BindGroupLayout| {
             device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
                 label: None,
@@ -461,30 +515,27 @@ impl Pipelines {
             })
         };
         let owner = render("vs_owner", "fs_owner", &owner_layout);
-        let passes = match mode {
-            GpuMode::Exact => ["fs_hi", "fs_lo", "fs_win"]
-                .iter()
-                .map(|f| render("vs_pairs", f, &bake_layout))
-                .collect(),
-            GpuMode::Portable => ["fs_key", "fs_win"]
-                .iter()
-                .map(|f| render("vs_pairs", f, &bake_layout))
-                .collect(),
+        let fragments: &[&str] = match mode {
+            GpuMode::Exact => &["fs_hi", "fs_lo", "fs_win"],
+            GpuMode::Portable => &["fs_key", "fs_win"],
         };
-        let apply_owner = Some(()).map(|()| {
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some("apply owner"),
-                layout: Some(&owner_layout),
-                module: &raster_module,
-                entry_point: Some("apply_owner"),
-                compilation_options: Default::default(),
-                cache: None,
-            })
+        let passes = fragments
+            .iter()
+            .map(|f| render("vs_pairs", f, &bake_layout))
+            .collect();
+        let apply_owner = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("apply owner"),
+            layout: Some(&owner_layout),
+            module: &raster_module,
+            entry_point: Some("apply_owner"),
+            compilation_options: Default::default(),
+            cache: None,
         });
         Pipelines {
             layout0,
             bake1,
             owner1,
+            setup_layout: setup_bgl,
             setup,
             owner,
             apply_owner,
@@ -603,83 +654,59 @@ pub fn bake(
                 | wgpu::BufferUsages::COPY_DST,
         })
     };
-    let low_buf;
-    let mut low_fixed = Vec::with_capacity(n_low * 3);
-    let mut low_uv: Vec<[f32; 2]> = Vec::new();
-    match mode {
+    let fixed = FixedGrid::new(high, setup);
+    // The owner pass draws each low triangle at its CPU-snapped corners;
+    // one it must not draw gets three equal corners.
+    let mut low_fixed = vec![[0i32; 2]; n_low * 3];
+    for (i, p) in setup.projections.iter().enumerate() {
+        if let Ok(lp) = p {
+            if drawn_by_gpu(lp, i, &mut extra_owner) {
+                for (j, v) in lp.snapped.iter().enumerate() {
+                    low_fixed[3 * i + j] = [v[0] as i32, v[1] as i32];
+                }
+            }
+        }
+    }
+    let low_buf = match mode {
         GpuMode::Exact => {
             let mut data = vec![0f64; n_low * LOW_STRIDE];
             for (i, p) in setup.projections.iter().enumerate() {
-                let d = &mut data[i * LOW_STRIDE..(i + 1) * LOW_STRIDE];
-                match p {
-                    Ok(lp) => {
-                        d[..14].copy_from_slice(&[
-                            lp.p0.x, lp.p0.y, lp.p0.z, lp.rx.x, lp.rx.y, lp.rx.z, lp.ry.x, lp.ry.y,
-                            lp.ry.z, lp.n.x, lp.n.y, lp.n.z, lp.s[0].x, lp.s[0].y,
-                        ]);
-                        d[14] = 1.0;
-                        if drawn_by_gpu(lp, i, &mut extra_owner) {
-                            d[15] = 1.0;
-                        }
-                        for v in lp.snapped {
-                            let c = |c: i64| if c.abs() <= guard { c as i32 } else { 0 };
-                            low_fixed.push([c(v[0]), c(v[1])]);
-                        }
-                    }
-                    Err(_) => low_fixed.extend([[0i32; 2]; 3]),
+                if let Ok(lp) = p {
+                    data[i * LOW_STRIDE..i * LOW_STRIDE + 15].copy_from_slice(&[
+                        lp.p0.x, lp.p0.y, lp.p0.z, lp.rx.x, lp.rx.y, lp.rx.z, lp.ry.x, lp.ry.y,
+                        lp.ry.z, lp.n.x, lp.n.y, lp.n.z, lp.s[0].x, lp.s[0].y, 1.0,
+                    ]);
                 }
             }
-            low_buf = storage_buf("low", bytemuck::cast_slice(&data));
+            storage_buf("low", bytemuck::cast_slice(&data))
         }
         GpuMode::Portable => {
-            let mut data = vec![0f32; n_low * PORTABLE_LOW_STRIDE];
+            let mut data = vec![0u32; n_low * PORTABLE_LOW_STRIDE];
             for (i, p) in setup.projections.iter().enumerate() {
                 if let Ok(lp) = p {
-                    // Rows and S0 times 256 (exact); S0 split into fraction
-                    // and integer part.
-                    let (rx, ry, s0) = (lp.rx * 256.0, lp.ry * 256.0, lp.s[0] * 256.0);
-                    let (ix, iy) = (s0.x.floor(), s0.y.floor());
-                    let v = [
-                        lp.p0.x,
-                        lp.p0.y,
-                        lp.p0.z,
-                        lp.n.x,
-                        lp.n.y,
-                        lp.n.z,
-                        rx.x,
-                        rx.y,
-                        rx.z,
-                        ry.x,
-                        ry.y,
-                        ry.z,
-                        s0.x - ix,
-                        s0.y - iy,
-                        ix,
-                        iy,
-                        1.0,
-                        drawn_by_gpu(lp, i, &mut extra_owner) as u8 as f64,
-                    ];
                     let d = &mut data[i * PORTABLE_LOW_STRIDE..(i + 1) * PORTABLE_LOW_STRIDE];
-                    for (d, v) in d.iter_mut().zip(v) {
-                        *d = v as f32;
-                    }
+                    fixed.low_record(lp, d);
                 }
             }
-            low_buf = storage_buf("low", bytemuck::cast_slice(&data));
+            storage_buf("low", bytemuck::cast_slice(&data))
         }
-    }
-    if mode == GpuMode::Portable {
-        // The portable owner pass works from the UVs themselves.
-        low_uv = vec![[0.0; 2]; n_low * 3];
-        for (i, t) in (0..n_low).zip(setup_uvs(setup)) {
-            low_uv[3 * i..3 * i + 3].copy_from_slice(&t);
+    };
+    let high_buf = match mode {
+        GpuMode::Exact => {
+            let flat: Vec<f32> = high.tris.iter().flatten().flatten().copied().collect();
+            storage_buf("high", bytemuck::cast_slice(&flat))
         }
-    }
-    let high_flat: Vec<f32> = high.tris.iter().flatten().flatten().copied().collect();
-    let high_buf = storage_buf("high", bytemuck::cast_slice(&high_flat));
+        GpuMode::Portable => {
+            let flat: Vec<[u32; 2]> = high
+                .tris
+                .par_iter()
+                .flat_map_iter(|t| t.iter().flatten().map(|&c| fixed.limbs(c as f64)))
+                .collect();
+            storage_buf("high", bytemuck::cast_slice(&flat))
+        }
+    };
     let ids_buf = storage_buf("high ids", bytemuck::cast_slice(&high.ids));
     let fixed_buf = storage_buf("low fixed", bytemuck::cast_slice(&low_fixed));
-    let uv_buf = storage_buf("low uv", bytemuck::cast_slice(&low_uv));
     let texel_buf = |label: &str, init: u32| {
         storage_buf(label, bytemuck::cast_slice(&vec![init; texels as usize]))
     };
@@ -701,7 +728,7 @@ pub fn bake(
     let max_binding = limits
         .max_storage_buffer_binding_size
         .min(limits.max_buffer_size.min(u32::MAX as u64));
-    let cap = (max_binding / REC_BYTES)
+    let cap = (max_binding / rec_bytes(mode))
         .min(1 << 22)
         .min(WORKGROUP as u64 * limits.max_compute_workgroups_per_dimension as u64)
         as usize;
@@ -742,11 +769,7 @@ pub fn bake(
     });
     let recs_buf = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("pair records"),
-        size: if mode == GpuMode::Exact {
-            batch_pairs * REC_BYTES
-        } else {
-            16
-        },
+        size: batch_pairs * rec_bytes(mode),
         usage: wgpu::BufferUsages::STORAGE,
         mapped_at_creation: false,
     });
@@ -791,76 +814,51 @@ pub fn bake(
             entries,
         })
     };
-    let (group0, bake_group, owner_group) = match mode {
-        GpuMode::Exact => (
-            bg(
-                &pipes.layout0,
-                &[
-                    entry(0, &params_buf),
-                    entry(1, &low_buf),
-                    entry(5, &recs_buf),
-                    entry(7, &fixed_buf),
-                ],
-            ),
-            bg(
-                &pipes.bake1,
-                &[
-                    entry(0, &owner_buf),
-                    entry(1, &key_hi),
-                    entry(2, &key_lo),
-                    entry(3, &win_buf),
-                ],
-            ),
-            bg(
-                &pipes.owner1,
-                &[
-                    entry(4, &owner_buf),
-                    entry(5, &cover_buf),
-                    entry(6, &extra_buf),
-                ],
-            ),
+    let group0 = bg(
+        &pipes.layout0,
+        &[
+            entry(0, &params_buf),
+            entry(1, &low_buf),
+            entry(5, &recs_buf),
+            entry(7, &fixed_buf),
+        ],
+    );
+    let bake_group = match mode {
+        GpuMode::Exact => bg(
+            &pipes.bake1,
+            &[
+                entry(0, &owner_buf),
+                entry(1, &key_hi),
+                entry(2, &key_lo),
+                entry(3, &win_buf),
+            ],
         ),
-        GpuMode::Portable => (
-            bg(
-                &pipes.layout0,
-                &[
-                    entry(0, &params_buf),
-                    entry(1, &low_buf),
-                    entry(2, &high_buf),
-                    entry(3, &ids_buf),
-                    entry(4, &pairs_buf),
-                    entry(5, &uv_buf),
-                ],
-            ),
-            bg(
-                &pipes.bake1,
-                &[entry(0, &owner_buf), entry(1, &key_hi), entry(2, &win_buf)],
-            ),
-            bg(
-                &pipes.owner1,
-                &[
-                    entry(3, &owner_buf),
-                    entry(4, &cover_buf),
-                    entry(5, &extra_buf),
-                ],
-            ),
+        GpuMode::Portable => bg(
+            &pipes.bake1,
+            &[entry(0, &owner_buf), entry(1, &key_hi), entry(2, &win_buf)],
         ),
     };
-    let setup_group = pipes.setup.as_ref().map(|(layout, _)| {
-        bg(
-            layout,
-            &[
-                entry(0, &params_buf),
-                entry(1, &low_buf),
-                entry(2, &high_buf),
-                entry(3, &ids_buf),
-                entry(4, &pairs_buf),
-                entry(5, &recs_buf),
-                entry(6, &fallback_buf),
-                entry(7, &indirect_buf),
-            ],
-        )
-    });
+    let owner_group = bg(
+        &pipes.owner1,
+        &[
+            entry(4, &owner_buf),
+            entry(5, &cover_buf),
+            entry(6, &extra_buf),
+        ],
+    );
+    let setup_group = bg(
+        &pipes.setup_layout,
+        &[
+            entry(0, &params_buf),
+            entry(1, &low_buf),
+            entry(2, &high_buf),
+            entry(3, &ids_buf),
+            entry(4, &pairs_buf),
+            entry(5, &recs_buf),
+            entry(6, &fallback_buf),
+            entry(7, &indirect_buf),
+        ],
+    );
     let timestamps = device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
     let query_set = timestamps.then(|| {
         device.create_query_set(&wgpu::QuerySetDescriptor {
@@ -901,6 +899,9 @@ pub fn bake(
                 view_x0,
                 view_y0,
                 view_size: view as f32,
+                fixed_exp: fixed.exp,
+                guard: guard as u32,
+                _pad: [0; 2],
             })
             .to_vec(),
         }
@@ -932,10 +933,10 @@ pub fn bake(
         pass.set_bind_group(1, &owner_group, &[]);
         pass.draw(0..(n_low * 3) as u32, 0..1);
     }
-    if let Some(apply) = &pipes.apply_owner {
-        if !extra_owner.is_empty() {
+    if !extra_owner.is_empty() {
+        {
             let mut pass = enc.begin_compute_pass(&Default::default());
-            pass.set_pipeline(apply);
+            pass.set_pipeline(&pipes.apply_owner);
             pass.set_bind_group(0, &group0, &[]);
             pass.set_bind_group(1, &owner_group, &[]);
             let groups = (extra_owner.len() as u32).div_ceil(WORKGROUP);
@@ -959,10 +960,10 @@ pub fn bake(
         gpu.queue
             .write_buffer(&indirect_buf, 0, bytemuck::cast_slice(&[0u32, 1, 0, 0]));
         let mut enc = device.create_command_encoder(&Default::default());
-        if let (Some((_, setup_pipe)), Some(group)) = (&pipes.setup, &setup_group) {
+        {
             let mut pass = enc.begin_compute_pass(&Default::default());
-            pass.set_pipeline(setup_pipe);
-            pass.set_bind_group(0, group, &[]);
+            pass.set_pipeline(&pipes.setup);
+            pass.set_bind_group(0, &setup_group, &[]);
             pass.dispatch_workgroups(count.div_ceil(WORKGROUP), 1, 1);
         }
         let last_batch = b + 1 == batches.len();
@@ -988,11 +989,7 @@ pub fn bake(
             pass.set_pipeline(pipe);
             pass.set_bind_group(0, &group0, &[]);
             pass.set_bind_group(1, &bake_group, &[]);
-            if mode == GpuMode::Exact {
-                pass.draw_indirect(&indirect_buf, 0);
-            } else {
-                pass.draw(0..count * 3, 0..1);
-            }
+            pass.draw_indirect(&indirect_buf, 0);
         }
         gpu.queue.submit([enc.finish()]);
     }
@@ -1021,10 +1018,14 @@ pub fn bake(
 
     // Read back.
     let start = Instant::now();
-    let mut reads: Vec<&wgpu::Buffer> = vec![&owner_buf, &cover_buf, &key_hi, &key_lo, &win_buf];
-    if mode == GpuMode::Exact {
-        reads.push(&fallback_buf);
-    }
+    let mut reads: Vec<&wgpu::Buffer> = vec![
+        &owner_buf,
+        &cover_buf,
+        &key_hi,
+        &key_lo,
+        &win_buf,
+        &fallback_buf,
+    ];
     let ts_buf = query_set.as_ref().map(|q| {
         let resolve = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("timestamps"),
@@ -1064,12 +1065,12 @@ pub fn bake(
             (true, GpuMode::Portable) => f32::from_bits(hi[t]) as f64,
         })
         .collect();
-    if mode == GpuMode::Exact {
+    {
         let fb = words(5);
         let count = fb[0] as u64;
         if count > FALLBACK_CAP {
             return Err(Error::Gpu(format!(
-                "{count} pairs reach beyond the viewport, more than the {FALLBACK_CAP} the exact mode hands to the CPU"
+                "{count} pairs reach beyond the viewport, more than the {FALLBACK_CAP} the GPU path hands to the CPU"
             )));
         }
         timings.fallback_pairs = count;
@@ -1146,19 +1147,6 @@ fn begin_pass<'e>(
     pass
 }
 
-/// The UVs of every low triangle, from the set-up's screen positions.
-fn setup_uvs(setup: &LowSetup) -> Vec<[[f32; 2]; 3]> {
-    let (w, h) = (setup.width as f64, setup.height as f64);
-    setup
-        .projections
-        .iter()
-        .map(|p| match p {
-            Ok(lp) => lp.s.map(|s| [(s.x / w) as f32, (1.0 - s.y / h) as f32]),
-            Err(_) => [[0.0; 2]; 3],
-        })
-        .collect()
-}
-
 /// Copies buffers to mappable ones and reads them.
 fn read_buffers(gpu: &Gpu, bufs: &[&wgpu::Buffer]) -> Result<Vec<Vec<u8>>> {
     let device = &gpu.device;
@@ -1195,4 +1183,191 @@ fn read_buffers(gpu: &Gpu, bufs: &[&wgpu::Buffer]) -> Result<Vec<Vec<u8>>> {
             Ok(v)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::Pair;
+    use crate::raster::snap;
+
+    /// The shader's integer projection, in `i128`.
+    fn snap_like_the_shader(rec: &[u32], high: [u32; 6], row: usize) -> i64 {
+        let word = |i: usize| rec[i];
+        let fixed = |lo: u32, hi: u32| ((hi as u64) << 32 | lo as u64) as i64 as i128;
+        let mut acc: i128 = 0;
+        for c in 0..3 {
+            let d = fixed(high[2 * c], high[2 * c + 1]) - fixed(word(2 * c), word(2 * c + 1));
+            acc += word(9 + 3 * row + c) as i32 as i128 * d;
+        }
+        let s0 = (word(17 + 3 * row) as i128)
+            | (word(18 + 3 * row) as i128) << 32
+            | ((word(19 + 3 * row) as i32 as i128) << 64);
+        let v = (acc >> word(15 + row)) + s0;
+        let (int, frac) = (v >> 32, v & 0xffff_ffff);
+        let up = frac > 1 << 31 || (frac == 1 << 31 && int & 1 == 1);
+        (int + up as i128) as i64
+    }
+
+    #[test]
+    fn the_portable_integer_projection_snaps_as_the_cpu() {
+        let (high, low) = crate::samples::random_pair(7, 40, 200);
+        let pair = Pair::new(&high, &low).unwrap();
+        let setup = LowSetup::new(&pair.low, 64, 64);
+        let grid = FixedGrid::new(&pair.high, &setup);
+        let (mut same, mut all) = (0, 0);
+        for lp in setup.projections.iter().flatten() {
+            let mut rec = [0u32; PORTABLE_LOW_STRIDE];
+            grid.low_record(lp, &mut rec);
+            for t in &pair.high.tris {
+                for p in t {
+                    let mut h = [0u32; 6];
+                    for c in 0..3 {
+                        h[2 * c..2 * c + 2].copy_from_slice(&grid.limbs(p[c] as f64));
+                    }
+                    let (x, y, _) = lp.project(*p);
+                    for (row, s) in [x, y].into_iter().enumerate() {
+                        all += 1;
+                        same += (snap(s).unwrap() == snap_like_the_shader(&rec, h, row)) as u32;
+                    }
+                }
+            }
+        }
+        assert_eq!(same, all);
+    }
+
+    /// The shader's own projection, run as a compute pass: for every high
+    /// corner `k`, both snapped coordinates against low record 0.
+    const PROBE: &str = "
+@group(0) @binding(9) var<storage, read_write> probe_out: array<f32>;
+@compute @workgroup_size(1)
+fn probe(@builtin(global_invocation_id) gid: vec3<u32>) {
+    var d: array<vec2<u32>, 3>;
+    for (var c = 0u; c < 3u; c++) {
+        d[c] = sub64(fixed_corner(gid.x, 0u, c), vec2<u32>(low[2u * c], low[2u * c + 1u]));
+    }
+    probe_out[2u * gid.x] = f32(snap_row(0u, 0u, d));
+    probe_out[2u * gid.x + 1u] = f32(snap_row(0u, 1u, d));
+}
+";
+
+    fn probe_pipeline(device: &wgpu::Device) -> wgpu::ComputePipeline {
+        let src = format!("{}\n{PROBE}", shaders()[2].1);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("probe"),
+            source: wgpu::ShaderSource::Wgsl(src.into()),
+        });
+        device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: None,
+            layout: None,
+            module: &module,
+            entry_point: Some("probe"),
+            compilation_options: Default::default(),
+            cache: None,
+        })
+    }
+
+    fn run_probe(
+        gpu: &Gpu,
+        pipe: &wgpu::ComputePipeline,
+        rec: &[u32],
+        highs: &[[u32; 18]],
+    ) -> Vec<f32> {
+        let device = &gpu.device;
+        let buf = |data: &[u8], usage| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: None,
+                contents: data,
+                usage,
+            })
+        };
+        use wgpu::BufferUsages as U;
+        let low = buf(bytemuck::cast_slice(rec), U::STORAGE);
+        let high = buf(bytemuck::cast_slice(highs), U::STORAGE);
+        let out = buf(&vec![0u8; highs.len() * 8], U::STORAGE | U::COPY_SRC);
+        let params = PortableParams {
+            guard: i32::MAX as u32,
+            ..bytemuck::Zeroable::zeroed()
+        };
+        let params = buf(bytemuck::bytes_of(&params), U::UNIFORM);
+        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &pipe.get_bind_group_layout(0),
+            entries: &[
+                entry(0, &params),
+                entry(1, &low),
+                entry(2, &high),
+                entry(9, &out),
+            ],
+        });
+        let mut enc = device.create_command_encoder(&Default::default());
+        {
+            let mut pass = enc.begin_compute_pass(&Default::default());
+            pass.set_pipeline(pipe);
+            pass.set_bind_group(0, &group, &[]);
+            pass.dispatch_workgroups(highs.len() as u32, 1, 1);
+        }
+        gpu.queue.submit([enc.finish()]);
+        let bytes = read_buffers(gpu, &[&out]).unwrap().remove(0);
+        bytemuck::cast_slice(&bytes).to_vec()
+    }
+
+    #[test]
+    fn the_portable_shader_snaps_as_the_cpu() {
+        let gpu = match Gpu::acquire() {
+            Ok(g) => g,
+            Err(e) if std::env::var_os("DISPBAKE_NO_GPU").is_some() => {
+                eprintln!("SKIPPED: no GPU and DISPBAKE_NO_GPU is set ({e})");
+                return;
+            }
+            Err(e) => panic!("{e}"),
+        };
+        let (high, low) = crate::samples::random_pair(11, 30, 300);
+        let pair = Pair::new(&high, &low).unwrap();
+        let setup = LowSetup::new(&pair.low, 256, 256);
+        let grid = FixedGrid::new(&pair.high, &setup);
+        let highs: Vec<[u32; 18]> = pair
+            .high
+            .tris
+            .iter()
+            .map(|t| {
+                let mut h = [0u32; 18];
+                for c in 0..3 {
+                    h[2 * c..2 * c + 2].copy_from_slice(&grid.limbs(t[0][c] as f64));
+                }
+                h
+            })
+            .collect();
+        // The shader computes exactly what the emulation does; the CPU's
+        // f64 may differ from both only within its rounding of a tie.
+        let (mut bad, mut near_ties, mut all) = (Vec::new(), 0, 0);
+        let pipe = probe_pipeline(&gpu.device);
+        for lp in setup.projections.iter().flatten() {
+            let mut rec = vec![0u32; PORTABLE_LOW_STRIDE];
+            grid.low_record(lp, &mut rec);
+            let got = run_probe(&gpu, &pipe, &rec, &highs);
+            for (k, t) in pair.high.tris.iter().enumerate() {
+                let (x, y, _) = lp.project(t[0]);
+                for (row, s) in [x, y].into_iter().enumerate() {
+                    all += 1;
+                    let (cpu, shader) = (snap(s).unwrap(), got[2 * k + row] as i64);
+                    let emulated =
+                        snap_like_the_shader(&rec, highs[k][..6].try_into().unwrap(), row);
+                    let tie = ((s * 256.0).fract().abs() - 0.5).abs() < 1e-6;
+                    if shader != emulated || (cpu != shader && !tie) {
+                        bad.push((k, row, cpu, shader, emulated));
+                    }
+                    near_ties += (cpu != shader) as u32;
+                }
+            }
+        }
+        assert!(
+            bad.is_empty(),
+            "(corner, row, cpu, shader, emulated): {bad:?}"
+        );
+        assert!(
+            near_ties * 10_000 < all,
+            "{near_ties} of {all} differ at ties"
+        );
+    }
 }

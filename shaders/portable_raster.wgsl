@@ -1,0 +1,84 @@
+// gpu (portable): the depth passes. Follows portable_common.wgsl; the
+// owner pass is owner.wgsl.
+
+@group(0) @binding(5) var<storage, read> recs: array<PairRec>;
+
+struct VOut {
+    @builtin(position) pos: vec4<f32>,
+    @location(0) @interpolate(flat) item: u32,
+}
+
+// A snapped position (1/256 texel) in clip space, exactly: every step is a
+// power-of-two scale or an exact sum in f32 within the viewport.
+fn clip_position(x: i32, y: i32) -> vec4<f32> {
+    let sx = f32(x) / 256.0 - params.view_x0;
+    let sy = f32(y) / 256.0 - params.view_y0;
+    return vec4<f32>(sx * (2.0 / params.view_size) - 1.0, 1.0 - sy * (2.0 / params.view_size), 0.5, 1.0);
+}
+
+const NOWHERE: vec4<f32> = vec4<f32>(-2.0, -2.0, 0.5, 1.0);
+
+@vertex
+fn vs_pairs(@builtin(vertex_index) vi: u32) -> VOut {
+    let p = vi / 3u;
+    let j = vi % 3u;
+    var out: VOut;
+    out.item = p;
+    out.pos = clip_position(recs[p].v[2u * j], recs[p].v[2u * j + 1u]);
+    return out;
+}
+
+@group(1) @binding(0) var<storage, read> owner: array<u32>;
+@group(1) @binding(1) var<storage, read_write> key: array<atomic<u32>>;
+@group(1) @binding(2) var<storage, read_write> win: array<atomic<u32>>;
+
+fn texel(pos: vec4<f32>) -> u32 {
+    return u32(pos.y) * params.width + u32(pos.x);
+}
+
+// The depth at the texel centre from the snapped corners, as cpu.rs
+// computes it, in f32: integer offsets from the first corner keep the edge
+// functions exact for triangles up to 16 texels across.
+fn depth_at(r: PairRec, pos: vec4<f32>) -> f32 {
+    let px = f32(i32(u32(pos.x)) * 256 + 128 - r.v[0]);
+    let py = f32(i32(u32(pos.y)) * 256 + 128 - r.v[1]);
+    let x1 = f32(r.v[2] - r.v[0]);
+    let y1 = f32(r.v[3] - r.v[1]);
+    let x2 = f32(r.v[4] - r.v[0]);
+    let y2 = f32(r.v[5] - r.v[1]);
+    let e0 = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1);
+    let e1 = -x2 * (py - y2) + y2 * (px - x2);
+    let e2 = x1 * py - y1 * px;
+    let area = x1 * y2 - y1 * x2;
+    return (e0 * r.z[0] + e1 * r.z[1] + e2 * r.z[2]) / area;
+}
+
+// The texel and the depth bits of a fragment that takes part, or SKIP.
+fn candidate(in: VOut) -> vec2<u32> {
+    let t = texel(in.pos);
+    let r = recs[in.item];
+    if owner[t] != r.low {
+        return vec2<u32>(SKIP, 0u);
+    }
+    let z = depth_at(r, in.pos);
+    if !(z >= 0.0 && z <= 1.0) {
+        return vec2<u32>(SKIP, 0u);
+    }
+    return vec2<u32>(t, bitcast<u32>(z));
+}
+
+@fragment
+fn fs_key(in: VOut) {
+    let c = candidate(in);
+    if c.x != SKIP {
+        atomicMin(&key[c.x], c.y);
+    }
+}
+
+@fragment
+fn fs_win(in: VOut) {
+    let c = candidate(in);
+    if c.x != SKIP && atomicLoad(&key[c.x]) == c.y {
+        atomicMin(&win[c.x], recs[in.item].h);
+    }
+}
