@@ -32,6 +32,10 @@ pub struct Bounds {
     /// Owner and winner differences must lie this close (texels) to an
     /// edge; infinite where their places are not bounded.
     pub edge_dist: f64,
+    /// Whether one side is exact geometry (the ray-cast oracle): then each
+    /// texel's tolerance also carries what SPEC 6's snapping can move the
+    /// rasterizer's depth there, [`snap_allowance`].
+    pub snap_allowance: bool,
 }
 
 impl Bounds {
@@ -44,9 +48,11 @@ impl Bounds {
         disp_tol: 0.0,
         disp_share: 1.0,
         edge_dist: 0.0,
+        snap_allowance: false,
     };
     /// The rasterizer against the ray-cast oracle: winners on 99.5% of the
-    /// texels hit by both, displacements within `1e-4 D` where they agree.
+    /// texels hit by both, displacements within `1e-4 D` plus the snapping
+    /// allowance wherever they agree.
     pub const RAY: Bounds = Bounds {
         exact: false,
         owner_agree: 1.0,
@@ -55,6 +61,7 @@ impl Bounds {
         disp_tol: 1e-4,
         disp_share: 1.0,
         edge_dist: f64::INFINITY,
+        snap_allowance: true,
     };
     /// CPU against the GPU's portable mode.
     pub const PORTABLE: Bounds = Bounds {
@@ -65,6 +72,7 @@ impl Bounds {
         disp_tol: 1e-4,
         disp_share: 0.999,
         edge_dist: 1.0 / 256.0,
+        snap_allowance: false,
     };
 }
 
@@ -91,8 +99,11 @@ pub struct Comparison {
     pub winner_far: u64,
     /// Owned texels whose hit/miss agrees.
     pub hit_agree: u64,
-    /// Of the texels where winners agree, those within `disp_tol * D`.
+    /// Of the texels where winners agree, those within `disp_tol * D` (plus
+    /// the snapping allowance where the bounds carry it).
     pub disp_within: u64,
+    /// Of those, the texels within `disp_tol * D` alone.
+    pub disp_within_plain: u64,
     /// Largest `|d_a - d_b|` where winners agree, world units.
     pub max_diff: f64,
     /// Its 99.9th percentile.
@@ -152,6 +163,7 @@ pub fn compare(
         winner_far: 0,
         hit_agree: 0,
         disp_within: 0,
+        disp_within_plain: 0,
         max_diff: 0.0,
         p999_diff: 0.0,
         depth_bits_differ: 0,
@@ -204,7 +216,14 @@ pub fn compare(
                 if a.depth[t].to_bits() != b.depth[t].to_bits() {
                     c.depth_bits_differ += 1;
                 }
-                if diff <= bounds.disp_tol * d {
+                let tol = bounds.disp_tol * d;
+                let allowance = if bounds.snap_allowance && diff > tol {
+                    lookup(wa).map_or(0.0, |h| snap_allowance(&h, oa, setup, d))
+                } else {
+                    0.0
+                };
+                c.disp_within_plain += (diff <= tol) as u64;
+                if diff <= tol + allowance {
                     c.disp_within += 1;
                 } else if colour == [96, 96, 96] {
                     colour = [255, 0, 255];
@@ -269,9 +288,14 @@ pub fn compare(
     fail(
         disp_share >= bounds.disp_share,
         format!(
-            "{:.4}% of displacements within {} D",
+            "{:.4}% of displacements within {} D{}",
             100.0 * disp_share,
-            bounds.disp_tol
+            bounds.disp_tol,
+            if bounds.snap_allowance {
+                " and the snapping allowance"
+            } else {
+                ""
+            }
         ),
     );
     if bounds.exact {
@@ -291,6 +315,37 @@ pub fn compare(
     }
     c.within_bounds = c.failures.is_empty();
     c
+}
+
+/// How far SPEC 6's snapping can move the rasterizer's displacement at a
+/// texel covered by high triangle `tri` projected onto low triangle `owner`
+/// (world units).
+///
+/// The snapped triangle keeps the corner depths `z_i` and moves each corner
+/// by `delta_i`, at most 1/512 texel along each axis. With `a` the screen
+/// gradient of the exact triangle's depth plane, the exact plane has depth
+/// `z_i + a . delta_i` at the snapped corner `i`, so at a covered centre
+/// (barycentric weights in `[0, 1]`, summing to 1) the two planes differ by
+/// at most `max_i |a . delta_i| <= (|a_x| + |a_y|) / 512`; as a displacement,
+/// times `2 D`. It grows without bound on surfaces seen edge-on, where the
+/// rasterized depth is ill-conditioned.
+#[must_use]
+pub fn snap_allowance(tri: &[[f32; 3]; 3], owner: u32, setup: &LowSetup, max_dist: f64) -> f64 {
+    let Some(Ok(lp)) = setup.projections.get(owner as usize) else {
+        return 0.0;
+    };
+    let q = tri.map(|p| {
+        let (x, y, c) = lp.project(p);
+        glam::DVec3::new(x, y, crate::projection::depth(c, max_dist))
+    });
+    let (e1, e2) = (q[1] - q[0], q[2] - q[0]);
+    let n = e1.cross(e2);
+    if n.z == 0.0 {
+        return f64::INFINITY;
+    }
+    // The plane z = z0 + a . (s - s0): a = -(n_x, n_y) / n_z.
+    let gradient = (n.x.abs() + n.y.abs()) / n.z.abs();
+    2.0 * max_dist * gradient / 512.0
 }
 
 /// Whether the two winners share an edge whose projection onto the low

@@ -42,7 +42,7 @@ pub use map::{TexelCounts, TexelMap};
 pub use owner::{LowSetup, LowSkips, NONE};
 
 use backend::cpu::{self, Candidates};
-use cull::Octree;
+use cull::Tree;
 
 /// The largest side of a map (SPEC 1).
 pub const MAX_SIZE: u32 = 16384;
@@ -57,6 +57,8 @@ pub const BYTES_PER_TEXEL: u64 = 4 + 4 + 8 + 4 + 4 + 2;
 pub enum TreeKind {
     /// The paper's octree.
     Octree,
+    /// A bounding volume hierarchy (obvhs): the same bits, another shape.
+    Bvh,
     /// No tree: every bake is brute force.
     None,
 }
@@ -156,7 +158,7 @@ pub struct Bake {
 #[derive(Debug)]
 pub struct Baker {
     pair: Pair,
-    tree: Option<Octree>,
+    tree: Option<Tree>,
     tree_ms: f64,
     setup: Mutex<Option<Arc<LowSetup>>>,
 }
@@ -167,7 +169,8 @@ impl Baker {
     pub fn new(pair: Pair, kind: TreeKind) -> Baker {
         let start = Instant::now();
         let tree = match kind {
-            TreeKind::Octree => Some(Octree::build(&pair.high)),
+            TreeKind::Octree => Some(Tree::octree(&pair.high)),
+            TreeKind::Bvh => Some(Tree::bvh(&pair.high)),
             TreeKind::None => None,
         };
         Baker {
@@ -186,7 +189,7 @@ impl Baker {
 
     /// The culling tree, if one was built.
     #[must_use]
-    pub fn tree(&self) -> Option<&Octree> {
+    pub fn tree(&self) -> Option<&Tree> {
         self.tree.as_ref()
     }
 
@@ -235,7 +238,7 @@ impl Baker {
             let setup_ms = start.elapsed().as_secs_f64() * 1e3;
             let start = Instant::now();
             let candidates = match (&self.tree, params.use_tree) {
-                (Some(t), true) => Candidates::Octree(t),
+                (Some(t), true) => Candidates::from(t),
                 _ => Candidates::All,
             };
             let map = cpu::bake(

@@ -191,7 +191,7 @@ fn run_backend(
     let setup = baker.low_setup(params.width, params.height);
     let setup_ms = ms(start);
     let pairs = match (baker.tree(), name.uses_tree()) {
-        (Some(t), true) => GpuPairs::Tree(t),
+        (Some(t), true) => GpuPairs::from(t),
         _ => GpuPairs::All,
     };
     let start = Instant::now();
@@ -245,6 +245,10 @@ struct BakeArgs {
     /// Ignore high triangles facing away from the low triangle.
     #[arg(long)]
     cull_backfaces: bool,
+    /// The culling tree: octree (the paper's) or bvh; the map is the same
+    /// bit for bit.
+    #[arg(long, default_value = "octree", value_parser = ["octree", "bvh"], conflicts_with = "no_tree")]
+    tree: String,
     /// Bake brute force over every high triangle, without the culling tree
     /// (same result, much slower).
     #[arg(long)]
@@ -341,10 +345,10 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
     );
     eprintln!("D = {max_dist} ({source}), map {width}x{height}");
 
-    let kind = if args.no_tree {
-        TreeKind::None
-    } else {
-        TreeKind::Octree
+    let kind = match (args.no_tree, args.tree.as_str()) {
+        (true, _) => TreeKind::None,
+        (false, "bvh") => TreeKind::Bvh,
+        _ => TreeKind::Octree,
     };
     let low_count = pair.low.len() as u64;
     let baker = Baker::new(pair, kind);
@@ -436,7 +440,11 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         width,
         height,
         cull_backfaces: params.cull_backfaces,
-        tree: if params.use_tree { "octree" } else { "none" }.into(),
+        tree: if params.use_tree {
+            args.tree.clone()
+        } else {
+            "none".into()
+        },
         tree_stats: baker.tree().filter(|_| params.use_tree).map(|t| t.stats()),
         threads: args.threads.unwrap_or_else(rayon::current_num_threads),
         high_triangles: baker.pair().high.input_triangles,
@@ -541,8 +549,16 @@ fn compare(args: &CompareArgs) -> Result<bool, Error> {
             let bounds = na.bounds(*nb);
             let c = cmp::compare(&a.map, &b.map, baker.pair(), &setup, bounds);
             all_within &= c.within_bounds;
+            let plain = if bounds.snap_allowance {
+                format!(
+                    ", {}/{} within {} D alone",
+                    c.disp_within_plain, c.winner_agree, bounds.disp_tol
+                )
+            } else {
+                String::new()
+            };
             println!(
-                "{} vs {}: owner {}/{}, winner {}/{}, hit/miss {}/{}, |d| max {:.3e} D, p99.9 {:.3e} D: {}",
+                "{} vs {}: owner {}/{}, winner {}/{}, hit/miss {}/{}, |d| max {:.3e} D, p99.9 {:.3e} D{plain}: {}",
                 na.label(),
                 nb.label(),
                 c.owner_agree,

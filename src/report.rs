@@ -3,7 +3,7 @@
 use serde::Serialize;
 
 use crate::backend::gpu::GpuTimings;
-use crate::cull::OctreeStats;
+use crate::cull::TreeStats;
 use crate::map::TexelCounts;
 use crate::owner::LowSkips;
 
@@ -85,10 +85,10 @@ pub struct Report {
     pub height: u32,
     /// Back-face culling on or off.
     pub cull_backfaces: bool,
-    /// `octree` or `none`.
+    /// `octree`, `bvh` or `none`.
     pub tree: String,
     /// Sizes of the tree, when there is one.
-    pub tree_stats: Option<OctreeStats>,
+    pub tree_stats: Option<TreeStats>,
     /// Worker threads.
     pub threads: usize,
     /// High triangles in the input.

@@ -9,25 +9,27 @@ use crate::input::Mesh;
 /// A latitude-longitude sphere of `cols x rows` quads, two triangles each
 /// (so `2 cols rows` triangles, those touching a pole of zero area), with
 /// radius `radius(theta, phi)` and UVs `u = phi / 2 pi`, `v = 1 - theta / pi`.
+/// The meridians stand at `phase` of a column past `phi = 2 pi i / cols`.
 #[must_use]
-pub fn lat_long_sphere(cols: u32, rows: u32, radius: impl Fn(f64, f64) -> f64) -> Mesh {
+pub fn lat_long_sphere(cols: u32, rows: u32, phase: f64, radius: impl Fn(f64, f64) -> f64) -> Mesh {
     let mut positions = Vec::new();
     let mut uvs = Vec::new();
     for j in 0..=rows {
         let theta = PI * j as f64 / rows as f64;
         for i in 0..=cols {
-            let phi = 2.0 * PI * i as f64 / cols as f64;
             // The seam column repeats the first one exactly.
-            let r = radius(theta, if i == cols { 0.0 } else { phi });
+            let phi = 2.0 * PI * ((i % cols) as f64 + phase) / cols as f64;
+            let r = radius(theta, phi);
             // Poles exactly on the axis, so pole triangles have zero area.
             let (st, ct) = match j {
                 0 => (0.0, 1.0),
                 j if j == rows => (0.0, -1.0),
                 _ => theta.sin_cos(),
             };
-            let (sp, cp) = if i == cols { (0.0, 1.0) } else { phi.sin_cos() };
+            let (sp, cp) = phi.sin_cos();
             positions.push([(r * st * cp) as f32, (r * ct) as f32, (-r * st * sp) as f32]);
-            uvs.push([i as f32 / cols as f32, 1.0 - j as f32 / rows as f32]);
+            let u = (i as f64 + phase) / cols as f64;
+            uvs.push([u as f32, 1.0 - j as f32 / rows as f32]);
         }
     }
     let at = |i: u32, j: u32| j * (cols + 1) + i;
@@ -67,11 +69,16 @@ pub fn sphere_pair() -> (Mesh, Mesh) {
 
 /// A Sphere pair whose high mesh has `cols x rows x 2` triangles (the low
 /// mesh stays 128x64x2); for the scaling runs.
+///
+/// The high meridians are turned by 0.37 of a column against the low ones:
+/// aligned, a map of `cols / 2` texels puts every texel centre on a high
+/// edge (up to the flat facets' distortion), where which side wins is a
+/// matter of rounding and the backends' tie rules, not of the map.
 #[must_use]
 pub fn sphere_pair_sized(cols: u32, rows: u32) -> (Mesh, Mesh) {
-    let mut high = lat_long_sphere(cols, rows, sphere_relief);
+    let mut high = lat_long_sphere(cols, rows, 0.37, sphere_relief);
     high.source = PathBuf::from(format!("<sample sphere high {}>", 2 * cols * rows));
-    let mut low = lat_long_sphere(128, 64, |_, _| 1.0);
+    let mut low = lat_long_sphere(128, 64, 0.0, |_, _| 1.0);
     low.source = PathBuf::from("<sample sphere low 16384>");
     (high, low)
 }

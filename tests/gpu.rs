@@ -234,7 +234,7 @@ fn bunny_gpu_with_tree_equals_gpu_without() {
 }
 
 #[test]
-fn gpu_with_tree_equals_gpu_without_on_random_pairs() {
+fn gpu_with_either_tree_equals_gpu_without_on_random_pairs() {
     let Some(gpu) = device() else { return };
     for seed in 0..8 {
         for mode in [GpuMode::Exact, GpuMode::Portable] {
@@ -262,11 +262,27 @@ fn gpu_with_tree_equals_gpu_without_on_random_pairs() {
                 seed % 2 == 0,
             )
             .unwrap();
+            let bvh = dispbake::cull::Bvh::build(&pair.high);
+            let b = gpu::bake(
+                gpu,
+                mode,
+                &pair.high,
+                &setup,
+                GpuPairs::Bvh(&bvh),
+                0.2,
+                seed % 2 == 0,
+            )
+            .unwrap();
             assert!(t.map.winner.iter().any(|&w| w != dispbake::NONE));
             assert_same_bits(
                 &t.map,
                 &a.map,
                 &format!("seed {seed} {mode:?}: tree vs no tree"),
+            );
+            assert_same_bits(
+                &t.map,
+                &b.map,
+                &format!("seed {seed} {mode:?}: octree vs BVH"),
             );
         }
     }

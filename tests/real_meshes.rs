@@ -1,9 +1,10 @@
 //! The bunny pair from the shared meshes: the bake runs, hits nearly every
-//! owned texel, and the tree changes nothing.
+//! owned texel, and neither tree changes anything.
 
 mod common;
 
 use common::*;
+use dispbake::cull::Tree;
 use dispbake::{BakeParams, Baker, Mesh, Pair, TreeKind};
 
 fn bunny(split: bool) -> Option<Pair> {
@@ -22,8 +23,12 @@ fn bunny(split: bool) -> Option<Pair> {
 fn check(split: bool, size: u32) {
     let Some(pair) = bunny(split) else { return };
     let d = pair.default_max_dist();
+    let bvh = Baker::new(pair.clone(), TreeKind::Bvh);
     let baker = Baker::new(pair, TreeKind::Octree);
-    baker.tree().unwrap().validate().unwrap();
+    let Some(Tree::Octree(t)) = baker.tree() else {
+        panic!("no octree")
+    };
+    t.validate().unwrap();
     let mut p = BakeParams::new(size, size, d);
     let tree = baker.bake(&p).unwrap();
     let c = tree.counts;
@@ -37,6 +42,12 @@ fn check(split: bool, size: u32) {
     p.use_tree = false;
     let brute = baker.bake(&p).unwrap();
     assert_same_bits(&tree.map, &brute.map, "bunny: tree vs no tree");
+    p.use_tree = true;
+    assert_same_bits(
+        &tree.map,
+        &bvh.bake(&p).unwrap().map,
+        "bunny: octree vs BVH",
+    );
     p.use_tree = true;
     p.threads = Some(1);
     let one = baker.bake(&p).unwrap();

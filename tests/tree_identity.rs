@@ -1,18 +1,27 @@
-//! The culling tree is conservative (SPEC 7): with the tree and without it,
-//! and with one thread or several, a bake gives the same bits.
+//! The culling tree is conservative (SPEC 7): with the octree, with the BVH
+//! and without a tree, and with one thread or several, a bake gives the
+//! same bits.
 
 mod common;
 
 use common::*;
-use dispbake::cull::Octree;
+use dispbake::cull::{Bvh, Octree, Tree};
 use dispbake::{BakeParams, Baker, Pair, TreeKind};
 use proptest::prelude::*;
 
 fn check(seed: u64, n_high: usize, size: u32, d: f64, cull: bool) -> dispbake::Bake {
     let (high, low) = adversarial_pair(seed, n_high);
     let pair = Pair::new(&high, &low).unwrap();
+    let bvh = Baker::new(pair.clone(), TreeKind::Bvh);
+    let Some(Tree::Bvh(t)) = bvh.tree() else {
+        panic!("no BVH")
+    };
+    t.validate(&bvh.pair().high).unwrap();
     let baker = Baker::new(pair, TreeKind::Octree);
-    baker.tree().unwrap().validate().unwrap();
+    let Some(Tree::Octree(t)) = baker.tree() else {
+        panic!("no octree")
+    };
+    t.validate().unwrap();
     let mut p = BakeParams::new(size, size, d);
     p.cull_backfaces = cull;
     p.threads = Some(1);
@@ -23,6 +32,9 @@ fn check(seed: u64, n_high: usize, size: u32, d: f64, cull: bool) -> dispbake::B
     let brute_many = baker.bake(&p).unwrap();
     assert_same_bits(&tree_one.map, &tree_many.map, "one thread vs three");
     assert_same_bits(&tree_one.map, &brute_many.map, "tree vs no tree");
+    p.use_tree = true;
+    let bvh_many = bvh.bake(&p).unwrap();
+    assert_same_bits(&tree_one.map, &bvh_many.map, "octree vs BVH");
     tree_one
 }
 
@@ -71,5 +83,18 @@ fn octree_invariants_hold() {
         )
         .unwrap();
         Octree::build(&one.high).validate().unwrap();
+        Bvh::build(&one.high).validate(&one.high).unwrap();
     }
+}
+
+#[test]
+fn bvh_invariants_hold() {
+    let (high, low) = adversarial_pair(7, 2000);
+    let pair = Pair::new(&high, &low).unwrap();
+    let tree = Bvh::build(&pair.high);
+    tree.validate(&pair.high).unwrap();
+    let s = tree.stats();
+    assert_eq!(s.triangles, pair.high.tris.len());
+    assert!(s.leaves > 1 && s.depth >= 1);
+    assert_eq!(s.nodes, 2 * s.leaves - 1);
 }

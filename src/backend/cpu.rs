@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::cull::{Octree, Prism};
+use crate::cull::{Bvh, Octree, Prism, Tree};
 use crate::input::{area_vector, HighMesh};
 use crate::map::TexelMap;
 use crate::owner::{LowSetup, NONE};
@@ -25,6 +25,17 @@ pub enum Candidates<'a> {
     All,
     /// The culling tree (the paper's `RT`).
     Octree(&'a Octree),
+    /// A BVH as the culling tree: the same triangles, in another order.
+    Bvh(&'a Bvh),
+}
+
+impl<'a> From<&'a Tree> for Candidates<'a> {
+    fn from(tree: &'a Tree) -> Candidates<'a> {
+        match tree {
+            Tree::Octree(t) => Candidates::Octree(t),
+            Tree::Bvh(t) => Candidates::Bvh(t),
+        }
+    }
 }
 
 /// The output buffers, shared by the tasks. Each texel is written only by
@@ -165,6 +176,9 @@ pub fn bake(
                 }
             }
             Candidates::Octree(tree) => tree.query(&Prism::new(lp, max_dist, scale), |tri, k| {
+                visit(tri, high.ids[k as usize])
+            }),
+            Candidates::Bvh(tree) => tree.query(&Prism::new(lp, max_dist, scale), |tri, k| {
                 visit(tri, high.ids[k as usize])
             }),
         }

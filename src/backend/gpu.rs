@@ -28,7 +28,7 @@ use rayon::prelude::*;
 use wgpu::util::DeviceExt;
 
 use super::cpu::{bake_pair, keep_min};
-use crate::cull::{Octree, Prism};
+use crate::cull::{Bvh, Octree, Prism, Tree};
 use crate::error::{Error, Result};
 use crate::input::HighMesh;
 use crate::map::TexelMap;
@@ -191,13 +191,27 @@ impl Gpu {
     }
 }
 
+/// A tree query handing out the `HighMesh` index of each candidate.
+type PrismQuery<'q> = dyn Fn(&Prism, &mut dyn FnMut(u32)) + Sync + 'q;
+
 /// Where the pairs come from.
 #[derive(Clone, Copy, Debug)]
 pub enum GpuPairs<'a> {
     /// The culling tree's candidates, one list for all low triangles.
     Tree(&'a Octree),
+    /// The BVH's candidates (the same pairs in another order).
+    Bvh(&'a Bvh),
     /// Every low triangle against every high one, in batches.
     All,
+}
+
+impl<'a> From<&'a Tree> for GpuPairs<'a> {
+    fn from(tree: &'a Tree) -> GpuPairs<'a> {
+        match tree {
+            Tree::Octree(t) => GpuPairs::Tree(t),
+            Tree::Bvh(t) => GpuPairs::Bvh(t),
+        }
+    }
 }
 
 /// Time spent in each stage of a GPU bake.
@@ -598,24 +612,26 @@ pub fn bake(
     let start = Instant::now();
     let n_low = setup.projections.len();
     let n_high = high.tris.len();
+    let scale = high.coordinate_bound();
+    let list = |query: &PrismQuery| -> Vec<[u32; 2]> {
+        let lists: Vec<Vec<[u32; 2]>> = (0..n_low)
+            .into_par_iter()
+            .map(|i| {
+                let mut v = Vec::new();
+                if let (Ok(lp), Some(_)) = (&setup.projections[i], setup.rects[i]) {
+                    query(&Prism::new(lp, max_dist, scale), &mut |k| {
+                        v.push([i as u32, k]);
+                    });
+                }
+                v
+            })
+            .collect();
+        lists.concat()
+    };
     let pair_list: Option<Vec<[u32; 2]>> = match pairs {
         GpuPairs::All => None,
-        GpuPairs::Tree(tree) => {
-            let scale = high.coordinate_bound();
-            let lists: Vec<Vec<[u32; 2]>> = (0..n_low)
-                .into_par_iter()
-                .map(|i| {
-                    let mut v = Vec::new();
-                    if let (Ok(lp), Some(_)) = (&setup.projections[i], setup.rects[i]) {
-                        tree.query(&Prism::new(lp, max_dist, scale), |_, k| {
-                            v.push([i as u32, k]);
-                        });
-                    }
-                    v
-                })
-                .collect();
-            Some(lists.concat())
-        }
+        GpuPairs::Tree(tree) => Some(list(&|prism, f| tree.query(prism, |_, k| f(k)))),
+        GpuPairs::Bvh(tree) => Some(list(&|prism, f| tree.query(prism, |_, k| f(k)))),
     };
     timings.culling_ms = ms(start);
 

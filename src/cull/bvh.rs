@@ -1,0 +1,240 @@
+//! A BVH as the culling tree, next to the paper's octree: the same prism
+//! test on node boxes, the same triangles out.
+//!
+//! `obvhs` builds the hierarchy (PLOC over Morton-sorted boxes, with
+//! reinsertion); this module only lays it out for the prism query: the
+//! triangles are reordered so that every subtree is one contiguous run
+//! (a node wholly inside the prism hands out its run without descending),
+//! and the node boxes are kept as `f64` centres and half extents.
+
+use std::time::Duration;
+
+use glam::Vec3A;
+use obvhs::bvh2::Bvh2;
+use obvhs::triangle::Triangle;
+
+use super::{Prism, Side};
+use crate::input::HighMesh;
+
+/// Largest number of triangles in a leaf.
+pub const BVH_LEAF_SIZE: u32 = 16;
+
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    centre: [f64; 3],
+    half: [f64; 3],
+    /// Inner: first child (the second follows). Leaf: unused.
+    child: u32,
+    /// Triangles of the subtree, a run `[start, end)` of `tris`.
+    start: u32,
+    end: u32,
+    leaf: bool,
+}
+
+/// A bounding volume hierarchy over the high triangles.
+#[derive(Clone, Debug)]
+pub struct Bvh {
+    nodes: Vec<Node>,
+    /// Triangle corners in tree order.
+    tris: Vec<[[f32; 3]; 3]>,
+    /// Index in the `HighMesh` arrays of each triangle in tree order.
+    index: Vec<u32>,
+}
+
+/// Sizes of a built BVH, for reports.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct BvhStats {
+    /// All nodes.
+    pub nodes: usize,
+    /// Leaves.
+    pub leaves: usize,
+    /// Deepest level (the root is 0).
+    pub depth: usize,
+    /// Triangles stored.
+    pub triangles: usize,
+}
+
+impl Bvh {
+    /// Builds the hierarchy over every triangle of `high`.
+    #[must_use]
+    pub fn build(high: &HighMesh) -> Bvh {
+        if high.tris.is_empty() {
+            return Bvh {
+                nodes: Vec::new(),
+                tris: Vec::new(),
+                index: Vec::new(),
+            };
+        }
+        let prims: Vec<Triangle> = high
+            .tris
+            .iter()
+            .map(|t| Triangle {
+                v0: Vec3A::from(t[0]),
+                v1: Vec3A::from(t[1]),
+                v2: Vec3A::from(t[2]),
+            })
+            .collect();
+        let params = obvhs::BvhBuildParams {
+            max_prims_per_leaf: BVH_LEAF_SIZE,
+            ..obvhs::BvhBuildParams::fast_build()
+        };
+        let bvh =
+            obvhs::bvh2::builder::build_bvh2_from_tris(&prims, params, &mut Duration::default());
+        Bvh::lay_out(&bvh, high)
+    }
+
+    /// Depth-first order of obvhs's nodes, so that each subtree's
+    /// triangles are contiguous.
+    fn lay_out(bvh: &Bvh2, high: &HighMesh) -> Bvh {
+        let mut out = Bvh {
+            nodes: Vec::with_capacity(bvh.nodes.len()),
+            tris: Vec::with_capacity(high.tris.len()),
+            index: Vec::with_capacity(high.tris.len()),
+        };
+        // (obvhs node, our slot); children get adjacent slots.
+        let mut stack = vec![(0usize, 0usize)];
+        out.nodes.push(Node {
+            centre: [0.0; 3],
+            half: [0.0; 3],
+            child: 0,
+            start: 0,
+            end: 0,
+            leaf: false,
+        });
+        // Post-order completion of `end` needs a second pass: record the
+        // visit order and fill the runs bottom-up.
+        let mut order = Vec::with_capacity(bvh.nodes.len());
+        while let Some((src, dst)) = stack.pop() {
+            let n = &bvh.nodes[src];
+            let (lo, hi) = (n.aabb.min.as_dvec3(), n.aabb.max.as_dvec3());
+            let node = &mut out.nodes[dst];
+            node.centre = ((lo + hi) * 0.5).to_array();
+            node.half = ((hi - lo) * 0.5).to_array();
+            order.push(dst);
+            if n.prim_count > 0 {
+                node.leaf = true;
+                node.start = out.tris.len() as u32;
+                for &p in &bvh.primitive_indices
+                    [n.first_index as usize..(n.first_index + n.prim_count) as usize]
+                {
+                    out.tris.push(high.tris[p as usize]);
+                    out.index.push(p);
+                }
+                node.end = out.tris.len() as u32;
+            } else {
+                let child = out.nodes.len();
+                out.nodes[dst].child = child as u32;
+                for _ in 0..2 {
+                    out.nodes.push(out.nodes[dst]);
+                }
+                // The second child is visited after the whole first
+                // subtree, so triangles stay in depth-first order.
+                stack.push((n.first_index as usize + 1, child + 1));
+                stack.push((n.first_index as usize, child));
+            }
+        }
+        for &dst in order.iter().rev() {
+            let n = out.nodes[dst];
+            if !n.leaf {
+                let (a, b) = (out.nodes[n.child as usize], out.nodes[n.child as usize + 1]);
+                out.nodes[dst].start = a.start.min(b.start);
+                out.nodes[dst].end = a.end.max(b.end);
+            }
+        }
+        out
+    }
+
+    /// Calls `f(corners, k)` for every triangle that may project onto the
+    /// prism's triangle, as [`super::Octree::query`] does: `k` indexes the
+    /// `HighMesh` arrays.
+    #[inline]
+    pub fn query(&self, prism: &Prism, mut f: impl FnMut(&[[f32; 3]; 3], u32)) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let mut stack = Vec::with_capacity(64);
+        stack.push(0u32);
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n as usize];
+            match prism.classify(node.centre, node.half) {
+                Side::Outside => {}
+                Side::Inside => {
+                    for t in node.start as usize..node.end as usize {
+                        f(&self.tris[t], self.index[t]);
+                    }
+                }
+                Side::Partial if node.leaf => {
+                    for t in node.start as usize..node.end as usize {
+                        if prism.may_touch(&self.tris[t]) {
+                            f(&self.tris[t], self.index[t]);
+                        }
+                    }
+                }
+                Side::Partial => stack.extend([node.child + 1, node.child]),
+            }
+        }
+    }
+
+    /// Node, leaf and triangle counts.
+    #[must_use]
+    pub fn stats(&self) -> BvhStats {
+        let mut depth = vec![0usize; self.nodes.len()];
+        let (mut leaves, mut max_depth) = (0, 0);
+        for (i, n) in self.nodes.iter().enumerate() {
+            max_depth = max_depth.max(depth[i]);
+            if n.leaf {
+                leaves += 1;
+            } else {
+                depth[n.child as usize] = depth[i] + 1;
+                depth[n.child as usize + 1] = depth[i] + 1;
+            }
+        }
+        BvhStats {
+            nodes: self.nodes.len(),
+            leaves,
+            depth: max_depth,
+            triangles: self.tris.len(),
+        }
+    }
+
+    /// Checks the invariants: every triangle exactly once, each subtree a
+    /// contiguous run split between its children, every box holding its
+    /// triangles.
+    ///
+    /// # Errors
+    /// What is broken, in words.
+    pub fn validate(&self, high: &HighMesh) -> Result<(), String> {
+        let mut seen = vec![false; high.tris.len()];
+        for &k in &self.index {
+            let slot = seen
+                .get_mut(k as usize)
+                .ok_or(format!("triangle index {k} out of range"))?;
+            if std::mem::replace(slot, true) {
+                return Err(format!("triangle {k} stored twice"));
+            }
+        }
+        if let Some(k) = seen.iter().position(|s| !s) {
+            return Err(format!("triangle {k} missing"));
+        }
+        for (i, n) in self.nodes.iter().enumerate() {
+            if !n.leaf {
+                let (a, b) = (
+                    self.nodes[n.child as usize],
+                    self.nodes[n.child as usize + 1],
+                );
+                if a.start != n.start || a.end != b.start || b.end != n.end {
+                    return Err(format!("node {i}: children do not split its run"));
+                }
+            }
+            for t in &self.tris[n.start as usize..n.end as usize] {
+                for p in t {
+                    let out = (0..3).any(|k| (p[k] as f64 - n.centre[k]).abs() > n.half[k]);
+                    if out {
+                        return Err(format!("node {i}: box misses a corner"));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
