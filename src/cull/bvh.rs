@@ -5,7 +5,9 @@
 //! reinsertion); this module only lays it out for the prism query: the
 //! triangles are reordered so that every subtree is one contiguous run
 //! (a node wholly inside the prism hands out its run without descending),
-//! and the node boxes are kept as `f64` centres and half extents.
+//! and the node boxes are recomputed from the triangles themselves (obvhs's
+//! own boxes can miss a corner by rounding, which a conservative cull
+//! cannot allow) and kept as `f64` centres and half extents.
 
 use std::time::Duration;
 
@@ -101,15 +103,12 @@ impl Bvh {
             end: 0,
             leaf: false,
         });
-        // Post-order completion of `end` needs a second pass: record the
-        // visit order and fill the runs bottom-up.
+        // Runs and boxes of inner nodes need their children's: record the
+        // visit order and fill them bottom-up.
         let mut order = Vec::with_capacity(bvh.nodes.len());
         while let Some((src, dst)) = stack.pop() {
             let n = &bvh.nodes[src];
-            let (lo, hi) = (n.aabb.min.as_dvec3(), n.aabb.max.as_dvec3());
             let node = &mut out.nodes[dst];
-            node.centre = ((lo + hi) * 0.5).to_array();
-            node.half = ((hi - lo) * 0.5).to_array();
             order.push(dst);
             if n.prim_count > 0 {
                 node.leaf = true;
@@ -133,13 +132,36 @@ impl Bvh {
                 stack.push((n.first_index as usize, child));
             }
         }
+        // Children before parents: runs and exact boxes.
+        let mut boxes = vec![([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]); out.nodes.len()];
         for &dst in order.iter().rev() {
             let n = out.nodes[dst];
-            if !n.leaf {
-                let (a, b) = (out.nodes[n.child as usize], out.nodes[n.child as usize + 1]);
-                out.nodes[dst].start = a.start.min(b.start);
-                out.nodes[dst].end = a.end.max(b.end);
+            let mut b = boxes[dst];
+            if n.leaf {
+                for p in out.tris[n.start as usize..n.end as usize].iter().flatten() {
+                    for k in 0..3 {
+                        b.0[k] = b.0[k].min(p[k]);
+                        b.1[k] = b.1[k].max(p[k]);
+                    }
+                }
+            } else {
+                let (c0, c1) = (n.child as usize, n.child as usize + 1);
+                out.nodes[dst].start = out.nodes[c0].start.min(out.nodes[c1].start);
+                out.nodes[dst].end = out.nodes[c0].end.max(out.nodes[c1].end);
+                for c in [c0, c1] {
+                    for k in 0..3 {
+                        b.0[k] = b.0[k].min(boxes[c].0[k]);
+                        b.1[k] = b.1[k].max(boxes[c].1[k]);
+                    }
+                }
             }
+            boxes[dst] = b;
+            let (lo, hi) = (
+                glam::Vec3::from(b.0).as_dvec3(),
+                glam::Vec3::from(b.1).as_dvec3(),
+            );
+            out.nodes[dst].centre = ((lo + hi) * 0.5).to_array();
+            out.nodes[dst].half = ((hi - lo) * 0.5).to_array();
         }
         out
     }
@@ -228,7 +250,12 @@ impl Bvh {
             }
             for t in &self.tris[n.start as usize..n.end as usize] {
                 for p in t {
-                    let out = (0..3).any(|k| (p[k] as f64 - n.centre[k]).abs() > n.half[k]);
+                    // Centre and half extent round in f64 when the box's
+                    // ends differ by more than 2^29 in magnitude.
+                    let out = (0..3).any(|k| {
+                        let slack = 1e-12 * (n.centre[k].abs() + n.half[k]);
+                        (p[k] as f64 - n.centre[k]).abs() > n.half[k] + slack
+                    });
                     if out {
                         return Err(format!("node {i}: box misses a corner"));
                     }
