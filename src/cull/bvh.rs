@@ -139,9 +139,9 @@ impl Bvh {
             let mut b = boxes[dst];
             if n.leaf {
                 for p in out.tris[n.start as usize..n.end as usize].iter().flatten() {
-                    for k in 0..3 {
-                        b.0[k] = b.0[k].min(p[k]);
-                        b.1[k] = b.1[k].max(p[k]);
+                    for (k, &c) in p.iter().enumerate() {
+                        b.0[k] = b.0[k].min(c);
+                        b.1[k] = b.1[k].max(c);
                     }
                 }
             } else {
