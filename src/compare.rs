@@ -116,7 +116,8 @@ pub struct Comparison {
     pub failures: Vec<String>,
     /// Row-major RGB picture: grey where the maps agree, red an owner
     /// difference, yellow a winner difference, blue hit against miss,
-    /// magenta a displacement beyond the tolerance.
+    /// magenta a displacement beyond the tolerance, orange one beyond
+    /// `disp_tol` but within the snapping allowance.
     #[serde(skip)]
     pub picture: Vec<u8>,
 }
@@ -225,6 +226,9 @@ pub fn compare(
                 c.disp_within_plain += (diff <= tol) as u64;
                 if diff <= tol + allowance {
                     c.disp_within += 1;
+                    if diff > tol && colour == [96, 96, 96] {
+                        colour = [255, 150, 0];
+                    }
                 } else if colour == [96, 96, 96] {
                     colour = [255, 0, 255];
                 }

@@ -29,6 +29,7 @@ pub mod input;
 pub mod map;
 pub mod owner;
 pub mod projection;
+pub mod quality;
 pub mod raster;
 pub mod report;
 pub mod samples;

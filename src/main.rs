@@ -30,6 +30,33 @@ enum Command {
     /// against the bounds of SPEC 9. Exits with status 2 when a pair is out
     /// of bounds. Without --high and --low, compares on the Sphere sample.
     Compare(CompareArgs),
+    /// Rebuild a detailed mesh from a low mesh and its displacement map:
+    /// each low triangle tessellated to texel density, each vertex moved
+    /// along the face normal by the bilinearly sampled map. With --high,
+    /// also measure it against the detailed mesh (SPEC 10).
+    Reconstruct(ReconstructArgs),
+}
+
+#[derive(Args)]
+struct ReconstructArgs {
+    /// The simplified mesh the map was baked onto, with UVs.
+    #[arg(long)]
+    low: PathBuf,
+    /// The displacement map (OpenEXR, world units, as `bake` writes it).
+    #[arg(long)]
+    map: PathBuf,
+    /// The reconstructed mesh to write (Wavefront OBJ).
+    #[arg(long)]
+    out: PathBuf,
+    /// The detailed mesh: print the RMS and largest distance between it and
+    /// the reconstruction, both ways, as fractions of its bounding-box
+    /// diagonal.
+    #[arg(long)]
+    high: Option<PathBuf>,
+    /// Where to write those figures as JSON [default: next to --out, with
+    /// the extension .quality.json].
+    #[arg(long, requires = "high")]
+    json: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -267,6 +294,11 @@ struct BakeArgs {
     /// hit.png (black: empty, grey: miss, white: hit).
     #[arg(long)]
     maps: bool,
+    /// Also measure the map (SPEC 10): reconstruct the high mesh from the
+    /// low mesh and the padded map and report the distances both ways, and
+    /// the coverage loss, with a picture of it (coverage.png).
+    #[arg(long)]
+    quality: bool,
     /// Output folder; created if missing.
     #[arg(long, default_value = "out")]
     out: PathBuf,
@@ -277,6 +309,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Bake(args) => bake(&args).map(|()| true),
         Command::Compare(args) => compare(&args),
+        Command::Reconstruct(args) => reconstruct(&args).map(|()| true),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,
@@ -424,6 +457,36 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
             enc(map::encode_png_rgb(width, height, &hit), "hit.png")?,
         ));
     }
+    let quality = if args.quality {
+        let start = Instant::now();
+        let pair = baker.pair();
+        let image = dispbake::quality::DisplacementImage {
+            width,
+            height,
+            data: padded.clone(),
+        };
+        let recon = dispbake::quality::reconstruct(&pair.low, &image);
+        let reconstruction = dispbake::quality::quality(&recon, &pair.high)?;
+        let coverage = dispbake::quality::coverage(&pair.high, &pair.low, max_dist, 512);
+        let (v, picture) = (coverage.view, coverage.picture.clone());
+        files.push((
+            "coverage.png",
+            enc(map::encode_png_rgb(3 * v, v, &picture), "coverage.png")?,
+        ));
+        eprintln!(
+            "quality: reconstruction RMS {:.3e}, max {:.3e} of the diagonal; coverage loss {:.4}% of the high surface",
+            reconstruction.rms,
+            reconstruction.max,
+            100.0 * coverage.lost_fraction
+        );
+        Some(dispbake::report::QualityReport {
+            reconstruction,
+            coverage,
+            ms: ms(start),
+        })
+    } else {
+        None
+    };
     for (name, bytes) in &files {
         write_atomic(&args.out.join(name), bytes)?;
     }
@@ -465,6 +528,7 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
             output: output_ms,
         },
         gpu: baked.gpu,
+        quality,
         outputs: files
             .iter()
             .map(|(n, _)| n.to_string())
@@ -488,6 +552,60 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         report.timings_ms.bake,
         args.out.display()
     );
+    Ok(())
+}
+
+fn reconstruct(args: &ReconstructArgs) -> Result<(), Error> {
+    use dispbake::quality;
+    let low = dispbake::Mesh::load(&args.low)?;
+    low.validate()?;
+    let Some(uvs) = &low.uvs else {
+        return Err(Error::InvalidInput {
+            path: args.low.clone(),
+            message: "the low mesh has no UVs (texture coordinates)".into(),
+        });
+    };
+    let tris: Vec<dispbake::input::LowTri> = low
+        .triangles
+        .iter()
+        .map(|t| dispbake::input::LowTri {
+            p: t.map(|i| low.positions[i as usize]),
+            uv: t.map(|i| uvs[i as usize]),
+        })
+        .collect();
+    let image = quality::DisplacementImage::read_exr(&args.map)?;
+    let start = Instant::now();
+    let recon = quality::reconstruct(&tris, &image);
+    eprintln!(
+        "reconstruction: {} vertices, {} triangles from {}x{} texels in {:.0} ms",
+        recon.positions.len(),
+        recon.triangles.len(),
+        image.width,
+        image.height,
+        ms(start)
+    );
+    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        prepare_out_dir(parent)?;
+    }
+    write_atomic(&args.out, &quality::to_obj(&recon))?;
+    if let Some(high) = &args.high {
+        let high = dispbake::input::HighMesh::new(&dispbake::Mesh::load(high)?)?;
+        let q = quality::quality(&recon, &high)?;
+        println!(
+            "reconstruction to high: RMS {:.4e}, max {:.4e}; high to reconstruction: RMS {:.4e}, max {:.4e} (fractions of the diagonal {:.6})",
+            q.to_high.rms, q.to_high.max, q.to_reconstruction.rms, q.to_reconstruction.max, q.diagonal
+        );
+        let json_path = args
+            .json
+            .clone()
+            .unwrap_or_else(|| args.out.with_extension("quality.json"));
+        let json = serde_json::to_string_pretty(&q).map_err(|e| Error::Output {
+            path: json_path.clone(),
+            message: e.to_string(),
+        })?;
+        write_atomic(&json_path, json.as_bytes())?;
+    }
+    println!("-> {}", args.out.display());
     Ok(())
 }
 
@@ -613,7 +731,7 @@ fn compare(args: &CompareArgs) -> Result<bool, Error> {
         "backends": backends,
         "pairs": pairs_json,
         "within_bounds": all_within,
-        "legend": "grey: agree; red: owner differs; yellow: winner differs; blue: hit vs miss; magenta: displacement beyond the tolerance",
+        "legend": "grey: agree; red: owner differs; yellow: winner differs; blue: hit vs miss; magenta: displacement beyond the tolerance; orange: beyond 1e-4 D but within the snapping allowance (CPU vs ray)",
     });
     for (name, bytes) in &files {
         write_atomic(&args.out.join(name), bytes)?;

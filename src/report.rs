@@ -107,8 +107,23 @@ pub struct Report {
     pub timings_ms: Timings,
     /// The GPU backend's adapter, mode and stage timings, when it baked.
     pub gpu: Option<GpuReport>,
+    /// The reconstruction's distances to the high mesh and the coverage
+    /// loss (SPEC 10), with `--quality`.
+    pub quality: Option<QualityReport>,
     /// Files written, relative to the output folder.
     pub outputs: Vec<String>,
+}
+
+/// The quality figures of a bake (SPEC 10).
+#[derive(Clone, Debug, Serialize)]
+pub struct QualityReport {
+    /// Reconstruction against the high mesh, both ways, as fractions of
+    /// its bounding-box diagonal.
+    pub reconstruction: crate::quality::Quality,
+    /// The share of the high surface no texel can show.
+    pub coverage: crate::quality::Coverage,
+    /// Milliseconds the measurements took.
+    pub ms: f64,
 }
 
 /// What a GPU bake reports.

@@ -161,3 +161,124 @@ pub fn random_pair(seed: u64, n: u32, m: usize) -> (Mesh, Mesh) {
     }
     (high, low)
 }
+
+/// The twelve corners of an icosahedron on the unit sphere and its twenty
+/// faces, counter-clockwise seen from outside.
+fn icosahedron() -> (Vec<glam::DVec3>, Vec<[u32; 3]>) {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let corners: Vec<glam::DVec3> = [
+        (-1.0, t, 0.0),
+        (1.0, t, 0.0),
+        (-1.0, -t, 0.0),
+        (1.0, -t, 0.0),
+        (0.0, -1.0, t),
+        (0.0, 1.0, t),
+        (0.0, -1.0, -t),
+        (0.0, 1.0, -t),
+        (t, 0.0, -1.0),
+        (t, 0.0, 1.0),
+        (-t, 0.0, -1.0),
+        (-t, 0.0, 1.0),
+    ]
+    .iter()
+    .map(|&(x, y, z)| glam::DVec3::new(x, y, z).normalize())
+    .collect();
+    let faces = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    (corners, faces)
+}
+
+/// An analytic pair for the quality measures: the unit sphere as an
+/// icosphere (the icosahedron's faces subdivided `level` times and pushed
+/// onto the sphere: `20 * 4^level` triangles), baked onto the icosahedron
+/// itself, each face its own equilateral chart in a 5x4 atlas of cells
+/// with a margin of [`ICOSAHEDRON_MARGIN`] of the map.
+#[must_use]
+pub fn icosahedron_pair(level: u32) -> (Mesh, Mesh) {
+    let (corners, faces) = icosahedron();
+    let mut low = Mesh {
+        source: PathBuf::from("<icosahedron 20>"),
+        positions: Vec::new(),
+        uvs: Some(Vec::new()),
+        triangles: Vec::new(),
+    };
+    let m = ICOSAHEDRON_MARGIN;
+    let side = 0.2 - 2.0 * m;
+    for (f, tri) in faces.iter().enumerate() {
+        let (x0, y0) = ((f % 5) as f64 * 0.2 + m, (f / 5) as f64 * 0.25 + m);
+        let uv = [
+            [x0, y0],
+            [x0 + side, y0],
+            [x0 + side / 2.0, y0 + side * 3f64.sqrt() / 2.0],
+        ];
+        let base = low.positions.len() as u32;
+        for k in 0..3 {
+            low.positions
+                .push(corners[tri[k] as usize].as_vec3().to_array());
+            if let Some(u) = low.uvs.as_mut() {
+                u.push([uv[k][0] as f32, uv[k][1] as f32]);
+            }
+        }
+        low.triangles.push([base, base + 1, base + 2]);
+    }
+    // The icosphere: each face's barycentric grid, shared vertices welded
+    // by their integer grid coordinates.
+    let n = 1u32 << level;
+    let mut index = std::collections::HashMap::new();
+    let mut high = Mesh {
+        source: PathBuf::from(format!("<icosphere {}>", 20 * n * n)),
+        positions: Vec::new(),
+        uvs: None,
+        triangles: Vec::new(),
+    };
+    for tri in &faces {
+        let [a, b, c] = tri.map(|k| corners[k as usize]);
+        let mut vertex = |i: u32, j: u32| -> u32 {
+            // Barycentric weights in units of 1/n; the key names the point
+            // independently of the face it is reached from.
+            let w = [(tri[0], n - i - j), (tri[1], i), (tri[2], j)];
+            let mut key: Vec<(u32, u32)> = w.iter().copied().filter(|e| e.1 > 0).collect();
+            key.sort_unstable();
+            *index.entry(key).or_insert_with(|| {
+                let p = (a * (n - i - j) as f64 + b * i as f64 + c * j as f64).normalize();
+                high.positions.push(p.as_vec3().to_array());
+                high.positions.len() as u32 - 1
+            })
+        };
+        for i in 0..n {
+            for j in 0..n - i {
+                let (p, q, r) = (vertex(i, j), vertex(i + 1, j), vertex(i, j + 1));
+                high.triangles.push([p, q, r]);
+                if i + j + 1 < n {
+                    let s = vertex(i + 1, j + 1);
+                    high.triangles.push([q, s, r]);
+                }
+            }
+        }
+    }
+    (high, low)
+}
+
+/// The margin around each chart of [`icosahedron_pair`], as a fraction of
+/// the map: wide enough for 16 texels of padding at 2048.
+pub const ICOSAHEDRON_MARGIN: f64 = 0.01;

@@ -322,3 +322,86 @@ fn no_adapter_says_what_to_install() {
     );
     assert!(!dir.join("report.json").exists());
 }
+
+#[test]
+fn bake_with_quality_then_reconstruct() {
+    let dir = temp_dir("cli-quality");
+    std::fs::write(dir.join("low.obj"), LOW_OBJ).unwrap();
+    std::fs::write(dir.join("high.obj"), HIGH_OBJ).unwrap();
+    let out = dir.join("out");
+    let (high, low) = (dir.join("high.obj"), dir.join("low.obj"));
+    let (code, _, stderr) = run(&[
+        "bake",
+        "--high",
+        high.to_str().unwrap(),
+        "--low",
+        low.to_str().unwrap(),
+        "--size",
+        "32",
+        "--max-dist",
+        "0.5",
+        "--quality",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(out.join("coverage.png").exists());
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let q = &report["quality"];
+    // The high plane lies 0.1 above the low square: every texel reads 0.1,
+    // and the reconstruction is the plane over the square.
+    assert!(
+        q["reconstruction"]["to_high"]["max"].as_f64().unwrap() < 1e-6,
+        "{q}"
+    );
+    // The high square is 9 times the low one: 8/9 of it is lost.
+    let lost = q["coverage"]["lost_fraction"].as_f64().unwrap();
+    assert!((lost - 8.0 / 9.0).abs() < 1e-9, "{lost}");
+
+    let mesh = dir.join("recon").join("mesh.obj");
+    let (code, stdout, stderr) = run(&[
+        "reconstruct",
+        "--low",
+        low.to_str().unwrap(),
+        "--map",
+        out.join("displacement.exr").to_str().unwrap(),
+        "--high",
+        high.to_str().unwrap(),
+        "--out",
+        mesh.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("reconstruction to high: RMS"), "{stdout}");
+    let recon = dispbake::Mesh::load(&mesh).unwrap();
+    assert!(
+        recon.triangles.len() >= 2 * 32 * 32,
+        "{}",
+        recon.triangles.len()
+    );
+    assert!(recon.positions.iter().all(|p| (p[2] - 0.1).abs() < 1e-6));
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(mesh.with_extension("quality.json")).unwrap())
+            .unwrap();
+    assert!(json["to_high"]["rms"].as_f64().unwrap() < 1e-6);
+
+    // A map that is not an EXR: an error naming it, no mesh written.
+    let bad = dir.join("bad.exr");
+    std::fs::write(&bad, b"not an image").unwrap();
+    let other = dir.join("other.obj");
+    let (code, _, stderr) = run(&[
+        "reconstruct",
+        "--low",
+        low.to_str().unwrap(),
+        "--map",
+        bad.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    assert!(
+        stderr.contains("bad.exr") && stderr.contains("OpenEXR"),
+        "{stderr}"
+    );
+    assert!(!other.exists());
+}

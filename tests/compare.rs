@@ -122,3 +122,27 @@ fn one_owner_moved_fails() {
     let c = check(&baker, &map, &wrong, Bounds::PORTABLE);
     assert_eq!(c.owner_far, 1, "{:?}", c.failures);
 }
+
+#[test]
+fn one_depth_beyond_the_snapping_allowance_fails_the_ray_bounds() {
+    let (baker, map) = baked();
+    let c = check(&baker, &map, &map, Bounds::RAY);
+    assert!(c.within_bounds, "{:?}", c.failures);
+    let t = interior_hit(&baker, &map);
+    let setup = baker.low_setup(map.width, map.height);
+    let pair = baker.pair();
+    let k = pair.high.ids.binary_search(&map.winner[t]).unwrap();
+    let d = map.max_dist;
+    let allowance = dispbake::compare::snap_allowance(&pair.high.tris[k], map.owner[t], &setup, d);
+    assert!(allowance.is_finite());
+    // Within 1e-4 D plus the allowance: still within; just beyond: out.
+    let dz = |disp: f64| disp / (2.0 * d);
+    for (by, within) in [(0.99, true), (1.01, false)] {
+        let mut moved = map.clone();
+        moved.depth[t] += dz(by * (1e-4 * d + allowance));
+        let c = check(&baker, &map, &moved, Bounds::RAY);
+        assert_eq!(c.within_bounds, within, "{by}: {:?}", c.failures);
+        // The literal share counts it beyond 1e-4 D either way.
+        assert_eq!(c.disp_within_plain + 1, c.winner_agree);
+    }
+}

@@ -11,7 +11,7 @@
 
 use std::time::Duration;
 
-use glam::Vec3A;
+use glam::{DVec3, Vec3A};
 use obvhs::bvh2::Bvh2;
 use obvhs::triangle::Triangle;
 
@@ -197,6 +197,53 @@ impl Bvh {
         }
     }
 
+    /// The nearest point of the mesh to `p`: its squared distance and the
+    /// index `k` of its triangle in the `HighMesh` arrays; `None` for an
+    /// empty tree. Best first, pruning nodes whose boxes lie farther than
+    /// the best so far.
+    #[must_use]
+    pub fn closest(&self, p: DVec3) -> Option<(f64, u32)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let box_dist2 = |n: &Node| -> f64 {
+            let c = DVec3::from(n.centre);
+            let h = DVec3::from(n.half);
+            let d = ((p - c).abs() - h).max(DVec3::ZERO);
+            d.length_squared()
+        };
+        let mut best = (f64::INFINITY, u32::MAX);
+        let mut stack = vec![(0.0, 0u32)];
+        while let Some((d2, n)) = stack.pop() {
+            if d2 >= best.0 {
+                continue;
+            }
+            let node = &self.nodes[n as usize];
+            if node.leaf {
+                for t in node.start as usize..node.end as usize {
+                    let q = closest_on_triangle(p, &self.tris[t]);
+                    let e = (q - p).length_squared();
+                    if e < best.0 {
+                        best = (e, self.index[t]);
+                    }
+                }
+            } else {
+                let (a, b) = (node.child, node.child + 1);
+                let (da, db) = (
+                    box_dist2(&self.nodes[a as usize]),
+                    box_dist2(&self.nodes[b as usize]),
+                );
+                // The nearer child is popped first.
+                if da <= db {
+                    stack.extend([(db, b), (da, a)]);
+                } else {
+                    stack.extend([(da, a), (db, b)]);
+                }
+            }
+        }
+        Some(best)
+    }
+
     /// Node, leaf and triangle counts.
     #[must_use]
     pub fn stats(&self) -> BvhStats {
@@ -264,4 +311,40 @@ impl Bvh {
         }
         Ok(())
     }
+}
+
+/// The point of triangle `t` nearest to `p` (Ericson, "Real-Time Collision
+/// Detection", 5.1.5), in `f64`.
+#[must_use]
+pub fn closest_on_triangle(p: DVec3, t: &[[f32; 3]; 3]) -> DVec3 {
+    let [a, b, c] = t.map(|v| glam::Vec3::from(v).as_dvec3());
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    a + ab * (vb * denom) + ac * (vc * denom)
 }

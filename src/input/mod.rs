@@ -257,6 +257,49 @@ pub struct HighMesh {
 }
 
 impl HighMesh {
+    /// Keeps the triangles of `high` with non-zero area, with their input
+    /// indices.
+    ///
+    /// # Errors
+    /// [`Error::InvalidInput`] when every triangle has zero area.
+    pub fn new(high: &Mesh) -> Result<HighMesh> {
+        high.validate()?;
+        let mut tris = Vec::with_capacity(high.triangles.len());
+        let mut ids = Vec::with_capacity(high.triangles.len());
+        for t in 0..high.triangles.len() {
+            let c = high.corners(t);
+            if area_vector(&c) != glam::DVec3::ZERO {
+                tris.push(c);
+                ids.push(t as u32);
+            }
+        }
+        if tris.is_empty() {
+            return Err(Error::invalid(
+                &high.source,
+                format!(
+                    "all {} triangles of the high mesh have zero area",
+                    high.triangles.len()
+                ),
+            ));
+        }
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for c in tris.iter().flatten() {
+            for k in 0..3 {
+                lo[k] = lo[k].min(c[k]);
+                hi[k] = hi[k].max(c[k]);
+            }
+        }
+        let skipped = high.triangles.len() - tris.len();
+        Ok(HighMesh {
+            tris,
+            ids,
+            input_triangles: high.triangles.len(),
+            skipped_degenerate: skipped,
+            bounds: (lo, hi),
+        })
+    }
+
     /// The largest magnitude of any coordinate: what the culling planes'
     /// rounding margins scale with.
     #[must_use]
@@ -331,33 +374,7 @@ impl Pair {
                 ),
             ));
         }
-        let mut tris = Vec::with_capacity(high.triangles.len());
-        let mut ids = Vec::with_capacity(high.triangles.len());
-        for t in 0..high.triangles.len() {
-            let c = high.corners(t);
-            if area_vector(&c) != glam::DVec3::ZERO {
-                tris.push(c);
-                ids.push(t as u32);
-            }
-        }
-        if tris.is_empty() {
-            return Err(Error::invalid(
-                &high.source,
-                format!(
-                    "all {} triangles of the high mesh have zero area",
-                    high.triangles.len()
-                ),
-            ));
-        }
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for c in tris.iter().flatten() {
-            for k in 0..3 {
-                lo[k] = lo[k].min(c[k]);
-                hi[k] = hi[k].max(c[k]);
-            }
-        }
-        let skipped = high.triangles.len() - tris.len();
+        let high_mesh = HighMesh::new(high)?;
         let low_tris = low
             .triangles
             .iter()
@@ -367,13 +384,7 @@ impl Pair {
             })
             .collect();
         Ok(Pair {
-            high: HighMesh {
-                tris,
-                ids,
-                input_triangles: high.triangles.len(),
-                skipped_degenerate: skipped,
-                bounds: (lo, hi),
-            },
+            high: high_mesh,
             low: low_tris,
             low_source: low.source.clone(),
         })

@@ -1,0 +1,101 @@
+//! The ray-cast oracle against the rasterizer (SPEC 9, CPU raster vs ray)
+//! and against an analytic sphere.
+
+mod common;
+
+use common::*;
+use dispbake::backend::cpu::{self, Candidates};
+use dispbake::backend::ray::RayOracle;
+use dispbake::compare::{compare, Bounds};
+use dispbake::cull::Octree;
+use dispbake::{LowSetup, Pair};
+use proptest::prelude::*;
+
+fn cpu_and_ray(seed: u64, n: u32, size: u32, d: f64, cull: bool) -> dispbake::compare::Comparison {
+    let (high, low) = heightfield_pair(seed, n);
+    let pair = Pair::new(&high, &low).unwrap();
+    let setup = LowSetup::new(&pair.low, size, size);
+    let tree = Octree::build(&pair.high);
+    let c = cpu::bake(
+        &pair.high,
+        &setup,
+        Candidates::Octree(&tree),
+        d,
+        cull,
+        &|_| {},
+    );
+    let (r, _) = RayOracle::build(&pair.high).bake(&pair.high, &setup, d, cull);
+    let cmp = compare(&c, &r, &pair, &setup, Bounds::RAY);
+    assert!(
+        cmp.within_bounds,
+        "seed {seed} n {n} size {size} D {d} cull {cull}: {:?}",
+        cmp.failures
+    );
+    cmp
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+    // Surfaces (heightfields under random low triangles), from 8 to 1800
+    // triangles, steep against D or not.
+    #[test]
+    fn cpu_and_ray_agree_within_the_bounds(seed in any::<u64>(), n in 2u32..30, size in prop_oneof![Just(256u32), 64u32..200], d in 0.02f64..0.5, cull in any::<bool>()) {
+        let _ = cpu_and_ray(seed, n, size, d, cull);
+    }
+}
+
+#[test]
+fn the_random_surfaces_are_hit() {
+    let hit: u64 = (0..8)
+        .map(|s| cpu_and_ray(s, 20, 128, 0.2, false).hit_both)
+        .sum();
+    assert!(hit > 20_000, "{hit}");
+}
+
+#[test]
+fn the_oracle_on_the_sphere_over_the_icosahedron_is_the_icosphere() {
+    // Every ray from a face of the icosahedron along its normal meets the
+    // icosphere at the first face it crosses; compare its distance with the
+    // exact intersection with the unit sphere. The icosphere lies inside
+    // the sphere by at most 1 minus the smallest distance of a triangle's
+    // plane from the centre (its sagitta, ~6e-5 at level 6), seen along the
+    // face normal at most 37.4 degrees off the sphere's.
+    let (high, low) = dispbake::samples::icosahedron_pair(6);
+    let pair = Pair::new(&high, &low).unwrap();
+    let setup = LowSetup::new(&pair.low, 256, 256);
+    let d = 0.25;
+    let (map, rays) = RayOracle::build(&pair.high).bake(&pair.high, &setup, d, false);
+    assert!(rays > 10_000);
+    let sagitta = pair
+        .high
+        .tris
+        .iter()
+        .map(|t| {
+            let n = dispbake::input::area_vector(t).normalize();
+            1.0 - n.dot(glam::Vec3::from(t[0]).as_dvec3())
+        })
+        .fold(0.0f64, f64::max);
+    let bound = sagitta / 37.38f64.to_radians().cos() + 1e-7;
+    let mut worst = 0.0f64;
+    for t in 0..map.winner.len() {
+        let Some(disp) = map.displacement(t) else {
+            continue;
+        };
+        let lp = setup.projections[map.owner[t] as usize].as_ref().unwrap();
+        let (x, y) = ((t % 256) as f64 + 0.5, (t / 256) as f64 + 0.5);
+        let s = lp.s;
+        let area = (s[1] - s[0]).perp_dot(s[2] - s[0]);
+        let c = glam::DVec2::new(x, y);
+        let b1 = (c - s[0]).perp_dot(s[2] - s[0]) / area;
+        let b2 = (s[1] - s[0]).perp_dot(c - s[0]) / area;
+        let p = lp.corners[0]
+            + b1 * (lp.corners[1] - lp.corners[0])
+            + b2 * (lp.corners[2] - lp.corners[0]);
+        // p + t N on the unit sphere: t^2 + 2 (p.N) t + |p|^2 - 1 = 0.
+        let (pn, pp) = (p.dot(lp.n), p.length_squared());
+        let exact = -pn + (pn * pn - pp + 1.0).sqrt();
+        worst = worst.max((disp - exact).abs());
+    }
+    assert!(worst <= bound, "worst {worst} above {bound}");
+    assert!(worst > 0.0, "the icosphere is not the sphere");
+}
