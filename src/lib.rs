@@ -33,6 +33,7 @@ pub mod quality;
 pub mod raster;
 pub mod report;
 pub mod samples;
+pub mod table;
 
 use std::sync::{Arc, Mutex};
 use std::time::Instant;

@@ -35,6 +35,42 @@ enum Command {
     /// along the face normal by the bilinearly sampled map. With --high,
     /// also measure it against the detailed mesh (SPEC 10).
     Reconstruct(ReconstructArgs),
+    /// Reproduce the paper's Table 1 (SPEC 11) on this machine: tree build
+    /// and bakes with and without the tree at 512 and 2048, for the Sphere,
+    /// the Sword (a generated stand-in) and the bunny, on the CPU with the
+    /// octree, the BVH and no tree, and on the GPU; writes table1.md and
+    /// table1.json.
+    Table(TableArgs),
+}
+
+#[derive(Args)]
+struct TableArgs {
+    /// Output folder.
+    #[arg(long, default_value = "reports")]
+    out: PathBuf,
+    /// Where the bunny's files are [default: $DISPBAKE_MESHES, else
+    /// ../shared/meshes].
+    #[arg(long)]
+    meshes: Option<PathBuf>,
+    /// Timed runs per cell, after a warm-up (cells slower than 10 s are
+    /// one run).
+    #[arg(long, default_value_t = 5)]
+    repeats: usize,
+    /// A smoke test: one timed run per cell, no GPU bakes without the tree.
+    #[arg(long)]
+    quick: bool,
+    /// Leave out the GPU rows.
+    #[arg(long)]
+    no_gpu: bool,
+    /// Also measure how the cost grows: bake time against map size (256 to
+    /// 8192, on the bunny) and against the Sphere family's high triangle
+    /// count (2^14 to 2^22), with and without the tree, as log-log plots
+    /// (scaling-*.png, .svg) and scaling.md.
+    #[arg(long)]
+    scaling: bool,
+    /// With --scaling, only the scaling runs.
+    #[arg(long, requires = "scaling")]
+    only_scaling: bool,
 }
 
 #[derive(Args)]
@@ -310,6 +346,7 @@ fn main() -> ExitCode {
         Command::Bake(args) => bake(&args).map(|()| true),
         Command::Compare(args) => compare(&args),
         Command::Reconstruct(args) => reconstruct(&args).map(|()| true),
+        Command::Table(args) => table(&args).map(|()| true),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,
@@ -606,6 +643,195 @@ fn reconstruct(args: &ReconstructArgs) -> Result<(), Error> {
         write_atomic(&json_path, json.as_bytes())?;
     }
     println!("-> {}", args.out.display());
+    Ok(())
+}
+
+/// `YYYY-MM-DD` (UTC) of a time since the epoch.
+fn civil_date(secs: u64) -> String {
+    // Howard Hinnant's days-to-civil.
+    let z = (secs / 86400) as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}")
+}
+
+/// The CPU's model name and the memory, as Linux reports them.
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mem = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("MemTotal:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or("? GiB".into(), |kb| format!("{:.0} GiB", kb / 1048576.0));
+    format!("{cores} cores of an `{cpu}`, {mem}")
+}
+
+fn table(args: &TableArgs) -> Result<(), Error> {
+    use dispbake::table;
+    prepare_out_dir(&args.out)?;
+    let meshes = args
+        .meshes
+        .clone()
+        .or_else(|| std::env::var_os("DISPBAKE_MESHES").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from("../shared/meshes"));
+    let gpu = if args.no_gpu {
+        None
+    } else {
+        Some(Gpu::acquire().map_err(|e| match e {
+            Error::Gpu(m) => Error::Gpu(format!("{m} (or pass --no-gpu)")),
+            e => e,
+        })?)
+    };
+    let models = table::models(&meshes)?;
+    if args.scaling {
+        scaling(args, &models)?;
+        if args.only_scaling {
+            return Ok(());
+        }
+    }
+    let opts = table::Options {
+        repeats: if args.quick { 1 } else { args.repeats },
+        gpu: gpu.as_ref(),
+        gpu_brute_force: !args.quick,
+    };
+    let mut rows = Vec::new();
+    for m in &models {
+        rows.extend(table::measure(m, &opts, &|line| eprintln!("{line}"))?);
+    }
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let command = std::iter::once("dispbake".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ");
+    let gpu_name = gpu
+        .as_ref()
+        .map_or("none (--no-gpu)".to_string(), |g| g.describe());
+    let header = format!(
+        "- Machine: {}
+- GPU adapter: {gpu_name}
+- Date: {}
+- Command: `{command}`{}
+- Cells: median of {} runs after a warm-up; a cell whose warm-up takes over 10 s is that one run. GPU bakes without the tree are left out above {} pairs (the Sphere's 4.3 billion take minutes on a software rasterizer){}.
+",
+        machine(),
+        civil_date(secs),
+        if args.quick { " (quick: a smoke test, not figures to quote)" } else { "" },
+        opts.repeats,
+        table::GPU_BRUTE_FORCE_PAIRS,
+        if args.quick { " and, in the quick mode, everywhere" } else { "" },
+    );
+    let md = table::markdown(&rows, &models, &header);
+    let json = serde_json::json!({
+        "machine": machine(),
+        "gpu": gpu_name,
+        "date": civil_date(secs),
+        "command": command,
+        "quick": args.quick,
+        "rows": rows,
+    });
+    write_atomic(&args.out.join("table1.md"), md.as_bytes())?;
+    let json = serde_json::to_string_pretty(&json).map_err(|e| Error::Output {
+        path: args.out.join("table1.json"),
+        message: e.to_string(),
+    })?;
+    write_atomic(&args.out.join("table1.json"), json.as_bytes())?;
+    println!("{md}");
+    println!("-> {}", args.out.join("table1.md").display());
+    Ok(())
+}
+
+fn scaling(args: &TableArgs, models: &[dispbake::table::Model]) -> Result<(), Error> {
+    use dispbake::table;
+    let log = |line: &str| eprintln!("{line}");
+    let repeats = if args.quick { 1 } else { 3 };
+    let (sizes, max_brute, ks, max_brute_k): (&[u32], u32, &[u32], u32) = if args.quick {
+        (&[256, 512, 1024], 1024, &[14, 15, 16], 15)
+    } else {
+        (
+            &[256, 512, 1024, 2048, 4096, 8192],
+            8192,
+            &[14, 15, 16, 17, 18, 19, 20, 21, 22],
+            18,
+        )
+    };
+    let bunny = models
+        .iter()
+        .find(|m| m.name == "Bunny")
+        .map(|m| &m.pair)
+        .expect("the table's models include the bunny");
+    let by_size = table::scaling_by_size(bunny, sizes, max_brute, repeats, &log);
+    let size = 1024;
+    let by_high = table::scaling_by_high(ks, size, max_brute_k, repeats, &log)?;
+    table::plot(
+        &by_size,
+        "Bunny (138902 / 1698): bake time against map side",
+        "map side (texels)",
+        &args.out.join("scaling-size.svg"),
+        &args.out.join("scaling-size.png"),
+    )?;
+    table::plot(
+        &by_high,
+        &format!("Sphere family at {size}x{size}: time against high triangles"),
+        "high triangles",
+        &args.out.join("scaling-high.svg"),
+        &args.out.join("scaling-high.png"),
+    )?;
+    let text = table::scaling_text(&by_size, &by_high);
+    let mut md = format!(
+        "# How the cost grows\n\n- Machine: {}\n- Command: `dispbake {}`\n- Each point: median of {repeats} runs after a warm-up (points over 10 s: one run). Brute force (no tree) up to {max_brute} texels a side and 2^{max_brute_k} high triangles; beyond, minutes per point.\n\n![by map side](scaling-size.png)\n\n![by high triangles](scaling-high.png)\n\n{text}\n",
+        machine(),
+        std::env::args().skip(1).collect::<Vec<_>>().join(" ")
+    );
+    for (name, series) in [("map side", &by_size), ("high triangles", &by_high)] {
+        md.push_str(&format!(
+            "\n## Against {name}\n\n| series | points (x: ms) | slope |\n| --- | --- | --- |\n"
+        ));
+        for s in series.iter() {
+            let pts: Vec<String> = s
+                .points
+                .iter()
+                .map(|(x, y)| format!("{x}: {y:.1}"))
+                .collect();
+            md.push_str(&format!(
+                "| {} | {} | {:.2} |\n",
+                s.label,
+                pts.join(", "),
+                s.slope
+            ));
+        }
+    }
+    write_atomic(&args.out.join("scaling.md"), md.as_bytes())?;
+    let json = serde_json::json!({ "by_size": by_size, "by_high": by_high });
+    write_atomic(
+        &args.out.join("scaling.json"),
+        serde_json::to_string_pretty(&json)
+            .map_err(|e| Error::Output {
+                path: args.out.join("scaling.json"),
+                message: e.to_string(),
+            })?
+            .as_bytes(),
+    )?;
+    println!("{text}");
     Ok(())
 }
 

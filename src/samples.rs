@@ -282,3 +282,203 @@ pub fn icosahedron_pair(level: u32) -> (Mesh, Mesh) {
 /// The margin around each chart of [`icosahedron_pair`], as a fraction of
 /// the map: wide enough for 16 texels of padding at 2048.
 pub const ICOSAHEDRON_MARGIN: f64 = 0.01;
+
+/// One part of the generated sword: a tube around an axis, closed by two
+/// fans. `radius(v, theta)` gives the extents along `e1` and `e2` at
+/// `v in [0, 1]` along the axis.
+struct Tube {
+    origin: glam::DVec3,
+    axis: glam::DVec3,
+    length: f64,
+    e1: glam::DVec3,
+    e2: glam::DVec3,
+    radius: fn(f64, f64, bool) -> (f64, f64),
+}
+
+impl Tube {
+    fn point(&self, v: f64, theta: f64, relief: bool) -> glam::DVec3 {
+        let (r1, r2) = (self.radius)(v, theta, relief);
+        self.origin
+            + self.axis * (v * self.length)
+            + self.e1 * (r1 * theta.cos())
+            + self.e2 * (r2 * theta.sin())
+    }
+
+    /// Appends `2 s (rings + 1)` triangles: `s x rings` quads and two fans
+    /// of `s`. UVs (when `rect` is given) lay the side out on `rect` and
+    /// each fan as a polygon in its own square.
+    fn append(
+        &self,
+        mesh: &mut Mesh,
+        s: u32,
+        rings: u32,
+        relief: bool,
+        rect: Option<[[f64; 2]; 4]>,
+    ) {
+        let base = mesh.positions.len() as u32;
+        let theta = |i: u32| 2.0 * PI * i as f64 / s as f64;
+        // Side: (s + 1) x (rings + 1) vertices, the seam column repeated.
+        for j in 0..=rings {
+            for i in 0..=s {
+                let v = j as f64 / rings as f64;
+                mesh.positions
+                    .push(self.point(v, theta(i % s), relief).as_vec3().to_array());
+                if let (Some(uvs), Some(r)) = (mesh.uvs.as_mut(), rect) {
+                    let [lo, hi] = [r[0], r[1]];
+                    let u = lo[0] + (hi[0] - lo[0]) * i as f64 / s as f64;
+                    let w = lo[1] + (hi[1] - lo[1]) * v;
+                    uvs.push([u as f32, w as f32]);
+                }
+            }
+        }
+        let at = |i: u32, j: u32| base + j * (s + 1) + i;
+        for j in 0..rings {
+            for i in 0..s {
+                let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+                mesh.triangles.extend([[a, b, c], [a, c, d]]);
+            }
+        }
+        // Fans: centre then ring, at v = 0 facing -axis and at v = 1 facing
+        // +axis.
+        for (end, square) in [(0u32, 2usize), (1, 3)] {
+            let v = end as f64;
+            let centre = mesh.positions.len() as u32;
+            let c = self.origin + self.axis * (v * self.length);
+            mesh.positions.push(c.as_vec3().to_array());
+            // A polygon of radius 0.05 centred in a square 0.12 wide.
+            let uv_of = |t: f64, k: f64| -> [f32; 2] {
+                let lo = rect.map_or([0.0; 2], |r| r[square]);
+                [
+                    (lo[0] + 0.06 + 0.05 * k * t.cos()) as f32,
+                    (lo[1] + 0.06 + 0.05 * k * t.sin()) as f32,
+                ]
+            };
+            if let Some(uvs) = mesh.uvs.as_mut() {
+                uvs.push(uv_of(0.0, 0.0));
+            }
+            let first = mesh.positions.len() as u32;
+            for i in 0..s {
+                mesh.positions
+                    .push(self.point(v, theta(i), relief).as_vec3().to_array());
+                if let Some(uvs) = mesh.uvs.as_mut() {
+                    uvs.push(uv_of(theta(i), 1.0));
+                }
+            }
+            for i in 0..s {
+                let (p, q) = (first + i, first + (i + 1) % s);
+                mesh.triangles.push(if end == 0 {
+                    [centre, q, p]
+                } else {
+                    [centre, p, q]
+                });
+            }
+        }
+    }
+}
+
+fn blade(v: f64, theta: f64, relief: bool) -> (f64, f64) {
+    // Thickness along e1, width along e2, both closing to the tip.
+    let taper = (1.0 - v).max(0.0).powf(0.35);
+    let (mut t, w) = (0.011 * taper, 0.045 * taper);
+    if relief {
+        // A fuller down the flats, a ripple of engraving, edge bevels.
+        let fuller = if (0.05..0.75).contains(&v) {
+            0.3 * (-(theta.sin() / 0.3).powi(2)).exp()
+        } else {
+            0.0
+        };
+        t *= 1.0 - fuller;
+        t += 0.0012 * taper * (90.0 * PI * v).sin() * (6.0 * theta).cos();
+        return (t, w * (1.0 - 0.04 * theta.cos().powi(8)));
+    }
+    (t, w)
+}
+
+fn guard(v: f64, theta: f64, relief: bool) -> (f64, f64) {
+    let u = 2.0 * v - 1.0;
+    let flare = 1.0 + 0.6 * u.powi(4);
+    let (mut a, b) = (0.018 * flare, 0.024 * flare);
+    if relief {
+        a += 0.0015 * (30.0 * PI * v).sin() * (4.0 * theta).cos();
+    }
+    (a, b)
+}
+
+fn grip(v: f64, theta: f64, relief: bool) -> (f64, f64) {
+    // A pommel swelling at the far end.
+    let pommel = if v > 0.82 {
+        let x = (v - 0.82) / 0.18;
+        0.02 * (PI * x).sin()
+    } else {
+        0.0
+    };
+    let mut r = 0.017 + pommel;
+    if relief && v < 0.8 {
+        // Wire wrapped around the grip.
+        r += 0.0014 * (70.0 * PI * v + 2.0 * theta).sin();
+    }
+    (r, r)
+}
+
+/// A generated sword standing in for the paper's (which is not public):
+/// blade, guard and grip with a pommel, as tubes closed by fans, with a
+/// fuller, engraving, bevels and a wire-wrapped grip as relief. The high
+/// mesh has exactly 282624 triangles (the paper's count), the low one 438
+/// with UVs (each part's side on its own rectangle of the atlas, each fan
+/// in its own square). The tip's fans and ring have zero area.
+#[must_use]
+pub fn sword_pair() -> (Mesh, Mesh) {
+    use glam::DVec3;
+    let parts = [
+        Tube {
+            origin: DVec3::new(0.0, 0.04, 0.0),
+            axis: DVec3::Y,
+            length: 0.96,
+            e1: DVec3::Z,
+            e2: DVec3::X,
+            radius: blade,
+        },
+        Tube {
+            origin: DVec3::new(-0.16, 0.02, 0.0),
+            axis: DVec3::X,
+            length: 0.32,
+            e1: DVec3::Y,
+            e2: DVec3::Z,
+            radius: guard,
+        },
+        Tube {
+            origin: DVec3::new(0.0, 0.0, 0.0),
+            axis: DVec3::NEG_Y,
+            length: 0.26,
+            e1: DVec3::X,
+            e2: DVec3::Z,
+            radius: grip,
+        },
+    ];
+    // (sides around, ring intervals) per part: high and low.
+    let high_res = [(64, 1535), (64, 383), (64, 287)];
+    let low_res = [(4, 35), (4, 9), (5, 6)];
+    // Atlas: side rectangles, then two fan squares per part.
+    let atlas: [[[f64; 2]; 4]; 3] = [
+        [[0.02, 0.02], [0.46, 0.98], [0.52, 0.70], [0.52, 0.85]],
+        [[0.52, 0.02], [0.98, 0.30], [0.64, 0.70], [0.64, 0.85]],
+        [[0.52, 0.34], [0.98, 0.62], [0.76, 0.70], [0.76, 0.85]],
+    ];
+    let mut high = Mesh {
+        source: PathBuf::from("<sample sword high 282624>"),
+        positions: Vec::new(),
+        uvs: None,
+        triangles: Vec::new(),
+    };
+    let mut low = Mesh {
+        source: PathBuf::from("<sample sword low 438>"),
+        positions: Vec::new(),
+        uvs: Some(Vec::new()),
+        triangles: Vec::new(),
+    };
+    for (k, part) in parts.iter().enumerate() {
+        part.append(&mut high, high_res[k].0, high_res[k].1, true, None);
+        part.append(&mut low, low_res[k].0, low_res[k].1, false, Some(atlas[k]));
+    }
+    (high, low)
+}

@@ -354,3 +354,45 @@ fn wrong_format_and_missing_files_say_what() {
     let e = Mesh::load(&dir.join("bin.obj")).unwrap_err().to_string();
     assert!(e.contains("not UTF-8"), "{e}");
 }
+
+#[test]
+fn the_generated_sword_has_the_papers_counts_and_faces_outwards() {
+    let (high, low) = dispbake::samples::sword_pair();
+    assert_eq!(high.triangles.len(), 282624);
+    assert_eq!(low.triangles.len(), 438);
+    high.validate().unwrap();
+    low.validate().unwrap();
+    // Outward: every non-degenerate triangle's normal points away from its
+    // part's axis (the three parts' axes pass through x = z = 0 or y = 0.02,
+    // z = 0).
+    for m in [&high, &low] {
+        let mut inward = 0;
+        for t in 0..m.triangles.len() {
+            let c = m.corners(t);
+            let n = dispbake::input::area_vector(&c);
+            if n.length() == 0.0 {
+                continue;
+            }
+            let centre = c
+                .iter()
+                .map(|p| glam::Vec3::from(*p).as_dvec3())
+                .sum::<glam::DVec3>()
+                / 3.0;
+            // The guard spans x in [-0.16, 0.16] around y = 0.02.
+            let in_guard = centre.y.abs() < 0.06 && centre.x.abs() > 0.03;
+            let axis_point = if in_guard {
+                glam::DVec3::new(centre.x, 0.02, 0.0)
+            } else {
+                glam::DVec3::new(0.0, centre.y, 0.0)
+            };
+            if n.dot(centre - axis_point) < 0.0 {
+                inward += 1;
+            }
+        }
+        assert!(
+            inward * 100 < m.triangles.len(),
+            "{}: {inward} inward",
+            m.source.display()
+        );
+    }
+}
