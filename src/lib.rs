@@ -25,6 +25,7 @@ pub mod backend;
 pub mod compare;
 pub mod cull;
 pub mod error;
+pub mod fuzzing;
 pub mod input;
 pub mod map;
 pub mod owner;
@@ -99,7 +100,7 @@ impl BakeParams {
         }
     }
 
-    /// Checks the ranges of SPEC 1, and that the map fits in memory.
+    /// Checks the ranges of SPEC 1.
     ///
     /// # Errors
     /// [`Error::InvalidParams`] saying which parameter and why.
@@ -130,6 +131,49 @@ impl BakeParams {
     pub fn texel_bytes(&self) -> u64 {
         self.width as u64 * self.height as u64 * BYTES_PER_TEXEL
     }
+
+    /// Refuses, before anything is allocated, a map whose texels need more
+    /// than `limit` bytes, saying how much it would need.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParams`] with both figures.
+    pub fn check_memory(&self, limit: u64) -> Result<()> {
+        let need = self.texel_bytes();
+        if need > limit {
+            return Err(Error::InvalidParams(format!(
+                "a {}x{} map needs {} of memory for its texels, more than the {} available",
+                self.width,
+                self.height,
+                human_bytes(need),
+                human_bytes(limit)
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Bytes in MiB or GiB, for messages.
+#[must_use]
+pub fn human_bytes(b: u64) -> String {
+    if b >= 1 << 30 {
+        format!("{:.1} GiB", b as f64 / (1u64 << 30) as f64)
+    } else {
+        format!("{:.1} MiB", b as f64 / (1u64 << 20) as f64)
+    }
+}
+
+/// The memory this machine has free for a bake (Linux: `MemAvailable`);
+/// `u64::MAX` where it cannot tell.
+#[must_use]
+pub fn available_memory() -> u64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("MemAvailable:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok())
+        })
+        .map_or(u64::MAX, |kb| kb * 1024)
 }
 
 /// Time spent in each stage of a bake, in milliseconds.

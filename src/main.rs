@@ -322,6 +322,10 @@ struct BakeArgs {
     /// Worker threads [default: one per core].
     #[arg(long)]
     threads: Option<usize>,
+    /// Refuse maps whose texels need more memory than this many GiB
+    /// [default: the memory the system has available].
+    #[arg(long, value_name = "GIB")]
+    max_memory: Option<f64>,
     /// cpu (the reference), gpu (32-bit floats, any adapter) or gpu-exact
     /// (64-bit shader floats, bit for bit with cpu).
     #[arg(long, default_value = "cpu", value_parser = ["cpu", "gpu", "gpu-exact"])]
@@ -387,6 +391,12 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
     let mut params = BakeParams::new(width, height, args.max_dist.unwrap_or(1.0));
     params.threads = args.threads;
     params.validate()?;
+    let limit = args
+        .max_memory
+        .map_or_else(dispbake::available_memory, |gib| {
+            (gib * (1u64 << 30) as f64) as u64
+        });
+    params.check_memory(limit)?;
     prepare_out_dir(&args.out)?;
 
     let start = Instant::now();

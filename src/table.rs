@@ -80,8 +80,8 @@ pub struct Row {
     pub rebake_d_ms: Option<f64>,
     /// Re-bake at 2048 with back-face culling turned on.
     pub rebake_cull_ms: Option<f64>,
-    /// Peak resident memory of each bake cell above what was resident
-    /// before it (meshes, trees), MiB.
+    /// Peak resident memory of the process during each bake cell (its
+    /// meshes and trees included), MiB.
     pub peak_rss_mib: std::collections::BTreeMap<String, f64>,
     /// The paper's figures for the model.
     pub paper: PaperRow,
@@ -164,16 +164,16 @@ pub fn peak_rss_mib() -> f64 {
 }
 
 /// Times `f`: a warm-up, then the median of `repeats` runs; a warm-up
-/// slower than [`SLOW_CELL_MS`] is the answer. Also the memory the bake
-/// took: the peak resident set during the warm-up above the resident set
-/// before it (the loaded meshes and trees are not counted).
+/// slower than [`SLOW_CELL_MS`] is the answer. Also the process's peak
+/// resident set during the warm-up (the kernel's mark is reset first), the
+/// loaded meshes and trees included: the allocator keeps freed memory
+/// resident, so a difference against the set before would say little.
 fn cell(repeats: usize, mut f: impl FnMut()) -> (f64, f64) {
     reset_peak();
-    let before = status_mib("VmRSS:");
     let start = Instant::now();
     f();
     let first = start.elapsed().as_secs_f64() * 1e3;
-    let mib = (peak_rss_mib() - before).max(0.0);
+    let mib = peak_rss_mib();
     if first > SLOW_CELL_MS || repeats == 0 {
         return (first, mib);
     }
@@ -371,10 +371,10 @@ pub fn markdown(rows: &[Row], models: &[Model], header: &str) -> String {
          this machine is). `T tree` builds the tree; `R` bakes without it, `RT` with the row's \
          tree; bakes include the low set-up a first bake at a size needs. The re-bake columns \
          keep the set-up and the tree at 2048 and change `D` (halved) or turn back-face culling \
-         on. Bake memory: the largest peak resident set of a bake cell above what was resident \
-         before it. `-`: not measured (see the notes).\n\n",
+         on. Peak RSS: the process's largest peak resident set over the row's bake cells, the \
+         loaded meshes and trees included. `-`: not measured (see the notes).\n\n",
     );
-    s.push_str("| model | H | L | backend | tree | T tree | R 512 | RT 512 | R 2048 | RT 2048 | re-bake D | re-bake cull | bake memory |\n");
+    s.push_str("| model | H | L | backend | tree | T tree | R 512 | RT 512 | R 2048 | RT 2048 | re-bake D | re-bake cull | peak RSS |\n");
     s.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
     for r in rows {
         let p = r.paper;
@@ -709,33 +709,44 @@ fn font_available() -> bool {
     })
 }
 
+/// The slope between the last two points of a series.
+fn last_slope(s: &Series) -> f64 {
+    match s.points.len() {
+        n if n >= 2 => slope(&s.points[n - 2..]),
+        _ => f64::NAN,
+    }
+}
+
 /// What the slopes of a scaling run say, in words.
 #[must_use]
 pub fn scaling_text(by_size: &[Series], by_high: &[Series]) -> String {
-    let get = |v: &[Series], l: &str| {
+    let get = |v: &[Series], l: &str| -> (f64, f64) {
         v.iter()
             .find(|s| s.label == l)
-            .map_or(f64::NAN, |s| s.slope)
+            .map_or((f64::NAN, f64::NAN), |s| (s.slope, last_slope(s)))
     };
-    let (st, sn) = (get(by_size, "octree"), get(by_size, "no tree"));
-    let (ht, hb, hn) = (
-        get(by_high, "octree bake"),
-        get(by_high, "octree build"),
-        get(by_high, "no tree"),
-    );
+    let (st, st_last) = get(by_size, "octree");
+    let (sn, _) = get(by_size, "no tree");
+    let (ht, ht_last) = get(by_high, "octree bake");
+    let (hb, _) = get(by_high, "octree build");
+    let (hn, _) = get(by_high, "no tree");
     format!(
-        "Slopes are least-squares fits of log time against log size.\n\n\
-         - Against the map side, the bake with the octree grows with slope {st:.2}: the texel work \
-         (owner map, scan, first touches of the result) is proportional to the texel count, the side \
-         squared, so a slope near 2 at large sides says the texels dominate; below 2 at small sides, \
-         the per-triangle work (culling and projecting the candidates) still shows. Without a tree the \
-         slope is {sn:.2}: every pair is projected whatever the size, so the bake hardly grows until \
-         the texel work catches up.\n\
-         - Against the high triangle count (map side fixed), the octree bake grows with slope {ht:.2} \
-         and the tree build with {hb:.2} (the Morton sort: n log n, a slope just above 1). Without a \
-         tree the slope is {hn:.2}: the cost is the pairs, low times high, so linear in the high count \
-         with 16384 low triangles - the paper's R column, which the tree turns into work \
-         proportional to the candidates that can project, about the surface each low triangle sees.\n"
+        "Slopes are least-squares fits of log time against log size over all points, and \
+         between the last two.\n\n\
+         - Against the map side, the bake with the octree has slope {st:.2} overall and \
+         {st_last:.2} over the last doubling. The texel work (owner map, scan, first touches of the \
+         result) grows with the texel count, the side squared (slope 2); the per-triangle work \
+         (culling, projecting the candidates) does not grow with the side. Small maps are \
+         dominated by the second, large ones by the first: the slope rises towards 2. Without a \
+         tree the slope is {sn:.2}: projecting every pair costs the same at every size, and the \
+         texel work is small beside it.\n\
+         - Against the high triangle count (map side fixed), the octree bake has slope {ht:.2} \
+         overall and {ht_last:.2} over the last doubling: the candidates each low triangle gets \
+         grow with the high mesh's density, but at small counts the fixed texel work dominates. \
+         The tree build has slope {hb:.2} (a Morton sort and a linear build: n log n). Without a \
+         tree the slope is {hn:.2}: the cost is the pairs, linear in the high count for a fixed \
+         low mesh - the paper's R column, which the tree turns into work proportional to the \
+         candidates.\n"
     )
 }
 

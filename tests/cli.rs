@@ -405,3 +405,140 @@ fn bake_with_quality_then_reconstruct() {
     );
     assert!(!other.exists());
 }
+
+/// Every row of the README's table of bad input: the message, exit status
+/// 1, the earlier outputs intact, and no partial or temporary file left.
+#[test]
+fn every_row_of_the_bad_input_table() {
+    let dir = temp_dir("cli-bad-input");
+    let w = |name: &str, bytes: &[u8]| {
+        std::fs::write(dir.join(name), bytes).unwrap();
+        dir.join(name).to_str().unwrap().to_string()
+    };
+    let low = w("low.obj", LOW_OBJ.as_bytes());
+    let high = w("high.obj", HIGH_OBJ.as_bytes());
+    let truncated = w("truncated.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\x00\x00");
+    let wrong = w("wrong.obj", b"\x89PNG\r\n\x1a\n not a mesh");
+    let unknown = w("mesh.xyz", b"v 0 0 0\n");
+    let nouv = w("nouv.obj", HIGH_OBJ.as_bytes());
+    let nan = w(
+        "nan.obj",
+        LOW_OBJ.replace("v 1 1 0", "v 1 inf 0").as_bytes(),
+    );
+    let empty = w("empty.obj", b"# nothing\n");
+    let flat = w("flat.obj", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n");
+    let unreadable = dir.join("folder.obj");
+    std::fs::create_dir_all(&unreadable).unwrap();
+    let unreadable = unreadable.to_str().unwrap().to_string();
+    let blocked = w("blocked", b"a file where a folder should be");
+    let out = dir.join("out");
+    let o = out.to_str().unwrap().to_string();
+    let rows: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
+        (
+            "unreadable file",
+            vec!["--high", &unreadable, "--low", &low],
+            vec!["folder.obj"],
+        ),
+        (
+            "missing file",
+            vec!["--high", "absent.obj", "--low", &low],
+            vec!["absent.obj"],
+        ),
+        (
+            "truncated file",
+            vec!["--high", &truncated, "--low", &low],
+            vec!["truncated.ply", "truncated"],
+        ),
+        (
+            "wrong format",
+            vec!["--high", &wrong, "--low", &low],
+            vec!["wrong.obj"],
+        ),
+        (
+            "unknown extension",
+            vec!["--high", &unknown, "--low", &low],
+            vec!["mesh.xyz", "format"],
+        ),
+        (
+            "missing UVs",
+            vec!["--high", &high, "--low", &nouv],
+            vec!["nouv.obj", "no UVs"],
+        ),
+        (
+            "non-finite numbers",
+            vec!["--high", &high, "--low", &nan],
+            vec!["nan.obj", "line 3", "non-finite"],
+        ),
+        (
+            "empty mesh",
+            vec!["--high", &empty, "--low", &low],
+            vec!["empty.obj", "no triangles"],
+        ),
+        (
+            "only degenerate triangles",
+            vec!["--high", &flat, "--low", &low],
+            vec!["flat.obj", "zero area"],
+        ),
+        (
+            "map size 0",
+            vec!["--size", "0"],
+            vec!["width 0 is outside 1..=16384"],
+        ),
+        (
+            "map size too large",
+            vec!["--size", "16385"],
+            vec!["16385 is outside"],
+        ),
+        (
+            "too large for memory",
+            vec!["--size", "4096", "--max-memory", "0.1"],
+            vec![
+                "4096x4096 map needs 416.0 MiB",
+                "more than the 102.4 MiB available",
+            ],
+        ),
+        (
+            "D = 0",
+            vec!["--max-dist", "0"],
+            vec!["D = 0 must be a positive"],
+        ),
+        (
+            "D < 0",
+            vec!["--max-dist", "-0.5"],
+            vec!["D = -0.5 must be a positive"],
+        ),
+    ];
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("displacement.exr"), "an earlier bake").unwrap();
+    for (what, args, want) in &rows {
+        let mut a = vec!["bake", "--out", &o];
+        a.extend(args.iter().copied());
+        let (code, _, stderr) = run(&a);
+        assert_eq!(code, 1, "{what}: {stderr}");
+        for w in want {
+            assert!(stderr.contains(w), "{what}: wanted {w:?} in {stderr}");
+        }
+        assert_eq!(
+            std::fs::read_to_string(out.join("displacement.exr")).unwrap(),
+            "an earlier bake",
+            "{what}: the earlier output was touched"
+        );
+        assert_eq!(
+            files_in(&out),
+            ["displacement.exr"],
+            "{what}: partial files"
+        );
+    }
+    // An output folder that cannot be written: nothing baked, nothing left.
+    let bad_out = format!("{blocked}/out");
+    let (code, _, stderr) = run(&["bake", "--size", "16", "--out", &bad_out]);
+    assert_eq!(code, 1);
+    assert!(
+        stderr.contains("cannot write") && stderr.contains("blocked/out"),
+        "{stderr}"
+    );
+    assert_eq!(
+        std::fs::read(&blocked).unwrap(),
+        b"a file where a folder should be"
+    );
+}

@@ -99,3 +99,36 @@ fn the_oracle_on_the_sphere_over_the_icosahedron_is_the_icosphere() {
     assert!(worst <= bound, "worst {worst} above {bound}");
     assert!(worst > 0.0, "the icosphere is not the sphere");
 }
+
+#[test]
+fn binned_oracle_equals_the_traversal() {
+    for seed in 0..12u64 {
+        let (high, low) = if seed % 2 == 0 {
+            heightfield_pair(seed, 14)
+        } else {
+            adversarial_pair(seed, 300)
+        };
+        let pair = Pair::new(&high, &low).unwrap();
+        let oracle = RayOracle::build(&pair.high);
+        for (size, cull) in [(64u32, false), (150, true)] {
+            let setup = LowSetup::new(&pair.low, size, size);
+            let (a, ra) = oracle.bake(&pair.high, &setup, 0.2, cull);
+            let (b, rb) = oracle.bake_traversal(&pair.high, &setup, 0.2, cull);
+            assert_eq!(ra, rb);
+            assert_same_bits(
+                &a,
+                &b,
+                &format!("seed {seed} size {size}: binned vs traversal"),
+            );
+        }
+    }
+    // And on the bunny.
+    let Some(dir) = meshes_dir() else { return };
+    let pair = Pair::load(&dir.join("stanford-bunny.obj"), &dir.join("bunny_low.obj")).unwrap();
+    let oracle = RayOracle::build(&pair.high);
+    let setup = LowSetup::new(&pair.low, 512, 512);
+    let d = pair.default_max_dist();
+    let (a, _) = oracle.bake(&pair.high, &setup, d, false);
+    let (b, _) = oracle.bake_traversal(&pair.high, &setup, d, false);
+    assert_same_bits(&a, &b, "bunny 512: binned vs traversal");
+}

@@ -1,8 +1,10 @@
-//! Arbitrary bytes as a .glb file: a mesh or an error, never a panic.
+//! Arbitrary bytes as a .glb file (and, when they start with `{`, as
+//! .gltf JSON): a mesh or an error, never a panic.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = dispbake::Mesh::from_bytes(std::path::Path::new("fuzz.glb"), "glb", data);
+    let format = if data.first() == Some(&b'{') { "gltf" } else { "glb" };
+    let _ = dispbake::fuzzing::read(format, data);
 });

@@ -4,5 +4,5 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = dispbake::Mesh::from_bytes(std::path::Path::new("fuzz.obj"), "obj", data);
+    let _ = dispbake::fuzzing::read("obj", data);
 });

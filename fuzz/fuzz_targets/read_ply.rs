@@ -1,8 +1,9 @@
-//! Arbitrary bytes as a .ply file: a mesh or an error, never a panic.
+//! Arbitrary bytes as a .ply file (ASCII or binary): a mesh or an error,
+//! never a panic.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = dispbake::Mesh::from_bytes(std::path::Path::new("fuzz.ply"), "ply", data);
+    let _ = dispbake::fuzzing::read("ply", data);
 });

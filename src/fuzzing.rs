@@ -1,0 +1,264 @@
+//! The checks the fuzz targets run (`fuzz/`), kept in the library so that
+//! `cargo test` replays every saved input through the very same code
+//! (`tests/fuzz_regressions.rs`). Each check turns arbitrary bytes into a
+//! case, runs it, and returns what happened; a broken invariant panics, as
+//! libFuzzer needs.
+
+use crate::backend::cpu::{self, Candidates};
+use crate::backend::gpu::{self, Gpu, GpuMode, GpuPairs};
+use crate::backend::ray::RayOracle;
+use crate::compare::{compare, Bounds};
+use crate::cull::{Bvh, Octree};
+use crate::{samples, BakeParams, Baker, LowSetup, Mesh, Pair, TreeKind, NONE};
+
+/// What one input led to.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// A reader returned a mesh.
+    Mesh {
+        /// Its vertices.
+        vertices: usize,
+        /// Its triangles.
+        triangles: usize,
+    },
+    /// A reader, or the pair's validation, refused the input; the message.
+    Refused(String),
+    /// Too short to make a case.
+    TooShort,
+    /// A bake ran and every invariant held; texels hit.
+    Baked {
+        /// Texels hit.
+        hit: u64,
+    },
+}
+
+/// Arbitrary bytes as a mesh file of `format` (`obj`, `ply`, `gltf`,
+/// `glb`): a mesh or an error, never a panic.
+#[must_use]
+pub fn read(format: &str, data: &[u8]) -> Outcome {
+    let name = format!("fuzz.{format}");
+    match Mesh::from_bytes(std::path::Path::new(&name), format, data) {
+        Ok(m) => Outcome::Mesh {
+            vertices: m.positions.len(),
+            triangles: m.triangles.len(),
+        },
+        Err(e) => Outcome::Refused(e.to_string()),
+    }
+}
+
+/// The case a byte string describes: map size, `D`, back-face culling, a
+/// seed, and low triangles of five `f32` each per vertex (x, y, z, u, v;
+/// non-finite values replaced by 0.5).
+struct Case {
+    size: u32,
+    max_dist: f64,
+    cull: bool,
+    seed: u8,
+    low: Mesh,
+}
+
+fn case(data: &[u8], max_size: u32) -> Option<Case> {
+    if data.len() < 4 {
+        return None;
+    }
+    let floats: Vec<f32> = data[3..]
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .map(|f| if f.is_finite() { f } else { 0.5 })
+        .collect();
+    let verts: Vec<&[f32]> = floats.chunks_exact(5).collect();
+    let n = verts.len() / 3 * 3;
+    if n == 0 {
+        return None;
+    }
+    Some(Case {
+        size: 1 + (data[0] as u32 % max_size),
+        max_dist: 0.02 + data[1] as f64 / 255.0,
+        cull: data[2] & 1 == 1,
+        seed: data[2],
+        low: Mesh {
+            source: "fuzz low".into(),
+            positions: verts[..n].iter().map(|v| [v[0], v[1], v[2]]).collect(),
+            uvs: Some(verts[..n].iter().map(|v| [v[3], v[4]]).collect()),
+            triangles: (0..n as u32 / 3)
+                .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
+                .collect(),
+        },
+    })
+}
+
+fn same_bits(a: &crate::TexelMap, b: &crate::TexelMap, what: &str) {
+    assert_eq!(a.owner, b.owner, "{what}: owners differ");
+    assert_eq!(a.winner, b.winner, "{what}: winners differ");
+    let bits = |m: &crate::TexelMap| m.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>();
+    assert!(bits(a) == bits(b), "{what}: depths differ");
+}
+
+/// Arbitrary low meshes (degenerate, overlapping, out-of-range, huge or
+/// collinear UVs) over a small random high mesh: the bakes with the octree,
+/// with the BVH and without a tree are the same bits, and the owner map
+/// keeps its invariants.
+///
+/// # Panics
+/// When an invariant breaks.
+#[must_use]
+pub fn uv_layout(data: &[u8]) -> Outcome {
+    let Some(c) = case(data, 48) else {
+        return Outcome::TooShort;
+    };
+    let (high, _) = samples::random_pair(c.seed as u64, 2, 64);
+    let pair = match Pair::new(&high, &c.low) {
+        Ok(p) => p,
+        Err(e) => return Outcome::Refused(e.to_string()),
+    };
+    let n_low = pair.low.len();
+    let bvh = Baker::new(pair.clone(), TreeKind::Bvh);
+    let baker = Baker::new(pair, TreeKind::Octree);
+    let mut p = BakeParams::new(c.size, c.size, c.max_dist);
+    p.cull_backfaces = c.cull;
+    let tree = baker.bake(&p).expect("valid parameters");
+    let by_bvh = bvh.bake(&p).expect("valid parameters");
+    p.use_tree = false;
+    let brute = baker.bake(&p).expect("valid parameters");
+    same_bits(&tree.map, &brute.map, "octree vs no tree");
+    same_bits(&tree.map, &by_bvh.map, "octree vs BVH");
+    let counts = tree.counts;
+    assert_eq!(counts.hit + counts.miss, counts.owned);
+    for t in 0..tree.map.owner.len() {
+        let o = tree.map.owner[t];
+        assert!(o == NONE || (o as usize) < n_low, "owner {o} out of range");
+        if o == NONE {
+            assert_eq!(tree.map.winner[t], NONE, "a winner in an empty texel");
+        }
+    }
+    Outcome::Baked { hit: counts.hit }
+}
+
+/// The high surface the raster-against-raster and raster-against-ray
+/// checks bake: a jittered heightfield (triangles meet only at edges, as
+/// the portable and ray bounds assume).
+fn surface(seed: u8) -> Mesh {
+    let mut rng = samples::Rng::new(seed as u64);
+    let n = 12u32;
+    let mut m = Mesh {
+        source: "fuzz surface".into(),
+        positions: Vec::new(),
+        uvs: None,
+        triangles: Vec::new(),
+    };
+    let (b, c) = (rng.range(3.0, 12.0), rng.range(3.0, 12.0));
+    for j in 0..=n {
+        for i in 0..=n {
+            let step = 1.6 / n as f64;
+            let x = -0.3 + step * (i as f64 + rng.range(-0.2, 0.2));
+            let y = -0.3 + step * (j as f64 + rng.range(-0.2, 0.2));
+            let z = 0.05 * (b * x).sin() * (c * y).cos();
+            m.positions.push([x as f32, y as f32, z as f32]);
+        }
+    }
+    let at = |i: u32, j: u32| j * (n + 1) + i;
+    for j in 0..n {
+        for i in 0..n {
+            let (p, q, r, s) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            m.triangles.extend([[p, q, r], [p, r, s]]);
+        }
+    }
+    m
+}
+
+/// Arbitrary low meshes over a heightfield, baked on the CPU and on the GPU:
+/// bit for bit in the exact mode (where the adapter has it), and within the
+/// portable bounds of SPEC 9 in the portable mode when the map has enough
+/// hit texels for its shares to mean something (1000).
+///
+/// # Panics
+/// When a bound breaks, or the GPU fails.
+#[must_use]
+pub fn gpu_vs_cpu(gpu: &Gpu, data: &[u8]) -> Outcome {
+    let Some(c) = case(data, 96) else {
+        return Outcome::TooShort;
+    };
+    let pair = match Pair::new(&surface(c.seed), &c.low) {
+        Ok(p) => p,
+        Err(e) => return Outcome::Refused(e.to_string()),
+    };
+    let setup = LowSetup::new(&pair.low, c.size, c.size);
+    let tree = Octree::build(&pair.high);
+    let cpu = cpu::bake(
+        &pair.high,
+        &setup,
+        Candidates::Octree(&tree),
+        c.max_dist,
+        c.cull,
+        &|_| {},
+    );
+    if gpu.supports_exact() {
+        let g = gpu::bake(
+            gpu,
+            GpuMode::Exact,
+            &pair.high,
+            &setup,
+            GpuPairs::Tree(&tree),
+            c.max_dist,
+            c.cull,
+        )
+        .expect("the exact GPU bake runs");
+        same_bits(&cpu, &g.map, "CPU vs GPU exact");
+    }
+    let g = gpu::bake(
+        gpu,
+        GpuMode::Portable,
+        &pair.high,
+        &setup,
+        GpuPairs::Tree(&tree),
+        c.max_dist,
+        c.cull,
+    )
+    .expect("the portable GPU bake runs");
+    let cmp = compare(&cpu, &g.map, &pair, &setup, Bounds::PORTABLE);
+    if cmp.hit_both >= 1000 {
+        assert!(cmp.within_bounds, "CPU vs GPU portable: {:?}", cmp.failures);
+    }
+    Outcome::Baked { hit: cmp.hit_both }
+}
+
+/// Arbitrary low meshes over a heightfield, rasterized and ray-cast: the
+/// owners agree, every displacement where winners agree is within `1e-4 D`
+/// plus the snapping allowance, and the winners agree on 99.5% of the
+/// texels hit by both when there are enough of them (4000) for the share to
+/// mean something. The BVH-culled bake is the octree's, bit for bit.
+///
+/// # Panics
+/// When a bound breaks.
+#[must_use]
+pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
+    let Some(c) = case(data, 160) else {
+        return Outcome::TooShort;
+    };
+    let pair = match Pair::new(&surface(c.seed), &c.low) {
+        Ok(p) => p,
+        Err(e) => return Outcome::Refused(e.to_string()),
+    };
+    let setup = LowSetup::new(&pair.low, c.size, c.size);
+    let tree = Bvh::build(&pair.high);
+    let cpu = cpu::bake(
+        &pair.high,
+        &setup,
+        Candidates::Bvh(&tree),
+        c.max_dist,
+        c.cull,
+        &|_| {},
+    );
+    let (ray, _) = RayOracle::build(&pair.high).bake(&pair.high, &setup, c.max_dist, c.cull);
+    let cmp = compare(&cpu, &ray, &pair, &setup, Bounds::RAY);
+    assert_eq!(cmp.owner_agree, cmp.owned, "the owner map is shared");
+    assert_eq!(
+        cmp.disp_within, cmp.winner_agree,
+        "displacements beyond the allowance: {:?}",
+        cmp.failures
+    );
+    if cmp.hit_both >= 4000 {
+        assert!(cmp.within_bounds, "CPU vs ray: {:?}", cmp.failures);
+    }
+    Outcome::Baked { hit: cmp.hit_both }
+}
