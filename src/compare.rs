@@ -332,7 +332,9 @@ pub fn compare(
 /// (barycentric weights in `[0, 1]`, summing to 1) the two planes differ by
 /// at most `max_i |a . delta_i| <= (|a_x| + |a_y|) / 512`; as a displacement,
 /// times `2 D`. It grows without bound on surfaces seen edge-on, where the
-/// rasterized depth is ill-conditioned.
+/// rasterized depth is ill-conditioned. A term for the `f64` rounding of
+/// the projection itself is added to the 1/512 (negligible but for screen
+/// positions that cancel from huge magnitudes).
 #[must_use]
 pub fn snap_allowance(tri: &[[f32; 3]; 3], owner: u32, setup: &LowSetup, max_dist: f64) -> f64 {
     let Some(Ok(lp)) = setup.projections.get(owner as usize) else {
@@ -349,7 +351,20 @@ pub fn snap_allowance(tri: &[[f32; 3]; 3], owner: u32, setup: &LowSetup, max_dis
     }
     // The plane z = z0 + a . (s - s0): a = -(n_x, n_y) / n_z.
     let gradient = (n.x.abs() + n.y.abs()) / n.z.abs();
-    2.0 * max_dist * gradient / 512.0
+    // Beyond the snap, the f64 projection rounds in proportion to the
+    // magnitudes it sums (a UV corner at 1e11 beside others near 0 makes
+    // it cancel to a few texels: found by fuzzing), and so does the
+    // oracle's barycentric point; a few ulps of that magnitude per axis.
+    let reach = tri
+        .iter()
+        .map(|p| (glam::Vec3::from(*p).as_dvec3() - lp.p0).abs())
+        .fold(glam::DVec3::ZERO, glam::DVec3::max);
+    let magnitude =
+        lp.s.iter()
+            .map(|s| s.abs().max_element())
+            .fold(0.0, f64::max)
+            + (lp.rx.abs() + lp.ry.abs()).dot(reach);
+    2.0 * max_dist * gradient * (1.0 / 512.0 + 4e-15 * magnitude)
 }
 
 /// Whether the two winners share an edge whose projection onto the low

@@ -88,10 +88,20 @@ fn case(data: &[u8], max_size: u32) -> Option<Case> {
 }
 
 fn same_bits(a: &crate::TexelMap, b: &crate::TexelMap, what: &str) {
-    assert_eq!(a.owner, b.owner, "{what}: owners differ");
-    assert_eq!(a.winner, b.winner, "{what}: winners differ");
-    let bits = |m: &crate::TexelMap| m.depth.iter().map(|d| d.to_bits()).collect::<Vec<_>>();
-    assert!(bits(a) == bits(b), "{what}: depths differ");
+    for t in 0..a.owner.len() {
+        assert!(
+            a.owner[t] == b.owner[t]
+                && a.winner[t] == b.winner[t]
+                && a.depth[t].to_bits() == b.depth[t].to_bits(),
+            "{what}: texel {t} differs: owner {} vs {}, winner {} vs {}, depth {} vs {}",
+            a.owner[t],
+            b.owner[t],
+            a.winner[t],
+            b.winner[t],
+            a.depth[t],
+            b.depth[t]
+        );
+    }
 }
 
 /// Arbitrary low meshes (degenerate, overlapping, out-of-range, huge or
@@ -169,7 +179,9 @@ fn surface(seed: u8) -> Mesh {
 /// Arbitrary low meshes over a heightfield, baked on the CPU and on the GPU:
 /// bit for bit in the exact mode (where the adapter has it), and within the
 /// portable bounds of SPEC 9 in the portable mode when the map has enough
-/// hit texels for its shares to mean something (1000).
+/// hit texels for its shares to mean something (1000) and the CPU's own
+/// projection is accurate to far below a snap unit (screen magnitudes
+/// below 1e12 texels).
 ///
 /// # Panics
 /// When a bound breaks, or the GPU fails.
@@ -216,7 +228,19 @@ pub fn gpu_vs_cpu(gpu: &Gpu, data: &[u8]) -> Outcome {
     )
     .expect("the portable GPU bake runs");
     let cmp = compare(&cpu, &g.map, &pair, &setup, Bounds::PORTABLE);
-    if cmp.hit_both >= 1000 {
+    // The portable bounds compare with the CPU's f64 projection, which is
+    // only as good as its rounding: where a low triangle's screen positions
+    // cancel from magnitudes beyond 1e12 texels (a corner at 4e11 beside
+    // others at 1e-14: found by fuzzing), the f64 answer itself is off by
+    // more than a snap unit, and only the exact mode can follow it.
+    let bound = pair.high.coordinate_bound();
+    let well_conditioned = setup.projections.iter().flatten().all(|lp| {
+        let reach = bound + lp.p0.abs().max_element();
+        let magnitude = lp.s.iter().map(|s| s.abs().max_element()).fold(0.0, f64::max)
+            + (lp.rx.abs() + lp.ry.abs()).max_element() * reach;
+        magnitude < 1e12
+    });
+    if cmp.hit_both >= 1000 && well_conditioned {
         assert!(cmp.within_bounds, "CPU vs GPU portable: {:?}", cmp.failures);
     }
     Outcome::Baked { hit: cmp.hit_both }
@@ -252,11 +276,24 @@ pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
     let (ray, _) = RayOracle::build(&pair.high).bake(&pair.high, &setup, c.max_dist, c.cull);
     let cmp = compare(&cpu, &ray, &pair, &setup, Bounds::RAY);
     assert_eq!(cmp.owner_agree, cmp.owned, "the owner map is shared");
-    assert_eq!(
-        cmp.disp_within, cmp.winner_agree,
-        "displacements beyond the allowance: {:?}",
-        cmp.failures
-    );
+    if cmp.disp_within != cmp.winner_agree {
+        // Name the first texel beyond, with its figures.
+        let d = c.max_dist;
+        let worst = (0..cpu.winner.len()).find_map(|t| {
+            let (a, b) = (cpu.displacement(t)?, ray.displacement(t)?);
+            if cpu.winner[t] != ray.winner[t] {
+                return None;
+            }
+            let k = pair.high.ids.binary_search(&cpu.winner[t]).ok()?;
+            let allow = crate::compare::snap_allowance(&pair.high.tris[k], cpu.owner[t], &setup, d);
+            ((a - b).abs() > 1e-4 * d + allow)
+                .then(|| format!("texel {t}: cpu {a}, ray {b}, allowance {allow}"))
+        });
+        panic!(
+            "displacements beyond the allowance ({worst:?}): {:?}",
+            cmp.failures
+        );
+    }
     if cmp.hit_both >= 4000 {
         assert!(cmp.within_bounds, "CPU vs ray: {:?}", cmp.failures);
     }

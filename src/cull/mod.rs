@@ -145,7 +145,14 @@ impl Prism {
                 // f(P) = n2 . (S0 + R (P - P0) - a)
                 let g = lp.rx * n2.x + lp.ry * n2.y;
                 let g0 = n2.dot(s[0] - a) - g.dot(lp.p0);
-                let margin = EDGE_MARGIN_TEXELS + rel * g.abs().element_sum();
+                // Rounding scales with the terms, not with g: the rows can
+                // nearly cancel along an edge (a UV corner at 1e12 beside
+                // others near 0, found by fuzzing), and g then carries their
+                // rounding, times the coordinates' magnitude.
+                let terms = lp.rx.abs() * n2.x.abs() + lp.ry.abs() * n2.y.abs();
+                let margin = EDGE_MARGIN_TEXELS
+                    + rel * terms.element_sum()
+                    + 1e-9 * (s[0].abs().max_element() + a.abs().max_element());
                 if g.is_finite() && g0.is_finite() {
                     planes.push(Plane::new(g, g0, margin));
                 }

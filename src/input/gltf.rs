@@ -11,7 +11,47 @@ use std::path::Path;
 use super::Mesh;
 use crate::error::{Error, Result};
 
+/// Refuses what the `gltf` crate's validation would index out of bounds
+/// on (it panics, 1.4.1: a primitive's `POSITION` naming a missing
+/// accessor; found by fuzzing).
+fn precheck(path: &Path, bytes: &[u8]) -> Result<()> {
+    let json = if bytes.starts_with(b"glTF") {
+        match gltf::Glb::from_slice(bytes) {
+            Ok(glb) => glb.json.into_owned(),
+            Err(e) => return Err(bad(path, e)),
+        }
+    } else {
+        bytes.to_vec()
+    };
+    // Anything serde_json cannot read, the gltf crate refuses by itself.
+    let Ok(v) = serde_json::from_slice::<serde_json::Value>(&json) else {
+        return Ok(());
+    };
+    let accessors = v["accessors"].as_array().map_or(0, Vec::len) as u64;
+    let meshes = v["meshes"].as_array().map(Vec::as_slice).unwrap_or(&[]);
+    for (m, mesh) in meshes.iter().enumerate() {
+        let prims = mesh["primitives"]
+            .as_array()
+            .map(Vec::as_slice)
+            .unwrap_or(&[]);
+        for (p, prim) in prims.iter().enumerate() {
+            if let Some(a) = prim["attributes"]["POSITION"].as_u64() {
+                if a >= accessors {
+                    return Err(bad(
+                        path,
+                        format!(
+                            "mesh {m} primitive {p}: POSITION names accessor {a}, but there are {accessors}"
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
+    precheck(path, bytes)?;
     let base = path.parent().unwrap_or(Path::new("."));
     let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| bad(path, e))?;
     let buffers = gltf::import_buffers(&gltf.document, Some(base), gltf.blob.clone())
@@ -20,6 +60,7 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
 }
 
 pub(super) fn parse_slice(path: &Path, bytes: &[u8]) -> Result<Mesh> {
+    precheck(path, bytes)?;
     let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| bad(path, e))?;
     let mut buffers = Vec::new();
     for b in gltf.document.buffers() {

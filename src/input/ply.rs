@@ -174,6 +174,14 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                 "element 'face' has no list property 'vertex_indices'".into()
             ));
         }
+        if el.props.is_empty() {
+            // Nothing to read however many it claims (a fuzzed header
+            // claimed 3.7e14: looping over them would never end).
+            if is_vertex || is_face {
+                return Err(bad(format!("element '{}' has no properties", el.name)));
+            }
+            continue;
+        }
         let mut values = vec![0.0f64; el.props.len()];
         let mut face = Vec::new();
         for item in 0..el.count {
