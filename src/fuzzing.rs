@@ -236,8 +236,11 @@ pub fn gpu_vs_cpu(gpu: &Gpu, data: &[u8]) -> Outcome {
     let bound = pair.high.coordinate_bound();
     let well_conditioned = setup.projections.iter().flatten().all(|lp| {
         let reach = bound + lp.p0.abs().max_element();
-        let magnitude = lp.s.iter().map(|s| s.abs().max_element()).fold(0.0, f64::max)
-            + (lp.rx.abs() + lp.ry.abs()).max_element() * reach;
+        let magnitude =
+            lp.s.iter()
+                .map(|s| s.abs().max_element())
+                .fold(0.0, f64::max)
+                + (lp.rx.abs() + lp.ry.abs()).max_element() * reach;
         magnitude < 1e12
     });
     if cmp.hit_both >= 1000 && well_conditioned {

@@ -23,19 +23,41 @@ fn precheck(path: &Path, bytes: &[u8]) -> Result<()> {
     } else {
         bytes.to_vec()
     };
-    // Anything serde_json cannot read, the gltf crate refuses by itself.
-    let Ok(v) = serde_json::from_slice::<serde_json::Value>(&json) else {
+    // Read as leniently as the gltf crate does (typed, unknown fields
+    // skipped without checking their UTF-8, trailing bytes ignored: both
+    // found by fuzzing); what this cannot read, it refuses by itself.
+    #[derive(serde::Deserialize)]
+    struct Doc {
+        #[serde(default)]
+        accessors: Vec<serde::de::IgnoredAny>,
+        #[serde(default)]
+        meshes: Vec<DocMesh>,
+    }
+    #[derive(serde::Deserialize)]
+    struct DocMesh {
+        #[serde(default)]
+        primitives: Vec<DocPrimitive>,
+    }
+    #[derive(serde::Deserialize)]
+    struct DocPrimitive {
+        #[serde(default)]
+        attributes: DocAttributes,
+    }
+    #[derive(serde::Deserialize, Default)]
+    struct DocAttributes {
+        #[serde(rename = "POSITION", default)]
+        position: Option<serde_json::Value>,
+    }
+    let Some(Ok(doc)) = serde_json::Deserializer::from_slice(&json)
+        .into_iter::<Doc>()
+        .next()
+    else {
         return Ok(());
     };
-    let accessors = v["accessors"].as_array().map_or(0, Vec::len) as u64;
-    let meshes = v["meshes"].as_array().map(Vec::as_slice).unwrap_or(&[]);
-    for (m, mesh) in meshes.iter().enumerate() {
-        let prims = mesh["primitives"]
-            .as_array()
-            .map(Vec::as_slice)
-            .unwrap_or(&[]);
-        for (p, prim) in prims.iter().enumerate() {
-            if let Some(a) = prim["attributes"]["POSITION"].as_u64() {
+    let accessors = doc.accessors.len() as u64;
+    for (m, mesh) in doc.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            if let Some(a) = prim.attributes.position.as_ref().and_then(|v| v.as_u64()) {
                 if a >= accessors {
                     return Err(bad(
                         path,
