@@ -176,6 +176,25 @@ fn surface(seed: u8) -> Mesh {
     m
 }
 
+/// Whether every low triangle's `f64` projection is accurate to far below a
+/// snap unit: its screen positions do not cancel from magnitudes beyond
+/// 1e12 texels. Where they do (a corner at 4e11 beside others at 1e-14,
+/// UVs at -2.5e10: found by fuzzing), the CPU's answer, and the oracle's
+/// barycentric point, are off by more than the bounds allow, and only the
+/// exact GPU mode can follow the CPU's rounding.
+fn well_conditioned(pair: &Pair, setup: &LowSetup) -> bool {
+    let bound = pair.high.coordinate_bound();
+    setup.projections.iter().flatten().all(|lp| {
+        let reach = bound + lp.p0.abs().max_element();
+        let magnitude =
+            lp.s.iter()
+                .map(|s| s.abs().max_element())
+                .fold(0.0, f64::max)
+                + (lp.rx.abs() + lp.ry.abs()).max_element() * reach;
+        magnitude < 1e12
+    })
+}
+
 /// Arbitrary low meshes over a heightfield, baked on the CPU and on the GPU:
 /// bit for bit in the exact mode (where the adapter has it), and within the
 /// portable bounds of SPEC 9 in the portable mode when the map has enough
@@ -229,20 +248,8 @@ pub fn gpu_vs_cpu(gpu: &Gpu, data: &[u8]) -> Outcome {
     .expect("the portable GPU bake runs");
     let cmp = compare(&cpu, &g.map, &pair, &setup, Bounds::PORTABLE);
     // The portable bounds compare with the CPU's f64 projection, which is
-    // only as good as its rounding: where a low triangle's screen positions
-    // cancel from magnitudes beyond 1e12 texels (a corner at 4e11 beside
-    // others at 1e-14: found by fuzzing), the f64 answer itself is off by
-    // more than a snap unit, and only the exact mode can follow it.
-    let bound = pair.high.coordinate_bound();
-    let well_conditioned = setup.projections.iter().flatten().all(|lp| {
-        let reach = bound + lp.p0.abs().max_element();
-        let magnitude =
-            lp.s.iter()
-                .map(|s| s.abs().max_element())
-                .fold(0.0, f64::max)
-                + (lp.rx.abs() + lp.ry.abs()).max_element() * reach;
-        magnitude < 1e12
-    });
+    // only as good as its rounding (see `well_conditioned`).
+    let well_conditioned = well_conditioned(&pair, &setup);
     if cmp.hit_both >= 1000 && well_conditioned {
         assert!(cmp.within_bounds, "CPU vs GPU portable: {:?}", cmp.failures);
     }
@@ -250,10 +257,10 @@ pub fn gpu_vs_cpu(gpu: &Gpu, data: &[u8]) -> Outcome {
 }
 
 /// Arbitrary low meshes over a heightfield, rasterized and ray-cast: the
-/// owners agree, every displacement where winners agree is within `1e-4 D`
-/// plus the snapping allowance, and the winners agree on 99.5% of the
-/// texels hit by both when there are enough of them (4000) for the share to
-/// mean something. The BVH-culled bake is the octree's, bit for bit.
+/// owners agree; where every low triangle is well conditioned, every
+/// displacement where winners agree is within `1e-4 D` plus the snapping
+/// allowance, and the winners agree on 99.5% of the texels hit by both when
+/// there are enough of them (4000) for the share to mean something.
 ///
 /// # Panics
 /// When a bound breaks.
@@ -279,6 +286,9 @@ pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
     let (ray, _) = RayOracle::build(&pair.high).bake(&pair.high, &setup, c.max_dist, c.cull);
     let cmp = compare(&cpu, &ray, &pair, &setup, Bounds::RAY);
     assert_eq!(cmp.owner_agree, cmp.owned, "the owner map is shared");
+    if !well_conditioned(&pair, &setup) {
+        return Outcome::Baked { hit: cmp.hit_both };
+    }
     if cmp.disp_within != cmp.winner_agree {
         // Name the first texel beyond, with its figures.
         let d = c.max_dist;

@@ -78,7 +78,7 @@ impl Bvh {
             .collect();
         let params = obvhs::BvhBuildParams {
             max_prims_per_leaf: BVH_LEAF_SIZE,
-            ..obvhs::BvhBuildParams::fast_build()
+            ..obvhs::BvhBuildParams::very_fast_build()
         };
         let bvh =
             obvhs::bvh2::builder::build_bvh2_from_tris(&prims, params, &mut Duration::default());

@@ -177,6 +177,7 @@ fn add_mesh(
                 ),
             });
         }
+        check_accessors(path, &prim, &at())?;
         let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.0.as_slice()));
         let positions: Vec<[f32; 3]> = reader
             .read_positions()
@@ -229,6 +230,41 @@ fn add_mesh(
                 [base + t[0], base + t[1], base + t[2]]
             }
         }));
+    }
+    Ok(())
+}
+
+/// Refuses accessors of types the `gltf` crate's readers do not handle (they
+/// panic, 1.4.1: float indices, found by fuzzing; integer UV types other
+/// than 8 and 16 bits).
+fn check_accessors(path: &Path, prim: &gltf::Primitive, at: &str) -> Result<()> {
+    use gltf::accessor::{DataType as T, Dimensions as D};
+    use gltf::mesh::Semantic;
+    let refuse = |what: &str, a: &gltf::Accessor| {
+        Err(Error::invalid(
+            path,
+            format!(
+                "{at}: {what} accessor {} is {:?} {:?}",
+                a.index(),
+                a.data_type(),
+                a.dimensions()
+            ),
+        ))
+    };
+    if let Some(a) = prim.get(&Semantic::Positions) {
+        if (a.data_type(), a.dimensions()) != (T::F32, D::Vec3) {
+            return refuse("the POSITION", &a);
+        }
+    }
+    if let Some(a) = prim.get(&Semantic::TexCoords(0)) {
+        if !matches!(a.data_type(), T::U8 | T::U16 | T::F32) || a.dimensions() != D::Vec2 {
+            return refuse("the TEXCOORD_0", &a);
+        }
+    }
+    if let Some(a) = prim.indices() {
+        if !matches!(a.data_type(), T::U8 | T::U16 | T::U32) || a.dimensions() != D::Scalar {
+            return refuse("the index", &a);
+        }
     }
     Ok(())
 }
