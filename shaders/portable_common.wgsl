@@ -56,9 +56,12 @@ const SKIP: u32 = 0xffffffffu;
 
 // Per low triangle, in u32 words: P0 in fixed point (3 x 2 limbs), N (3
 // f32), the rows times 256 times 2^F_x and 2^F_y (6 i32), the shifts
-// E + F - 32 of each row (2), S0 times 256 times 2^32 (2 x 3 limbs), and 1
-// when it takes part in the bake.
-const LOW_STRIDE: u32 = 24u;
+// E + F - 32 of each row (2), S0 times 256 times 2^32 (2 x 3 limbs), 1
+// when it takes part in the bake, and N times 2^F_n (3 i32) with its shift
+// E + F_n - 32, for the height c = N . (P - P0).
+const LOW_STRIDE: u32 = 28u;
+const LOW_NROW: u32 = 24u;
+const LOW_NSHIFT: u32 = 27u;
 const LOW_N: u32 = 6u;
 const LOW_ROWS: u32 = 9u;
 const LOW_SHIFT: u32 = 15u;

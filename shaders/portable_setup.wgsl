@@ -63,6 +63,25 @@ fn snap_row(b: u32, row: u32, d: array<vec2<u32>, 3>) -> i32 {
     return int_part;
 }
 
+// The height c = N . d in world units, rounded to f32 only at the end: d
+// can be far larger than c (a low triangle far from the high mesh), and an
+// f32 dot product would lose c in its rounding.
+fn height(b: u32, d: array<vec2<u32>, 3>) -> f32 {
+    let r = b + LOW_NROW;
+    var acc = mul_96(bitcast<i32>(low[r]), d[0]);
+    acc = add96(acc, mul_96(bitcast<i32>(low[r + 1u]), d[1]));
+    acc = add96(acc, mul_96(bitcast<i32>(low[r + 2u]), d[2]));
+    // acc >> shift: world units times 2^32.
+    let v = shr96(acc, min(low[b + LOW_NSHIFT], 95u));
+    let neg = (v.z >> 31u) != 0u;
+    var m = v;
+    if neg {
+        m = neg96(v);
+    }
+    let x = (f32(m.z) * 4294967296.0 + f32(m.y)) * 4294967296.0 + f32(m.x);
+    return ldexp(select(x, -x, neg), -32);
+}
+
 // a * b - c * d, exactly, for |a|, |b|, |c|, |d| below 2^31: its sign.
 fn det_sign(a: i32, b: i32, c: i32, d: i32) -> i32 {
     let x = sub64(mul_i64(a, b), mul_i64(c, d));
@@ -111,7 +130,7 @@ fn setup(@builtin(global_invocation_id) gid: vec3<u32>) {
         s[2u * i + 1u] = snap_row(b, 1u, d);
         beyond = beyond || s[2u * i] == BEYOND || s[2u * i + 1u] == BEYOND;
         world[i] = vec3<f32>(to_world(d[0]), to_world(d[1]), to_world(d[2]));
-        z[i] = (params.max_dist - dot(n, world[i])) / (2.0 * params.max_dist);
+        z[i] = (params.max_dist - height(b, d)) / (2.0 * params.max_dist);
     }
     if (z[0] < 0.0 && z[1] < 0.0 && z[2] < 0.0) || (z[0] > 1.0 && z[1] > 1.0 && z[2] > 1.0) {
         return;

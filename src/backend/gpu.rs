@@ -248,7 +248,7 @@ pub struct GpuBake {
 }
 
 const LOW_STRIDE: usize = 16;
-const PORTABLE_LOW_STRIDE: usize = 24;
+const PORTABLE_LOW_STRIDE: usize = 28;
 /// Bytes of one `PairRec` in each mode's shaders.
 const fn rec_bytes(mode: GpuMode) -> u64 {
     match mode {
@@ -361,6 +361,14 @@ impl FixedGrid {
             ]);
         }
         out[23] = 1;
+        // N as a third row, for the height c = N . (P - P0); no S0.
+        let big = lp.n.abs().max_element();
+        let f = (if big > 0.0 { 30 - exponent(big) } else { 0 }).max(32 - self.exp);
+        for (k, c) in lp.n.to_array().into_iter().enumerate() {
+            let m = (c * pow2(f)).round_ties_even();
+            out[24 + k] = (m.clamp(-(i32::MAX as f64), i32::MAX as f64) as i32) as u32;
+        }
+        out[27] = (self.exp + f - 32).clamp(0, 95) as u32;
     }
 }
 
