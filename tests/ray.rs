@@ -112,7 +112,7 @@ fn binned_oracle_equals_the_traversal() {
         let oracle = RayOracle::build(&pair.high);
         for (size, cull) in [(64u32, false), (150, true)] {
             let setup = LowSetup::new(&pair.low, size, size);
-            let (a, ra) = oracle.bake(&pair.high, &setup, 0.2, cull);
+            let (a, ra) = oracle.bake_binned(&pair.high, &setup, 0.2, cull);
             let (b, rb) = oracle.bake_traversal(&pair.high, &setup, 0.2, cull);
             assert_eq!(ra, rb);
             assert_same_bits(
@@ -128,7 +128,7 @@ fn binned_oracle_equals_the_traversal() {
     let oracle = RayOracle::build(&pair.high);
     let setup = LowSetup::new(&pair.low, 512, 512);
     let d = pair.default_max_dist();
-    let (a, _) = oracle.bake(&pair.high, &setup, d, false);
+    let (a, _) = oracle.bake_binned(&pair.high, &setup, d, false);
     let (b, _) = oracle.bake_traversal(&pair.high, &setup, d, false);
     assert_same_bits(&a, &b, "bunny 512: binned vs traversal");
 }

@@ -200,10 +200,34 @@ fn point_under(lp: &crate::projection::LowProjection, c: glam::DVec2) -> DVec3 {
 }
 
 impl RayOracle {
-    /// Casts one ray per owned texel, low triangle by low triangle (see the
-    /// module's notes). Returns the map and the number of rays cast.
+    /// Casts one ray per owned texel: binned per low triangle where they
+    /// own 32 texels or more on average, by BVH traversal otherwise (see
+    /// the module's notes). Returns the map and the number of rays cast.
     #[must_use]
     pub fn bake(
+        &self,
+        high: &HighMesh,
+        setup: &LowSetup,
+        max_dist: f64,
+        cull_backfaces: bool,
+    ) -> (TexelMap, u64) {
+        let owner = &setup.owner;
+        // Binning pays off when each low triangle owns many texels; with a
+        // few each (the Sphere at 256: 4), walking the BVH per ray is
+        // faster. Both give the same bits.
+        let owned = owner.iter().filter(|&&o| o != NONE).count();
+        let lows = setup.projections.iter().filter(|p| p.is_ok()).count();
+        if owned < 32 * lows {
+            self.bake_traversal(high, setup, max_dist, cull_backfaces)
+        } else {
+            self.bake_binned(high, setup, max_dist, cull_backfaces)
+        }
+    }
+
+    /// Casts one ray per owned texel, low triangle by low triangle, the
+    /// candidates binned by texel (see the module's notes).
+    #[must_use]
+    pub fn bake_binned(
         &self,
         high: &HighMesh,
         setup: &LowSetup,
