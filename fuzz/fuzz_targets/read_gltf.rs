@@ -5,6 +5,10 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let format = if data.first() == Some(&b'{') { "gltf" } else { "glb" };
+    let format = if data.first() == Some(&b'{') {
+        "gltf"
+    } else {
+        "glb"
+    };
     let _ = dispbake::fuzzing::read(format, data);
 });
