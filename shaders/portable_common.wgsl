@@ -54,12 +54,14 @@ struct PairRec {
 
 const SKIP: u32 = 0xffffffffu;
 
-// Per low triangle, in u32 words: P0 in fixed point (3 x 2 limbs), N (3
-// f32), the rows times 256 times 2^F_x and 2^F_y (6 i32), the shifts
-// E + F - 32 of each row (2), S0 times 256 times 2^32 (2 x 3 limbs), 1
-// when it takes part in the bake, and N times 2^F_n (3 i32) with its shift
-// E + F_n - 32, for the height c = N . (P - P0).
-const LOW_STRIDE: u32 = 28u;
+// Per low triangle, in u32 words: the origin (the high mesh's box centre,
+// the same for all) in fixed point (3 x 2 limbs), N (3 f32), the rows times
+// 256 times 2^F_x and 2^F_y (6 i32), the shifts E + F - 32 of each row (2),
+// the screen position of the origin times 256 times 2^32 (2 x 3 limbs), 1
+// when it takes part in the bake, N times 2^F_n (3 i32) with its shift
+// E + F_n - 32, and N . (origin - P0) times 2^32 (3 limbs), for the height
+// c = N . (P - P0).
+const LOW_STRIDE: u32 = 31u;
 const LOW_NROW: u32 = 24u;
 const LOW_NSHIFT: u32 = 27u;
 const LOW_N: u32 = 6u;
@@ -67,6 +69,7 @@ const LOW_ROWS: u32 = 9u;
 const LOW_SHIFT: u32 = 15u;
 const LOW_S0: u32 = 17u;
 const LOW_VALID: u32 = 23u;
+const LOW_C0: u32 = 28u;
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> low: array<u32>;

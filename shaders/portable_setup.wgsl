@@ -39,8 +39,8 @@ fn to_world(d: vec2<u32>) -> f32 {
 }
 
 // One screen coordinate of a corner snapped to 1/256 texel (ties to even),
-// from d = P - P0 in fixed point: S0 + row . d, as the CPU computes it in
-// f64 before rounding. BEYOND outside the guard band.
+// from d = P - origin in fixed point: S(origin) + row . d, the CPU's
+// S0 + row . (P - P0) before rounding. BEYOND outside the guard band.
 fn snap_row(b: u32, row: u32, d: array<vec2<u32>, 3>) -> i32 {
     let r = b + LOW_ROWS + 3u * row;
     var acc = mul_96(bitcast<i32>(low[r]), d[0]);
@@ -63,16 +63,20 @@ fn snap_row(b: u32, row: u32, d: array<vec2<u32>, 3>) -> i32 {
     return int_part;
 }
 
-// The height c = N . d in world units, rounded to f32 only at the end: d
-// can be far larger than c (a low triangle far from the high mesh), and an
-// f32 dot product would lose c in its rounding.
+// The height c = N . d + N . (origin - P0) in world units, rounded to f32
+// only at the end: both terms can be far larger than c (a low triangle far
+// from the high mesh), and an f32 sum would lose c in its rounding.
 fn height(b: u32, d: array<vec2<u32>, 3>) -> f32 {
     let r = b + LOW_NROW;
     var acc = mul_96(bitcast<i32>(low[r]), d[0]);
     acc = add96(acc, mul_96(bitcast<i32>(low[r + 1u]), d[1]));
     acc = add96(acc, mul_96(bitcast<i32>(low[r + 2u]), d[2]));
     // acc >> shift: world units times 2^32.
-    let v = shr96(acc, min(low[b + LOW_NSHIFT], 95u));
+    let c0 = b + LOW_C0;
+    let v = add96(
+        shr96(acc, min(low[b + LOW_NSHIFT], 95u)),
+        vec3<u32>(low[c0], low[c0 + 1u], low[c0 + 2u]),
+    );
     let neg = (v.z >> 31u) != 0u;
     var m = v;
     if neg {

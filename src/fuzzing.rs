@@ -200,7 +200,7 @@ fn well_conditioned(pair: &Pair, setup: &LowSetup) -> bool {
 /// portable bounds of SPEC 9 in the portable mode when the map has enough
 /// hit texels for its shares to mean something (1000), the CPU's own
 /// projection is accurate to far below a snap unit (screen magnitudes
-/// below 1e12 texels), and the UVs lie within `[-1, 2]`.
+/// below 1e12 texels).
 ///
 /// # Panics
 /// When a bound breaks, or the GPU fails.
@@ -250,16 +250,7 @@ pub fn gpu_vs_cpu(gpu: &Gpu, data: &[u8]) -> Outcome {
     // The portable bounds compare with the CPU's f64 projection, which is
     // only as good as its rounding (see `well_conditioned`).
     let well_conditioned = well_conditioned(&pair, &setup);
-    // Open: UV layouts reaching hundreds of maps away (a UV corner at 785
-    // on a 91-texel map) still break the portable displacement share
-    // slightly (99.82%, found by fuzzing in CI; the cause is not found
-    // yet). The portable bounds are fuzzed on atlases within [-1, 2], the
-    // exact mode everywhere.
-    let in_atlas = pair
-        .low
-        .iter()
-        .all(|t| t.uv.iter().flatten().all(|c| (-1.0..=2.0).contains(c)));
-    if cmp.hit_both >= 1000 && well_conditioned && in_atlas {
+    if cmp.hit_both >= 1000 && well_conditioned {
         assert!(cmp.within_bounds, "CPU vs GPU portable: {:?}", cmp.failures);
     }
     Outcome::Baked { hit: cmp.hit_both }

@@ -24,6 +24,7 @@
 use std::sync::OnceLock;
 use std::time::Instant;
 
+use glam::DVec3;
 use rayon::prelude::*;
 use wgpu::util::DeviceExt;
 
@@ -248,7 +249,7 @@ pub struct GpuBake {
 }
 
 const LOW_STRIDE: usize = 16;
-const PORTABLE_LOW_STRIDE: usize = 28;
+const PORTABLE_LOW_STRIDE: usize = 31;
 /// Bytes of one `PairRec` in each mode's shaders.
 const fn rec_bytes(mode: GpuMode) -> u64 {
     match mode {
@@ -301,9 +302,14 @@ struct PortableParams {
 
 /// The integer projection of the portable mode (shaders/portable_setup.wgsl):
 /// world positions as 64-bit integers times `2^-exp`, so that differences
-/// are exact, with `|position| < 2^61`.
+/// are exact, with `|position| < 2^61`. The shader projects `P - origin`,
+/// with the origin at the centre of the high mesh's box: the rows' rounding
+/// then scales with the high mesh's extent, not with how far a low
+/// triangle's `P0` lies from it.
 struct FixedGrid {
     exp: i32,
+    /// The high mesh's box centre, on the grid.
+    origin: DVec3,
 }
 
 impl FixedGrid {
@@ -318,7 +324,12 @@ impl FixedGrid {
         }
         // |c| < 2^(e + 1) <= 2^61 after scaling by 2^(60 - e).
         let exp = if big > 0.0 { 60 - exponent(big) } else { 0 };
-        FixedGrid { exp }
+        let centre = (DVec3::from(lo.map(f64::from)) + DVec3::from(hi.map(f64::from))) * 0.5;
+        let on_grid = |c: f64| (c * pow2(exp)).round_ties_even() * pow2(-exp);
+        FixedGrid {
+            exp,
+            origin: DVec3::new(on_grid(centre.x), on_grid(centre.y), on_grid(centre.z)),
+        }
     }
 
     /// A coordinate as two's complement limbs, low first.
@@ -329,16 +340,19 @@ impl FixedGrid {
 
     /// The shader's record of one low triangle (`LOW_STRIDE` words).
     fn low_record(&self, lp: &crate::projection::LowProjection, out: &mut [u32]) {
-        for (k, c) in lp.p0.to_array().into_iter().enumerate() {
+        for (k, c) in self.origin.to_array().into_iter().enumerate() {
             out[2 * k..2 * k + 2].copy_from_slice(&self.limbs(c));
         }
         for (k, c) in lp.n.to_array().into_iter().enumerate() {
             out[6 + k] = (c as f32).to_bits();
         }
+        // The projection at the origin, in f64: S0 + r . (origin - P0).
+        let to_origin = self.origin - lp.p0;
         for (row, (r, s0)) in [(lp.rx, lp.s[0].x), (lp.ry, lp.s[0].y)]
             .into_iter()
             .enumerate()
         {
+            let s_origin = s0 + r.dot(to_origin);
             // The row in units (1/256 texel) per world unit, as 31-bit
             // integers times 2^-f; products carry exp + f fraction bits,
             // shifted down to 32.
@@ -353,15 +367,11 @@ impl FixedGrid {
                 out[9 + 3 * row + k] = (m.clamp(-(i32::MAX as f64), i32::MAX as f64) as i32) as u32;
             }
             out[15 + row] = (self.exp + f - 32).clamp(0, 95) as u32;
-            let s = (s0 * 256.0 * pow2(32)).round_ties_even() as i128;
-            out[17 + 3 * row..20 + 3 * row].copy_from_slice(&[
-                s as u32,
-                (s >> 32) as u32,
-                (s >> 64) as u32,
-            ]);
+            out[17 + 3 * row..20 + 3 * row].copy_from_slice(&limbs96(s_origin * 256.0));
         }
         out[23] = 1;
-        // N as a third row, for the height c = N . (P - P0); no S0.
+        // N as a third row, for the height c = N . (P - origin) + N .
+        // (origin - P0); no screen offset.
         let big = lp.n.abs().max_element();
         let f = (if big > 0.0 { 30 - exponent(big) } else { 0 }).max(32 - self.exp);
         for (k, c) in lp.n.to_array().into_iter().enumerate() {
@@ -369,7 +379,17 @@ impl FixedGrid {
             out[24 + k] = (m.clamp(-(i32::MAX as f64), i32::MAX as f64) as i32) as u32;
         }
         out[27] = (self.exp + f - 32).clamp(0, 95) as u32;
+        out[28..31].copy_from_slice(&limbs96(lp.n.dot(to_origin)));
     }
+}
+
+/// `x` times `2^32`, rounded to even, as 96-bit two's complement limbs
+/// (low first), saturated at `2^95`: beyond it a value is far outside any
+/// viewport or depth range anyway.
+fn limbs96(x: f64) -> [u32; 3] {
+    let limit = (1i128 << 95) - 1;
+    let s = ((x * pow2(32)).round_ties_even() as i128).clamp(-limit, limit);
+    [s as u32, (s >> 32) as u32, (s >> 64) as u32]
 }
 
 /// `floor(log2(x))` of a positive finite `x`.
@@ -1212,7 +1232,7 @@ fn read_buffers(gpu: &Gpu, bufs: &[&wgpu::Buffer]) -> Result<Vec<Vec<u8>>> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::input::Pair;
+    use crate::input::{Mesh, Pair};
     use crate::raster::snap;
 
     /// The shader's integer projection, in `i128`.
@@ -1258,6 +1278,53 @@ mod tests {
             }
         }
         assert_eq!(same, all);
+    }
+
+    /// Low triangles with a corner a thousand units from the high mesh and
+    /// UVs hundreds of maps wide (a fuzz find): the rows' rounding times
+    /// `P - P0` was a sixtieth of a snap unit and moved 1.5% of the
+    /// corners; projected from the high mesh's centre it stays far below.
+    #[test]
+    fn a_low_triangle_far_from_the_high_mesh_snaps_as_the_cpu() {
+        let (high, _) = crate::samples::random_pair(3, 20, 400);
+        let mut rng = crate::samples::Rng::new(5);
+        let mut low = Mesh {
+            source: "far corners".into(),
+            positions: Vec::new(),
+            uvs: Some(Vec::new()),
+            triangles: Vec::new(),
+        };
+        for t in 0..20u32 {
+            let far = rng.range(300.0, 3000.0) as f32;
+            let (x, y) = (rng.range(0.0, 1.0) as f32, rng.range(0.0, 1.0) as f32);
+            low.positions
+                .extend([[far, far, far], [x, y, 0.0], [x + 0.5, y, 0.0]]);
+            let uv = low.uvs.as_mut().unwrap();
+            uv.extend([[far, far], [0.0, 0.5], [0.0, 0.0]]);
+            low.triangles.push([3 * t, 3 * t + 1, 3 * t + 2]);
+        }
+        let pair = Pair::new(&high, &low).unwrap();
+        let setup = LowSetup::new(&pair.low, 91, 91);
+        let grid = FixedGrid::new(&pair.high, &setup);
+        let (mut bad, mut all) = (0, 0);
+        for lp in setup.projections.iter().flatten() {
+            let mut rec = [0u32; PORTABLE_LOW_STRIDE];
+            grid.low_record(lp, &mut rec);
+            for p in pair.high.tris.iter().flatten() {
+                let mut h = [0u32; 6];
+                for c in 0..3 {
+                    h[2 * c..2 * c + 2].copy_from_slice(&grid.limbs(p[c] as f64));
+                }
+                let (x, y, _) = lp.project(*p);
+                for (row, s) in [x, y].into_iter().enumerate() {
+                    all += 1;
+                    let tie = ((s * 256.0).fract().abs() - 0.5).abs() < 1e-6;
+                    bad += (snap(s).unwrap() != snap_like_the_shader(&rec, h, row) && !tie) as u32;
+                }
+            }
+        }
+        assert!(all > 40_000, "{all} corners");
+        assert_eq!(bad, 0, "{bad} of {all} corners snap elsewhere");
     }
 
     /// The shader's own projection, run as a compute pass: for every high
