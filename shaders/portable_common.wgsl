@@ -59,9 +59,9 @@ const SKIP: u32 = 0xffffffffu;
 // 256 times 2^F_x and 2^F_y (6 i32), the shifts E + F - 32 of each row (2),
 // the screen position of the origin times 256 times 2^32 (2 x 3 limbs), 1
 // when it takes part in the bake, N times 2^F_n (3 i32) with its shift
-// E + F_n - 32, and N . (origin - P0) times 2^32 (3 limbs), for the height
-// c = N . (P - P0).
-const LOW_STRIDE: u32 = 31u;
+// E + F_n - 32, N . (origin - P0) times 2^32 (3 limbs), for the height
+// c = N . (P - P0), and the rows' remainders times 2^(F + 31) (6 i32).
+const LOW_STRIDE: u32 = 37u;
 const LOW_NROW: u32 = 24u;
 const LOW_NSHIFT: u32 = 27u;
 const LOW_N: u32 = 6u;
@@ -70,6 +70,7 @@ const LOW_SHIFT: u32 = 15u;
 const LOW_S0: u32 = 17u;
 const LOW_VALID: u32 = 23u;
 const LOW_C0: u32 = 28u;
+const LOW_ROWS_LO: u32 = 31u;
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> low: array<u32>;
@@ -117,6 +118,18 @@ fn mul_i64(a: i32, b: i32) -> vec2<u32> {
         return sub64(vec2<u32>(0u, 0u), p);
     }
     return p;
+}
+
+// A signed 64-bit integer rounded to f32: the magnitude's limbs are added,
+// so that small negative values stay exact.
+fn to_f32(x: vec2<u32>) -> f32 {
+    let neg = (x.y >> 31u) != 0u;
+    var m = x;
+    if neg {
+        m = sub64(vec2<u32>(0u, 0u), x);
+    }
+    let v = f32(m.y) * 4294967296.0 + f32(m.x);
+    return select(v, -v, neg);
 }
 
 // m * d for a 32-bit signed m and a 64-bit signed d, in 96 bits.

@@ -36,20 +36,28 @@ fn texel(pos: vec4<f32>) -> u32 {
     return u32(pos.y) * params.width + u32(pos.x);
 }
 
+// a * b - c * d exactly (64 bits), rounded to f32.
+fn cross_f32(a: i32, b: i32, c: i32, d: i32) -> f32 {
+    return to_f32(sub64(mul_i64(a, b), mul_i64(c, d)));
+}
+
 // The depth at the texel centre from the snapped corners, as cpu.rs
-// computes it, in f32: integer offsets from the first corner keep the edge
-// functions exact for triangles up to 16 texels across.
+// computes it: the edge functions exactly in integers (a high triangle can
+// project thousands of texels across, seen edge-on, where f32 products
+// would lose its barycentric weights), then each rounded once to f32.
+// Offsets stay below 2^23 units inside the viewport, their products below
+// 2^47.
 fn depth_at(r: PairRec, pos: vec4<f32>) -> f32 {
-    let px = f32(i32(u32(pos.x)) * 256 + 128 - r.v[0]);
-    let py = f32(i32(u32(pos.y)) * 256 + 128 - r.v[1]);
-    let x1 = f32(r.v[2] - r.v[0]);
-    let y1 = f32(r.v[3] - r.v[1]);
-    let x2 = f32(r.v[4] - r.v[0]);
-    let y2 = f32(r.v[5] - r.v[1]);
-    let e0 = (x2 - x1) * (py - y1) - (y2 - y1) * (px - x1);
-    let e1 = -x2 * (py - y2) + y2 * (px - x2);
-    let e2 = x1 * py - y1 * px;
-    let area = x1 * y2 - y1 * x2;
+    let px = i32(u32(pos.x)) * 256 + 128 - r.v[0];
+    let py = i32(u32(pos.y)) * 256 + 128 - r.v[1];
+    let x1 = r.v[2] - r.v[0];
+    let y1 = r.v[3] - r.v[1];
+    let x2 = r.v[4] - r.v[0];
+    let y2 = r.v[5] - r.v[1];
+    let e0 = cross_f32(x2 - x1, py - y1, y2 - y1, px - x1);
+    let e1 = cross_f32(y2, px - x2, x2, py - y2);
+    let e2 = cross_f32(x1, py, y1, px);
+    let area = cross_f32(x1, y2, y1, x2);
     return (e0 * r.z[0] + e1 * r.z[1] + e2 * r.z[2]) / area;
 }
 

@@ -21,18 +21,6 @@ fn fixed_corner(k: u32, j: u32, i: u32) -> vec2<u32> {
     return vec2<u32>(high[t], high[t + 1u]);
 }
 
-// A signed 64-bit integer rounded to f32: the magnitude's limbs are added,
-// so that small negative values stay exact.
-fn to_f32(x: vec2<u32>) -> f32 {
-    let neg = (x.y >> 31u) != 0u;
-    var m = x;
-    if neg {
-        m = sub64(vec2<u32>(0u, 0u), x);
-    }
-    let v = f32(m.y) * 4294967296.0 + f32(m.x);
-    return select(v, -v, neg);
-}
-
 // A 64-bit fixed-point difference in world units, rounded to f32.
 fn to_world(d: vec2<u32>) -> f32 {
     return ldexp(to_f32(d), -params.fixed_exp);
@@ -46,6 +34,12 @@ fn snap_row(b: u32, row: u32, d: array<vec2<u32>, 3>) -> i32 {
     var acc = mul_96(bitcast<i32>(low[r]), d[0]);
     acc = add96(acc, mul_96(bitcast<i32>(low[r + 1u]), d[1]));
     acc = add96(acc, mul_96(bitcast<i32>(low[r + 2u]), d[2]));
+    // The rows' remainders, 31 bits further down.
+    let q = b + LOW_ROWS_LO + 3u * row;
+    var rest = mul_96(bitcast<i32>(low[q]), d[0]);
+    rest = add96(rest, mul_96(bitcast<i32>(low[q + 1u]), d[1]));
+    rest = add96(rest, mul_96(bitcast<i32>(low[q + 2u]), d[2]));
+    acc = add96(acc, shr96(rest, 31u));
     let s0 = b + LOW_S0 + 3u * row;
     let v = add96(
         shr96(acc, min(low[b + LOW_SHIFT + row], 95u)),

@@ -249,7 +249,7 @@ pub struct GpuBake {
 }
 
 const LOW_STRIDE: usize = 16;
-const PORTABLE_LOW_STRIDE: usize = 31;
+const PORTABLE_LOW_STRIDE: usize = 37;
 /// Bytes of one `PairRec` in each mode's shaders.
 const fn rec_bytes(mode: GpuMode) -> u64 {
     match mode {
@@ -354,8 +354,11 @@ impl FixedGrid {
         {
             let s_origin = s0 + r.dot(to_origin);
             // The row in units (1/256 texel) per world unit, as 31-bit
-            // integers times 2^-f; products carry exp + f fraction bits,
-            // shifted down to 32.
+            // integers times 2^-f and the remainder as 31-bit integers
+            // times 2^-(f + 31) (the row to 62 bits: a sliver's rows reach
+            // millions of units per world unit, and 31 bits of them moved
+            // corners by a hundredth of a unit); products carry exp + f
+            // fraction bits, shifted down to 32.
             let r = r * 256.0;
             let big = r.abs().max_element();
             let mut f = if big > 0.0 { 30 - exponent(big) } else { 0 };
@@ -363,8 +366,13 @@ impl FixedGrid {
             // is never for triangles that f32 positions can tell apart.
             f = f.max(32 - self.exp);
             for (k, c) in r.to_array().into_iter().enumerate() {
-                let m = (c * pow2(f)).round_ties_even();
+                let scaled = c * pow2(f);
+                let m = scaled.round_ties_even();
                 out[9 + 3 * row + k] = (m.clamp(-(i32::MAX as f64), i32::MAX as f64) as i32) as u32;
+                // Exact: |scaled - m| <= 1/2 when m is not clamped.
+                let rest = ((scaled - m) * pow2(31)).round_ties_even();
+                out[31 + 3 * row + k] =
+                    (rest.clamp(-(i32::MAX as f64), i32::MAX as f64) as i32) as u32;
             }
             out[15 + row] = (self.exp + f - 32).clamp(0, 95) as u32;
             out[17 + 3 * row..20 + 3 * row].copy_from_slice(&limbs96(s_origin * 256.0));
@@ -1240,10 +1248,13 @@ mod tests {
         let word = |i: usize| rec[i];
         let fixed = |lo: u32, hi: u32| ((hi as u64) << 32 | lo as u64) as i64 as i128;
         let mut acc: i128 = 0;
+        let mut rest: i128 = 0;
         for c in 0..3 {
             let d = fixed(high[2 * c], high[2 * c + 1]) - fixed(word(2 * c), word(2 * c + 1));
             acc += word(9 + 3 * row + c) as i32 as i128 * d;
+            rest += word(31 + 3 * row + c) as i32 as i128 * d;
         }
+        acc += rest >> 31;
         let s0 = (word(17 + 3 * row) as i128)
             | (word(18 + 3 * row) as i128) << 32
             | ((word(19 + 3 * row) as i32 as i128) << 64);
@@ -1281,9 +1292,11 @@ mod tests {
     }
 
     /// Low triangles with a corner a thousand units from the high mesh and
-    /// UVs hundreds of maps wide (a fuzz find): the rows' rounding times
-    /// `P - P0` was a sixtieth of a snap unit and moved 1.5% of the
+    /// UVs hundreds of maps wide (fuzz finds): the rows' rounding times
+    /// `P - P0` was a sixtieth of a snap unit and moved 0.5% of the
     /// corners; projected from the high mesh's centre it stays far below.
+    /// Slivers whose narrow side spans hundreds of maps have rows of
+    /// millions of units per world unit, beyond what 31 bits hold.
     #[test]
     fn a_low_triangle_far_from_the_high_mesh_snaps_as_the_cpu() {
         let (high, _) = crate::samples::random_pair(3, 20, 400);
@@ -1300,7 +1313,9 @@ mod tests {
             low.positions
                 .extend([[far, far, far], [x, y, 0.0], [x + 0.5, y, 0.0]]);
             let uv = low.uvs.as_mut().unwrap();
-            uv.extend([[far, far], [0.0, 0.5], [0.0, 0.0]]);
+            // Half of them slivers whose narrow side spans hundreds of maps.
+            let side = if t % 2 == 0 { 0.5 } else { far / 2.0 };
+            uv.extend([[far, far], [0.0, side], [0.0, 0.0]]);
             low.triangles.push([3 * t, 3 * t + 1, 3 * t + 2]);
         }
         let pair = Pair::new(&high, &low).unwrap();
