@@ -181,7 +181,9 @@ fn surface(seed: u8) -> Mesh {
 /// 1e12 texels. Where they do (a corner at 4e11 beside others at 1e-14,
 /// UVs at -2.5e10: found by fuzzing), the CPU's answer, and the oracle's
 /// barycentric point, are off by more than the bounds allow, and only the
-/// exact GPU mode can follow the CPU's rounding.
+/// exact GPU mode can follow the CPU's rounding. Nor do its corners lie
+/// beyond 1e9 times the high mesh's coordinates, where the oracle's ray
+/// origins round by more than the surface's size.
 fn well_conditioned(pair: &Pair, setup: &LowSetup) -> bool {
     let bound = pair.high.coordinate_bound();
     setup.projections.iter().flatten().all(|lp| {
@@ -191,7 +193,13 @@ fn well_conditioned(pair: &Pair, setup: &LowSetup) -> bool {
                 .map(|s| s.abs().max_element())
                 .fold(0.0, f64::max)
                 + (lp.rx.abs() + lp.ry.abs()).max_element() * reach;
-        magnitude < 1e12
+        // The oracle's ray origins are points of the low triangle: their
+        // rounding follows its corners' magnitudes (a corner at -1.7e38).
+        let corners = lp
+            .corners
+            .iter()
+            .fold(0f64, |m, c| m.max(c.abs().max_element()));
+        magnitude < 1e12 && corners < 1e9 * bound.max(1e-30)
     })
 }
 
@@ -257,7 +265,8 @@ pub fn gpu_vs_cpu(gpu: &Gpu, data: &[u8]) -> Outcome {
 }
 
 /// Arbitrary low meshes over a heightfield, rasterized and ray-cast: the
-/// owners agree; where every low triangle is well conditioned, every
+/// owners agree; where every low triangle is well conditioned, the
+/// oracle's two ways of finding candidates give the same bits, every
 /// displacement where winners agree is within `1e-4 D` plus the snapping
 /// allowance, and the winners agree on 99.5% of the texels hit by both when
 /// there are enough of them (4000) for the share to mean something.
@@ -283,12 +292,18 @@ pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
         c.cull,
         &|_| {},
     );
-    let (ray, _) = RayOracle::build(&pair.high).bake(&pair.high, &setup, c.max_dist, c.cull);
+    let oracle = RayOracle::build(&pair.high);
+    let (ray, _) = oracle.bake_binned(&pair.high, &setup, c.max_dist, c.cull);
+
     let cmp = compare(&cpu, &ray, &pair, &setup, Bounds::RAY);
     assert_eq!(cmp.owner_agree, cmp.owned, "the owner map is shared");
     if !well_conditioned(&pair, &setup) {
         return Outcome::Baked { hit: cmp.hit_both };
     }
+    // The traversal walks obvhs's f32 boxes with an f32 ray, which lose
+    // hits where the projection is ill conditioned (a low corner at -1.7e38).
+    let (walked, _) = oracle.bake_traversal(&pair.high, &setup, c.max_dist, c.cull);
+    same_bits(&ray, &walked, "ray oracle binned vs traversal");
     if cmp.disp_within != cmp.winner_agree {
         // Name the first texel beyond, with its figures.
         let d = c.max_dist;

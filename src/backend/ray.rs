@@ -4,8 +4,9 @@
 //!
 //! It shares nothing with the rasterizer but the mesh input and the owner
 //! map: no projection matrix, no snapping, no edge functions. Each ray is
-//! intersected in `f64` with its candidates (Möller–Trumbore on the input
-//! corners), and the smallest `(t, h)` wins.
+//! intersected in `f64` with its candidates (the watertight test of
+//! [`intersect`], in a frame shared by the low triangle's rays, which are
+//! all parallel), and the smallest `(t, h)` wins.
 //!
 //! Two ways to find the candidates, with the same answer:
 //! [`RayOracle::bake_traversal`] walks an `obvhs` BVH per ray (the plain
@@ -54,20 +55,56 @@ fn d3(p: [f32; 3]) -> DVec3 {
 /// barycentric coordinates come from products with the corners' magnitudes,
 /// it does not report hits on a huge triangle far from the ray (the sliver
 /// UV layouts the tests use reach 1e7).
+#[must_use]
 pub fn intersect(o: DVec3, dir: DVec3, t: &[[f32; 3]; 3]) -> Option<f64> {
-    let kz = dir.abs().max_position();
-    let mut kx = (kz + 1) % 3;
-    let mut ky = (kx + 1) % 3;
-    if dir[kz] < 0.0 {
-        std::mem::swap(&mut kx, &mut ky);
+    let shear = Shear::new(dir);
+    hit(DVec3::ZERO, &t.map(|p| shear.apply(d3(p) - o)))
+}
+
+/// The watertight test's frame for rays along one direction: the axis the
+/// rays run closest to becomes `z`, and the other two are sheared so that
+/// the rays run along it, at unit speed.
+#[derive(Clone, Copy, Debug)]
+struct Shear {
+    k: [usize; 3],
+    s: DVec3,
+}
+
+impl Shear {
+    fn new(dir: DVec3) -> Shear {
+        let kz = dir.abs().max_position();
+        let mut kx = (kz + 1) % 3;
+        let mut ky = (kx + 1) % 3;
+        if dir[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        Shear {
+            k: [kx, ky, kz],
+            s: DVec3::new(dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]),
+        }
     }
-    let (sx, sy, sz) = (dir[kx] / dir[kz], dir[ky] / dir[kz], 1.0 / dir[kz]);
-    let [a, b, c] = t.map(|p| d3(p) - o);
-    let shear = |p: DVec3| (p[kx] - sx * p[kz], p[ky] - sy * p[kz]);
-    let ((ax, ay), (bx, by), (cx, cy)) = (shear(a), shear(b), shear(c));
-    let u = cx * by - cy * bx;
-    let v = ax * cy - ay * cx;
-    let w = bx * ay - by * ax;
+
+    /// A position (relative to the frame's reference point) in the frame:
+    /// a ray's `(x, y)` are where it pierces, `z` is the distance along it.
+    #[inline]
+    fn apply(&self, q: DVec3) -> DVec3 {
+        let [kx, ky, kz] = self.k;
+        DVec3::new(
+            q[kx] - self.s.x * q[kz],
+            q[ky] - self.s.y * q[kz],
+            self.s.z * q[kz],
+        )
+    }
+}
+
+/// The watertight test in a [`Shear`] frame: the distance from `o` to the
+/// triangle with corners `t` along the frame's `z`, if the ray meets it.
+#[inline]
+fn hit(o: DVec3, t: &[DVec3; 3]) -> Option<f64> {
+    let [a, b, c] = [t[0] - o, t[1] - o, t[2] - o];
+    let u = c.x * b.y - c.y * b.x;
+    let v = a.x * c.y - a.y * c.x;
+    let w = b.x * a.y - b.y * a.x;
     if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
         return None;
     }
@@ -75,8 +112,209 @@ pub fn intersect(o: DVec3, dir: DVec3, t: &[[f32; 3]; 3]) -> Option<f64> {
     if det == 0.0 {
         return None;
     }
-    let tt = u * (sz * a[kz]) + v * (sz * b[kz]) + w * (sz * c[kz]);
-    Some(tt / det)
+    Some((u * a.z + v * b.z + w * c.z) / det)
+}
+
+/// The rays of one low triangle, all along `-N`: the shared frame, and the
+/// origin of the ray through texel `(x, y)` (`p + D N` of SPEC 5) as an
+/// affine function of `(x, y)`, in the frame and in the world. Both ways of
+/// finding candidates cast exactly these rays.
+struct LowRays {
+    shear: Shear,
+    /// The frame's reference point: the triangle's `P0 + D N`.
+    reference: DVec3,
+    /// Origins in the frame: at texel `(0, 0)`, and per texel in `x`, `y`.
+    frame: [DVec3; 3],
+    /// Origins in the world, likewise.
+    world: [DVec3; 3],
+}
+
+impl LowRays {
+    fn new(lp: &crate::projection::LowProjection, max_dist: f64) -> LowRays {
+        let shear = Shear::new(-lp.n);
+        // Barycentric coordinates of a screen position in S0 S1 S2, and the
+        // point of the triangle there, relative to P0: affine in the
+        // position, so a texel centre's is the one at (0.5, 0.5) plus its
+        // steps.
+        let s = lp.s;
+        let area = (s[1] - s[0]).perp_dot(s[2] - s[0]);
+        let (e1, e2) = (lp.corners[1] - lp.corners[0], lp.corners[2] - lp.corners[0]);
+        let at = |c: glam::DVec2| {
+            let b1 = (c - s[0]).perp_dot(s[2] - s[0]) / area;
+            let b2 = (s[1] - s[0]).perp_dot(c - s[0]) / area;
+            b1 * e1 + b2 * e2
+        };
+        let centre = at(glam::DVec2::splat(0.5));
+        let step = |c: glam::DVec2| at(c) - at(glam::DVec2::ZERO);
+        let (dx, dy) = (step(glam::DVec2::X), step(glam::DVec2::Y));
+        let reference = lp.corners[0] + max_dist * lp.n;
+        LowRays {
+            shear,
+            reference,
+            frame: [shear.apply(centre), shear.apply(dx), shear.apply(dy)],
+            world: [reference + centre, dx, dy],
+        }
+    }
+
+    /// The origin of the ray through texel `(x, y)`, in the frame.
+    #[inline]
+    fn origin(&self, x: usize, y: usize) -> DVec3 {
+        self.frame[0] + x as f64 * self.frame[1] + y as f64 * self.frame[2]
+    }
+
+    /// The same origin in the world (for the BVH's boxes).
+    fn world_origin(&self, x: usize, y: usize) -> DVec3 {
+        self.world[0] + x as f64 * self.world[1] + y as f64 * self.world[2]
+    }
+
+    /// A high triangle's corners in the frame.
+    #[inline]
+    fn corners(&self, t: &[[f32; 3]; 3]) -> [DVec3; 3] {
+        t.map(|p| self.shear.apply(d3(p) - self.reference))
+    }
+}
+
+/// Where one low triangle's rays can hit, in their frame: inside the
+/// triangle's shadow along the rays (its three edges as 2D lines, widened
+/// by a 128th of a texel: an owned texel centre can lie up to 1/512 texel
+/// outside the unsnapped triangle), at heights `N . (P - P0)` within
+/// `[-D, D]`. What lies wholly outside cannot be hit by any of them.
+struct Footprint {
+    /// Inward normal and offset of each edge: inside when `m . p >= o`.
+    edges: [(glam::DVec2, f64); 3],
+    n: DVec3,
+    p0: DVec3,
+    max_dist: f64,
+    /// Absolute slack for the height test.
+    height_pad: f64,
+    /// From frame `(x, y)` to texel coordinates (centres at integers).
+    to_texel: (glam::DVec2, glam::DMat2),
+    /// How far, in texels, rounding may move a ray's origin from its texel
+    /// or a point's texel coordinates: per unit of frame magnitude, per
+    /// unit of texel magnitude, and for the origins themselves.
+    slack: (f64, f64, f64),
+}
+
+impl Footprint {
+    fn new(
+        lp: &crate::projection::LowProjection,
+        rays: &LowRays,
+        max_dist: f64,
+        rect: &crate::raster::Rect,
+    ) -> Footprint {
+        let xy = |v: DVec3| glam::DVec2::new(v.x, v.y);
+        let c = lp.corners.map(|p| xy(rays.shear.apply(p - rays.reference)));
+        let area = (c[1] - c[0]).perp_dot(c[2] - c[0]);
+        let per_texel = xy(rays.frame[1]).abs() + xy(rays.frame[2]).abs();
+        // The magnitudes the origins are computed from (a needle of a low
+        // triangle under a wide UV triangle moves 1e-21 per texel, far
+        // below the rounding of its origins).
+        let reach = xy(rays.frame[0]).abs().max_element()
+            + rect.x1 as f64 * xy(rays.frame[1]).abs().max_element()
+            + rect.y1 as f64 * xy(rays.frame[2]).abs().max_element();
+        let scale = c
+            .iter()
+            .fold(0f64, |m, v| m.max(v.abs().max_element()))
+            .max(reach);
+        // A triangle whose shadow rounds to no area bounds nothing.
+        let usable = area.is_finite() && area != 0.0;
+        let edges = [0, 1, 2].map(|i| {
+            if !usable {
+                return (glam::DVec2::ZERO, f64::NEG_INFINITY);
+            }
+            let (a, b) = (c[i], c[(i + 1) % 3]);
+            // Perpendicular to a -> b, towards the third corner.
+            let m = (b - a).perp() * area.signum();
+            let pad = m.abs().dot(per_texel) / 128.0 + 1e-9 * m.abs().max_element() * scale;
+            (m, m.dot(a) - pad)
+        });
+        let step = glam::DMat2::from_cols(xy(rays.frame[1]), xy(rays.frame[2]));
+        let inverse = step.inverse();
+        // Row sums of the inverse: texels per frame unit, at most.
+        let per_unit = inverse
+            .row(0)
+            .abs()
+            .element_sum()
+            .max(inverse.row(1).abs().element_sum());
+        // The inverse's own relative rounding grows with its determinant's
+        // cancellation.
+        let (a, b) = (step.x_axis, step.y_axis);
+        let cond = (a.x * b.y).abs() + (a.y * b.x).abs();
+        let cond = cond / (a.x * b.y - a.y * b.x).abs();
+        Footprint {
+            edges,
+            n: lp.n,
+            p0: lp.corners[0],
+            max_dist,
+            height_pad: 1e-9 * (lp.corners[0].abs().max_element() + max_dist),
+            to_texel: (xy(rays.frame[0]), inverse),
+            slack: (
+                1e-14 * per_unit,
+                1e-12 + 1e-15 * cond,
+                1e-14 * per_unit * reach,
+            ),
+        }
+    }
+
+    /// Whether a world box (centre, half extents) may hold a hit.
+    fn may_hold(&self, rays: &LowRays, centre: DVec3, half: DVec3) -> bool {
+        let h = self.n.dot(centre - self.p0);
+        let reach = self.n.abs().dot(half) + self.height_pad;
+        if h - reach > self.max_dist || h + reach < -self.max_dist {
+            return false;
+        }
+        let [kx, ky, kz] = rays.shear.k;
+        let c = rays.shear.apply(centre - rays.reference);
+        let e = glam::DVec2::new(
+            half[kx] + rays.shear.s.x.abs() * half[kz],
+            half[ky] + rays.shear.s.y.abs() * half[kz],
+        );
+        let c = glam::DVec2::new(c.x, c.y);
+        self.edges
+            .iter()
+            .all(|(m, o)| m.dot(c) + m.abs().dot(e) >= *o)
+    }
+
+    /// Whether a triangle with these frame corners (and world corners) may
+    /// be hit.
+    fn may_hit(&self, frame: &[DVec3; 3], world: &[[f32; 3]; 3]) -> bool {
+        let hs = world.map(|p| self.n.dot(d3(p) - self.p0));
+        let (lo, hi) = (hs[0].min(hs[1]).min(hs[2]), hs[0].max(hs[1]).max(hs[2]));
+        if lo - self.height_pad > self.max_dist || hi + self.height_pad < -self.max_dist {
+            return false;
+        }
+        self.edges.iter().all(|(m, o)| {
+            frame
+                .iter()
+                .any(|p| m.dot(glam::DVec2::new(p.x, p.y)) >= *o)
+        })
+    }
+
+    /// Texel coordinates of a frame position: where the ray through it
+    /// starts, centres at integers.
+    fn texel(&self, p: &DVec3) -> glam::DVec2 {
+        self.to_texel.1 * (glam::DVec2::new(p.x, p.y) - self.to_texel.0)
+    }
+
+    /// How far rounding may have moved texel coordinates `t` of frame
+    /// corners `p`, and the rays' origins, from each other, in texels.
+    fn rounding(&self, p: &[DVec3; 3], t: &[glam::DVec2; 3]) -> f64 {
+        let frame = p.iter().fold(self.to_texel.0.abs().max_element(), |m, q| {
+            m.max(q.x.abs()).max(q.y.abs())
+        });
+        let texels = t.iter().fold(0f64, |m, q| m.max(q.abs().max_element()));
+        1e-7 + self.slack.0 * frame + self.slack.1 * texels + self.slack.2
+    }
+}
+
+/// The smaller of two hits `(t, h)`: the nearer, ties to the lower high
+/// index (SPEC 5).
+#[inline]
+fn nearer(best: Option<(f64, u32)>, t: f64, h: u32) -> Option<(f64, u32)> {
+    match best {
+        Some((bt, bh)) if bt < t || (bt == t && bh < h) => best,
+        _ => Some((t, h)),
+    }
 }
 
 impl RayOracle {
@@ -100,6 +338,37 @@ impl RayOracle {
         RayOracle { bvh }
     }
 
+    /// Every high triangle in a BVH leaf whose box [`Footprint::may_hold`]
+    /// a hit of these rays (a tighter query than the prism's box: a
+    /// slanted prism's box holds ten times its candidates).
+    fn traverse(&self, rays: &LowRays, foot: &Footprint, mut each: impl FnMut(u32)) {
+        let nodes = &self.bvh.nodes;
+        let may_hold = |i: u32| {
+            let b = nodes[i as usize].aabb();
+            let (lo, hi) = (b.min.as_dvec3(), b.max.as_dvec3());
+            foot.may_hold(rays, 0.5 * (lo + hi), 0.5 * (hi - lo))
+        };
+        if nodes.is_empty() || !may_hold(0) {
+            return;
+        }
+        let mut stack = Vec::with_capacity(64);
+        stack.push(0u32);
+        while let Some(i) = stack.pop() {
+            let node = &nodes[i as usize];
+            if node.is_leaf() {
+                for j in node.first_index..node.first_index + node.prim_count {
+                    each(self.bvh.primitive_indices[j as usize]);
+                }
+            } else {
+                for c in [node.first_index, node.first_index + 1] {
+                    if may_hold(c) {
+                        stack.push(c);
+                    }
+                }
+            }
+        }
+    }
+
     /// Casts one ray per owned texel, walking the BVH per ray (the
     /// reference for [`RayOracle::bake`]). Returns the map and the number
     /// of rays cast.
@@ -113,44 +382,39 @@ impl RayOracle {
     ) -> (TexelMap, u64) {
         let (w, h) = (setup.width as usize, setup.height as usize);
         let owner = &setup.owner;
-        let rows: Vec<(Vec<u32>, Vec<f64>, u64)> = (0..h)
-            .into_par_iter()
-            .map(|y| {
-                let mut winner = vec![NONE; w];
-                let mut depths = vec![f64::NAN; w];
+        let lows = low_rays(setup, max_dist);
+        let mut winner = vec![NONE; w * h];
+        let mut depths = vec![f64::NAN; w * h];
+        let rays: u64 = winner
+            .par_chunks_mut(w)
+            .zip(depths.par_chunks_mut(w))
+            .enumerate()
+            .map(|(y, (winner, depths))| {
                 let mut rays = 0;
                 for x in 0..w {
                     let o = owner[y * w + x];
-                    if o == NONE {
-                        continue;
-                    }
-                    let Ok(lp) = &setup.projections[o as usize] else {
+                    let Some(Some((lp, r))) = (o != NONE).then(|| lows[o as usize].as_ref()) else {
                         continue;
                     };
-                    let c = glam::DVec2::new(x as f64 + 0.5, y as f64 + 0.5);
-                    let origin = point_under(lp, c) + max_dist * lp.n;
-                    let dir = -lp.n;
                     rays += 1;
+                    let origin = r.origin(x, y);
                     let ray = Ray::new(
-                        origin.as_vec3a(),
-                        dir.as_vec3a(),
+                        r.world_origin(x, y).as_vec3a(),
+                        (-lp.n).as_vec3a(),
                         0.0,
                         (2.0 * max_dist * (1.0 + 1e-5)) as f32 + 1e-6,
                     );
-                    let mut best: Option<(f64, u32)> = None;
-                    let mut hit = RayHit::none();
-                    self.bvh.ray_traverse(ray, &mut hit, |_, id| {
+                    let mut best = None;
+                    let mut found = RayHit::none();
+                    self.bvh.ray_traverse(ray, &mut found, |_, id| {
                         let k = self.bvh.primitive_indices[id] as usize;
                         let t = &high.tris[k];
                         if cull_backfaces && area_vector(t).dot(lp.n) <= 0.0 {
                             return f32::INFINITY;
                         }
-                        match intersect(origin, dir, t) {
+                        match hit(origin, &r.corners(t)) {
                             Some(d) if (0.0..=2.0 * max_dist).contains(&d) => {
-                                let hid = high.ids[k];
-                                if best.is_none_or(|(bd, bh)| d < bd || (d == bd && hid < bh)) {
-                                    best = Some((d, hid));
-                                }
+                                best = nearer(best, d, high.ids[k]);
                                 // Keep searching as far as this hit, ties included.
                                 (d as f32).next_up()
                             }
@@ -163,40 +427,35 @@ impl RayOracle {
                         depths[x] = depth(max_dist - t, max_dist);
                     }
                 }
-                (winner, depths, rays)
+                rays
             })
-            .collect();
-        let mut winner = Vec::with_capacity(w * h);
-        let mut depths = Vec::with_capacity(w * h);
-        let mut rays = 0;
-        for (wr, dr, r) in rows {
-            winner.extend(wr);
-            depths.extend(dr);
-            rays += r;
-        }
-        (
-            TexelMap {
-                width: setup.width,
-                height: setup.height,
-                max_dist,
-                owner: std::sync::Arc::clone(&setup.owner),
-                winner,
-                depth: depths,
-            },
-            rays,
-        )
+            .sum();
+        (texel_map(setup, max_dist, winner, depths), rays)
     }
 }
 
-/// The point of low triangle `lp` under a screen position, by barycentric
-/// coordinates in the unsnapped `S0 S1 S2`.
-fn point_under(lp: &crate::projection::LowProjection, c: glam::DVec2) -> DVec3 {
-    let s = lp.s;
-    let area = (s[1] - s[0]).perp_dot(s[2] - s[0]);
-    let b1 = (c - s[0]).perp_dot(s[2] - s[0]) / area;
-    let b2 = (s[1] - s[0]).perp_dot(c - s[0]) / area;
-    let tri = lp.corners;
-    tri[0] + b1 * (tri[1] - tri[0]) + b2 * (tri[2] - tri[0])
+/// Each low triangle's rays, where it takes part.
+fn low_rays(
+    setup: &LowSetup,
+    max_dist: f64,
+) -> Vec<Option<(&crate::projection::LowProjection, LowRays)>> {
+    setup
+        .projections
+        .par_iter()
+        .map(|p| p.as_ref().ok().map(|lp| (lp, LowRays::new(lp, max_dist))))
+        .collect()
+}
+
+/// The oracle's map over the shared owner map.
+fn texel_map(setup: &LowSetup, max_dist: f64, winner: Vec<u32>, depth: Vec<f64>) -> TexelMap {
+    TexelMap {
+        width: setup.width,
+        height: setup.height,
+        max_dist,
+        owner: std::sync::Arc::clone(&setup.owner),
+        winner,
+        depth,
+    }
 }
 
 impl RayOracle {
@@ -244,110 +503,98 @@ impl RayOracle {
                 let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) else {
                     return (Vec::new(), 0);
                 };
+                let rays = LowRays::new(lp, max_dist);
                 let i = i as u32;
                 let (rw, rh) = ((rect.x1 - rect.x0) as usize, (rect.y1 - rect.y0) as usize);
-                // The prism the rays sweep: the triangle moved +-D along N.
-                let mut lo = DVec3::INFINITY;
-                let mut hi = DVec3::NEG_INFINITY;
-                for p in lp.corners {
-                    for q in [p + max_dist * lp.n, p - max_dist * lp.n] {
-                        lo = lo.min(q);
-                        hi = hi.max(q);
+                let local =
+                    |x: usize, y: usize| (y - rect.y0 as usize) * rw + (x - rect.x0 as usize);
+                let foot = Footprint::new(lp, &rays, max_dist, &rect);
+                // The candidates, in the rays' frame, and (texel, candidate)
+                // for every owned texel centre their texel boxes hold.
+                let mut cands: Vec<(u32, [DVec3; 3])> = Vec::new();
+                let mut entries: Vec<(u32, u32)> = Vec::new();
+                self.traverse(&rays, &foot, |k| {
+                    let t = &high.tris[k as usize];
+                    if cull_backfaces && area_vector(t).dot(lp.n) <= 0.0 {
+                        return;
                     }
-                }
-                let pad = 1e-6 * (lo.abs().max(hi.abs()).max_element() + max_dist);
-                let query = obvhs::aabb::Aabb::new((lo - pad).as_vec3a(), (hi + pad).as_vec3a());
-                // Screen position of a point along the rays: its barycentric
-                // coordinates in the triangle's plane, applied to S0 S1 S2.
-                let (e1, e2) = (lp.corners[1] - lp.corners[0], lp.corners[2] - lp.corners[0]);
-                let (g11, g12, g22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
-                let det = g11 * g22 - g12 * g12;
-                let (d1, d2) = (lp.s[1] - lp.s[0], lp.s[2] - lp.s[0]);
-                let screen = |x: DVec3| -> glam::DVec2 {
-                    let d = x - lp.corners[0];
-                    let (r1, r2) = (e1.dot(d), e2.dot(d));
-                    let a = (g22 * r1 - g12 * r2) / det;
-                    let b = (g11 * r2 - g12 * r1) / det;
-                    lp.s[0] + a * d1 + b * d2
-                };
-                // Candidates binned by the texels their projections cover.
-                let mut counts = vec![0u32; rw * rh + 1];
-                let mut spans: Vec<(u32, [usize; 4])> = Vec::new();
-                self.bvh.aabb_traverse(query, |b, node| {
-                    let n = &b.nodes[node as usize];
-                    for j in n.first_index..n.first_index + n.prim_count {
-                        let k = b.primitive_indices[j as usize];
-                        let t = &high.tris[k as usize];
-                        if cull_backfaces && area_vector(t).dot(lp.n) <= 0.0 {
-                            continue;
-                        }
-                        let q = t.map(|p| screen(d3(p)));
-                        let (mut mn, mut mx) = (q[0], q[0]);
-                        for p in &q[1..] {
-                            mn = mn.min(*p);
-                            mx = mx.max(*p);
-                        }
-                        let eps = 1e-7 + 1e-12 * mn.abs().max(mx.abs()).max_element();
-                        // Texel centres x + 0.5 within [mn - eps, mx + eps].
-                        let first =
-                            |v: f64, lo: u32| ((v - eps - 0.5).ceil().max(lo as f64)) as i64;
-                        let last =
-                            |v: f64, hi: u32| ((v + eps - 0.5).floor().min(hi as f64 - 1.0)) as i64;
-                        let (x0, x1) = (first(mn.x, rect.x0), last(mx.x, rect.x1));
-                        let (y0, y1) = (first(mn.y, rect.y0), last(mx.y, rect.y1));
-                        if !(mn.is_finite() && mx.is_finite()) || x0 > x1 || y0 > y1 {
-                            continue;
-                        }
-                        let span = [x0 as usize, x1 as usize, y0 as usize, y1 as usize];
-                        for y in span[2]..=span[3] {
-                            for x in span[0]..=span[1] {
-                                if owner[y * w + x] == i {
-                                    let l = (y - rect.y0 as usize) * rw + (x - rect.x0 as usize);
-                                    counts[l + 1] += 1;
-                                }
-                            }
-                        }
-                        spans.push((k, span));
+                    let corners = rays.corners(t);
+                    if !foot.may_hit(&corners, t) {
+                        return;
                     }
-                    true
-                });
-                for l in 0..rw * rh {
-                    counts[l + 1] += counts[l];
-                }
-                let mut fill = counts.clone();
-                let mut bins = vec![0u32; counts[rw * rh] as usize];
-                for (k, span) in &spans {
-                    for y in span[2]..=span[3] {
-                        for x in span[0]..=span[1] {
+                    let q = corners.map(|p| foot.texel(&p));
+                    let (mut mn, mut mx) = (q[0], q[0]);
+                    for p in &q[1..] {
+                        mn = mn.min(*p);
+                        mx = mx.max(*p);
+                    }
+                    // Texel indices within [mn - eps, mx + eps], in the rect;
+                    // the whole rect where the rays' frame is too thin to
+                    // tell texels apart (a needle of a low triangle).
+                    let (lo, hi) = (
+                        glam::DVec2::new(rect.x0 as f64, rect.y0 as f64),
+                        glam::DVec2::new(rect.x1 as f64 - 1.0, rect.y1 as f64 - 1.0),
+                    );
+                    let eps = foot.rounding(&corners, &q);
+                    let (first, last) = if (mn - eps).is_finite() && (mx + eps).is_finite() {
+                        ((mn - eps).max(lo), (mx + eps).min(hi))
+                    } else {
+                        (lo, hi)
+                    };
+                    if first.x > last.x || first.y > last.y {
+                        return;
+                    }
+                    // Within the rect, so non-negative: casts round down.
+                    let ceil = |v: f64| {
+                        let i = v as usize;
+                        i + ((i as f64) < v) as usize
+                    };
+                    let (x0, x1) = (ceil(first.x), last.x as usize);
+                    let (y0, y1) = (ceil(first.y), last.y as usize);
+                    let slot = cands.len() as u32;
+                    let before = entries.len();
+                    for y in y0..=y1 {
+                        for x in x0..=x1 {
                             if owner[y * w + x] == i {
-                                let l = (y - rect.y0 as usize) * rw + (x - rect.x0 as usize);
-                                bins[fill[l] as usize] = *k;
-                                fill[l] += 1;
+                                entries.push((local(x, y) as u32, slot));
                             }
                         }
                     }
+                    if entries.len() > before {
+                        cands.push((k, corners));
+                    }
+                });
+                // Bins by texel, a counting sort (the order within a bin does
+                // not matter: `nearer` is a total order).
+                let mut start = vec![0u32; rw * rh + 1];
+                for &(l, _) in &entries {
+                    start[l as usize + 1] += 1;
                 }
-                let dir = -lp.n;
+                for l in 0..rw * rh {
+                    start[l + 1] += start[l];
+                }
+                let mut fill = start.clone();
+                let mut bins = vec![0u32; entries.len()];
+                for &(l, slot) in &entries {
+                    bins[fill[l as usize] as usize] = slot;
+                    fill[l as usize] += 1;
+                }
                 let mut hits = Vec::new();
-                let mut rays = 0;
+                let mut cast = 0;
                 for y in rect.y0 as usize..rect.y1 as usize {
                     for x in rect.x0 as usize..rect.x1 as usize {
                         if owner[y * w + x] != i {
                             continue;
                         }
-                        rays += 1;
-                        let origin =
-                            point_under(lp, glam::DVec2::new(x as f64 + 0.5, y as f64 + 0.5))
-                                + max_dist * lp.n;
-                        let l = (y - rect.y0 as usize) * rw + (x - rect.x0 as usize);
-                        let mut best: Option<(f64, u32)> = None;
-                        for &k in &bins[counts[l] as usize..counts[l + 1] as usize] {
-                            if let Some(d) = intersect(origin, dir, &high.tris[k as usize]) {
+                        cast += 1;
+                        let origin = rays.origin(x, y);
+                        let l = local(x, y);
+                        let mut best = None;
+                        for &slot in &bins[start[l] as usize..start[l + 1] as usize] {
+                            let (k, corners) = &cands[slot as usize];
+                            if let Some(d) = hit(origin, corners) {
                                 if (0.0..=2.0 * max_dist).contains(&d) {
-                                    let hid = high.ids[k as usize];
-                                    if best.is_none_or(|(bd, bh)| d < bd || (d == bd && hid < bh)) {
-                                        best = Some((d, hid));
-                                    }
+                                    best = nearer(best, d, high.ids[*k as usize]);
                                 }
                             }
                         }
@@ -356,7 +603,7 @@ impl RayOracle {
                         }
                     }
                 }
-                (hits, rays)
+                (hits, cast)
             })
             .collect();
         let mut winner = vec![NONE; w * h];
@@ -369,16 +616,6 @@ impl RayOracle {
                 depths[t] = z;
             }
         }
-        (
-            TexelMap {
-                width: setup.width,
-                height: setup.height,
-                max_dist,
-                owner: std::sync::Arc::clone(&setup.owner),
-                winner,
-                depth: depths,
-            },
-            rays,
-        )
+        (texel_map(setup, max_dist, winner, depths), rays)
     }
 }
