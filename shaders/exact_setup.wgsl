@@ -1,11 +1,11 @@
 // gpu-exact, pass 2: the projection of each (low, high) pair, compacted to
 // the pairs that can cover a texel. Follows
-// exact_common.wgsl; read beside bake_pair in src/backend/cpu.rs.
+// exact_common.wgsl (pairs from pair_index.wgsl); read beside bake_pair in
+// src/backend/cpu.rs.
 
 // Per high triangle: its three corners.
 @group(0) @binding(2) var<storage, read> high: array<f32>;
 @group(0) @binding(3) var<storage, read> high_ids: array<u32>;
-@group(0) @binding(4) var<storage, read> pairs: array<vec2<u32>>;
 @group(0) @binding(5) var<storage, read_write> recs: array<PairRec>;
 // The indirect draw of the depth passes: vertex count (3 per record), 1, 0, 0.
 @group(0) @binding(7) var<storage, read_write> draw: array<atomic<u32>, 4>;
@@ -44,17 +44,9 @@ fn setup(@builtin(global_invocation_id) gid: vec3<u32>) {
     if p >= params.n_pairs {
         return;
     }
-    var l: u32;
-    var k: u32;
-    if params.all_pairs != 0u {
-        // Every high triangle against the low triangles from first_pair on.
-        l = params.first_pair + p / params.n_high;
-        k = p % params.n_high;
-    } else {
-        let pr = pairs[p];
-        l = pr.x;
-        k = pr.y;
-    }
+    let pr = pair_at(p);
+    let l = pr.x;
+    let k = pr.y;
     if low[l * LOW_STRIDE + 14u] == 0.0lf {
         return;
     }

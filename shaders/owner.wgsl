@@ -1,6 +1,6 @@
 // The owner pass and the owner fragments from the CPU, shared by
-// exact_raster.wgsl and portable_raster.wgsl, which define `VOut` (with
-// `pos` and `item`), `clip_position`, `texel`, `NOWHERE` and `SKIP`.
+// exact_raster.wgsl and portable_raster.wgsl, after pair_vertex.wgsl
+// (`VOut`, `clip_position`, `texel`, `NOWHERE`).
 //
 // Low triangles at their CPU-snapped positions; one the owner pass must not
 // draw (not taking part, or reaching outside the viewport, whose owner

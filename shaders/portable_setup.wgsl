@@ -1,6 +1,7 @@
 // gpu (portable), pass 2: the projection of each (low, high) pair, in
 // integers, compacted to the pairs that can cover a texel. Follows
-// portable_common.wgsl; read beside bake_pair in src/backend/cpu.rs.
+// portable_common.wgsl (pairs from pair_index.wgsl); read beside bake_pair
+// in src/backend/cpu.rs.
 
 // Per high triangle: three corners of three 64-bit fixed-point coordinates.
 const HIGH_STRIDE: u32 = 18u;
@@ -9,7 +10,6 @@ const BEYOND: i32 = -2147483647 - 1;
 
 @group(0) @binding(2) var<storage, read> high: array<u32>;
 @group(0) @binding(3) var<storage, read> high_ids: array<u32>;
-@group(0) @binding(4) var<storage, read> pairs: array<vec2<u32>>;
 @group(0) @binding(5) var<storage, read_write> recs: array<PairRec>;
 // [0]: count; then (low, high) of each pair reaching outside the viewport.
 @group(0) @binding(6) var<storage, read_write> fallback: array<atomic<u32>>;
@@ -95,17 +95,9 @@ fn setup(@builtin(global_invocation_id) gid: vec3<u32>) {
     if p >= params.n_pairs {
         return;
     }
-    var l: u32;
-    var k: u32;
-    if params.all_pairs != 0u {
-        // Every high triangle against the low triangles from first_pair on.
-        l = params.first_pair + p / params.n_high;
-        k = p % params.n_high;
-    } else {
-        let pr = pairs[p];
-        l = pr.x;
-        k = pr.y;
-    }
+    let pr = pair_at(p);
+    let l = pr.x;
+    let k = pr.y;
     let b = l * LOW_STRIDE;
     if low[b + LOW_VALID] == 0u {
         return;

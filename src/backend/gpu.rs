@@ -41,12 +41,15 @@ use crate::owner::{LowSetup, NONE};
 pub fn shaders() -> Vec<(&'static str, String, bool)> {
     let exact = include_str!("../../shaders/exact_common.wgsl");
     let portable = include_str!("../../shaders/portable_common.wgsl");
+    // WGSL has no include: the shared parts are appended.
+    let index = include_str!("../../shaders/pair_index.wgsl");
+    let vertex = include_str!("../../shaders/pair_vertex.wgsl");
     let owner = include_str!("../../shaders/owner.wgsl");
     vec![
         (
             "exact_setup",
             format!(
-                "{exact}\n{}",
+                "{exact}\n{}\n{index}",
                 include_str!("../../shaders/exact_setup.wgsl")
             ),
             true,
@@ -54,7 +57,7 @@ pub fn shaders() -> Vec<(&'static str, String, bool)> {
         (
             "exact_raster",
             format!(
-                "{exact}\n{}\n{owner}",
+                "{exact}\n{}\n{vertex}\n{owner}",
                 include_str!("../../shaders/exact_raster.wgsl")
             ),
             true,
@@ -62,7 +65,7 @@ pub fn shaders() -> Vec<(&'static str, String, bool)> {
         (
             "portable_setup",
             format!(
-                "{portable}\n{}",
+                "{portable}\n{}\n{index}",
                 include_str!("../../shaders/portable_setup.wgsl")
             ),
             false,
@@ -70,7 +73,7 @@ pub fn shaders() -> Vec<(&'static str, String, bool)> {
         (
             "portable_raster",
             format!(
-                "{portable}\n{}\n{owner}",
+                "{portable}\n{}\n{vertex}\n{owner}",
                 include_str!("../../shaders/portable_raster.wgsl")
             ),
             false,
