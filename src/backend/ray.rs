@@ -4,9 +4,9 @@
 //!
 //! It shares nothing with the rasterizer but the mesh input and the owner
 //! map: no projection matrix, no snapping, no edge functions. Each ray is
-//! intersected in `f64` with its candidates (the watertight test of
-//! [`intersect`], in a frame shared by the low triangle's rays, which are
-//! all parallel), and the smallest `(t, h)` wins.
+//! intersected in `f64` with its candidates (a watertight test, in a frame
+//! shared by the low triangle's rays, which are all parallel), and the
+//! smallest `(t, h)` wins.
 //!
 //! Two ways to find the candidates, with the same answer:
 //! [`RayOracle::bake_traversal`] walks an `obvhs` BVH per ray (the plain
@@ -20,9 +20,8 @@
 
 use std::time::Duration;
 
-use glam::{DVec3, Vec3A};
+use glam::DVec3;
 use obvhs::ray::{Ray, RayHit};
-use obvhs::triangle::Triangle;
 use rayon::prelude::*;
 
 use crate::input::{area_vector, HighMesh};
@@ -43,22 +42,6 @@ impl std::fmt::Debug for RayOracle {
 
 fn d3(p: [f32; 3]) -> DVec3 {
     DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
-}
-
-/// The distance along `dir` from `o` to triangle `t`, in `f64`, if the ray
-/// meets it (edges included).
-///
-/// Watertight (Woop, Benthin and Wald, "Watertight Ray/Triangle
-/// Intersection", 2013): the corners are moved to the ray's origin and
-/// sheared so that the ray runs along an axis, and the three edge functions
-/// are 2D cross products of the moved corners. Unlike Möller-Trumbore, whose
-/// barycentric coordinates come from products with the corners' magnitudes,
-/// it does not report hits on a huge triangle far from the ray (the sliver
-/// UV layouts the tests use reach 1e7).
-#[must_use]
-pub fn intersect(o: DVec3, dir: DVec3, t: &[[f32; 3]; 3]) -> Option<f64> {
-    let shear = Shear::new(dir);
-    hit(DVec3::ZERO, &t.map(|p| shear.apply(d3(p) - o)))
 }
 
 /// The watertight test's frame for rays along one direction: the axis the
@@ -97,8 +80,17 @@ impl Shear {
     }
 }
 
-/// The watertight test in a [`Shear`] frame: the distance from `o` to the
-/// triangle with corners `t` along the frame's `z`, if the ray meets it.
+/// The watertight ray/triangle test in a [`Shear`] frame: the distance
+/// from `o` to the triangle with corners `t` along the frame's `z`, if the
+/// ray meets it (edges included).
+///
+/// Watertight (Woop, Benthin and Wald, "Watertight Ray/Triangle
+/// Intersection", 2013): the corners, moved to the ray's origin and sheared
+/// so that the ray runs along an axis, give three edge functions as 2D
+/// cross products. Unlike Möller-Trumbore, whose barycentric coordinates
+/// come from products with the corners' magnitudes, it does not report hits
+/// on a huge triangle far from the ray (the sliver UV layouts the tests use
+/// reach 1e7).
 #[inline]
 fn hit(o: DVec3, t: &[DVec3; 3]) -> Option<f64> {
     let [a, b, c] = [t[0] - o, t[1] - o, t[2] - o];
@@ -321,15 +313,7 @@ impl RayOracle {
     /// Builds the BVH.
     #[must_use]
     pub fn build(high: &HighMesh) -> RayOracle {
-        let tris: Vec<Triangle> = high
-            .tris
-            .iter()
-            .map(|t| Triangle {
-                v0: Vec3A::from(t[0]),
-                v1: Vec3A::from(t[1]),
-                v2: Vec3A::from(t[2]),
-            })
-            .collect();
+        let tris = high.obvhs_triangles();
         let bvh = obvhs::bvh2::builder::build_bvh2_from_tris(
             &tris,
             obvhs::BvhBuildParams::medium_build(),

@@ -11,9 +11,8 @@
 
 use std::time::Duration;
 
-use glam::{DVec3, Vec3A};
+use glam::DVec3;
 use obvhs::bvh2::Bvh2;
-use obvhs::triangle::Triangle;
 
 use super::{Prism, Side};
 use crate::input::HighMesh;
@@ -67,15 +66,7 @@ impl Bvh {
                 index: Vec::new(),
             };
         }
-        let prims: Vec<Triangle> = high
-            .tris
-            .iter()
-            .map(|t| Triangle {
-                v0: Vec3A::from(t[0]),
-                v1: Vec3A::from(t[1]),
-                v2: Vec3A::from(t[2]),
-            })
-            .collect();
+        let prims = high.obvhs_triangles();
         let params = obvhs::BvhBuildParams {
             max_prims_per_leaf: BVH_LEAF_SIZE,
             ..obvhs::BvhBuildParams::very_fast_build()

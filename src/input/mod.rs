@@ -257,6 +257,20 @@ pub struct HighMesh {
 }
 
 impl HighMesh {
+    /// The kept triangles as `obvhs` primitives, in the same order (what
+    /// both BVH builds take: the culling tree's and the ray oracle's).
+    #[must_use]
+    pub fn obvhs_triangles(&self) -> Vec<obvhs::triangle::Triangle> {
+        self.tris
+            .iter()
+            .map(|t| obvhs::triangle::Triangle {
+                v0: glam::Vec3A::from(t[0]),
+                v1: glam::Vec3A::from(t[1]),
+                v2: glam::Vec3A::from(t[2]),
+            })
+            .collect()
+    }
+
     /// Keeps the triangles of `high` with non-zero area, with their input
     /// indices.
     ///
