@@ -6,30 +6,14 @@
 //! (rays) per second. The bunny needs `../shared/meshes` (or
 //! `DISPBAKE_MESHES`), and is left out, saying so, when it is absent.
 
-use std::path::PathBuf;
+mod common;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use dispbake::backend::ray::RayOracle;
-use dispbake::{samples, LowSetup, Mesh, Pair};
-
-fn pairs() -> Vec<(&'static str, Pair)> {
-    let (h, l) = samples::sphere_pair();
-    let mut out = vec![("sphere", Pair::new(&h, &l).unwrap())];
-    let dir = std::env::var_os("DISPBAKE_MESHES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes"));
-    match Mesh::load(&dir.join("stanford-bunny.obj")) {
-        Ok(high) => {
-            let low = Mesh::load(&dir.join("bunny_low.obj")).unwrap();
-            out.push(("bunny", Pair::new(&high.split_in_two(), &low).unwrap()));
-        }
-        Err(e) => eprintln!("bunny left out: {e}"),
-    }
-    out
-}
+use dispbake::LowSetup;
 
 fn bench(c: &mut Criterion) {
-    for (name, pair) in pairs() {
+    for (name, pair) in common::pairs() {
         let mut g = c.benchmark_group(format!("ray_{name}"));
         g.sample_size(10);
         let oracle = RayOracle::build(&pair.high);
