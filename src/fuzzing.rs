@@ -148,32 +148,7 @@ pub fn uv_layout(data: &[u8]) -> Outcome {
 /// checks bake: a jittered heightfield (triangles meet only at edges, as
 /// the portable and ray bounds assume).
 fn surface(seed: u8) -> Mesh {
-    let mut rng = samples::Rng::new(seed as u64);
-    let n = 12u32;
-    let mut m = Mesh {
-        source: "fuzz surface".into(),
-        positions: Vec::new(),
-        uvs: None,
-        triangles: Vec::new(),
-    };
-    let (b, c) = (rng.range(3.0, 12.0), rng.range(3.0, 12.0));
-    for j in 0..=n {
-        for i in 0..=n {
-            let step = 1.6 / n as f64;
-            let x = -0.3 + step * (i as f64 + rng.range(-0.2, 0.2));
-            let y = -0.3 + step * (j as f64 + rng.range(-0.2, 0.2));
-            let z = 0.05 * (b * x).sin() * (c * y).cos();
-            m.positions.push([x as f32, y as f32, z as f32]);
-        }
-    }
-    let at = |i: u32, j: u32| j * (n + 1) + i;
-    for j in 0..n {
-        for i in 0..n {
-            let (p, q, r, s) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
-            m.triangles.extend([[p, q, r], [p, r, s]]);
-        }
-    }
-    m
+    samples::heightfield(&mut samples::Rng::new(seed as u64), 12, 0.0)
 }
 
 /// Whether every low triangle's `f64` projection is accurate to far below a

@@ -110,6 +110,36 @@ impl Rng {
     }
 }
 
+/// A jittered heightfield of `2 n^2` triangles over about `[-0.3, 1.3]^2`,
+/// at heights `offset + 0.05 sin(b x) cos(c y)` with `b` and `c` drawn from
+/// `rng`: a surface without self-intersections whose triangles meet only at
+/// shared edges (what the portable GPU and ray bounds assume).
+#[must_use]
+pub fn heightfield(rng: &mut Rng, n: u32, offset: f64) -> Mesh {
+    let (b, c) = (rng.range(3.0, 12.0), rng.range(3.0, 12.0));
+    let mut m = Mesh {
+        source: PathBuf::from("heightfield"),
+        ..Mesh::default()
+    };
+    let step = 1.6 / n as f64;
+    for j in 0..=n {
+        for i in 0..=n {
+            let x = -0.3 + step * (i as f64 + rng.range(-0.2, 0.2));
+            let y = -0.3 + step * (j as f64 + rng.range(-0.2, 0.2));
+            let z = offset + 0.05 * (b * x).sin() * (c * y).cos();
+            m.positions.push([x as f32, y as f32, z as f32]);
+        }
+    }
+    let at = |i: u32, j: u32| j * (n + 1) + i;
+    for j in 0..n {
+        for i in 0..n {
+            let (p, q, r, s) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            m.triangles.extend([[p, q, r], [p, r, s]]);
+        }
+    }
+    m
+}
+
 /// A random pair on the unit square: a low mesh of `n x n` quads over
 /// `[0,1]^2` at `z = 0` with UVs equal to `x, y` (optionally jittered), and a
 /// high mesh of `m` random triangles floating within `+-0.2` of it, some of

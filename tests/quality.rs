@@ -164,17 +164,7 @@ fn coverage_loss_of_a_plane_wider_than_its_low_square() {
     // Low: the unit square at z = 0. High: the strip [-1, 2] x [0, 1] just
     // above it, cut at x = 0 and x = 1: two thirds of it project onto
     // nothing.
-    let low = mesh(
-        "low",
-        vec![
-            [0.0, 0.0, 0.0],
-            [1.0, 0.0, 0.0],
-            [1.0, 1.0, 0.0],
-            [0.0, 1.0, 0.0],
-        ],
-        Some(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]),
-        vec![[0, 1, 2], [0, 2, 3]],
-    );
+    let low = unit_square_low();
     let xs = [-1.0f32, 0.0, 1.0, 2.0];
     let mut positions = Vec::new();
     for &x in &xs {

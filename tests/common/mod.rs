@@ -235,27 +235,7 @@ pub fn soup_high(rng: &mut dispbake::samples::Rng, low: &Mesh, n_high: usize) ->
 pub fn heightfield_pair(seed: u64, n: u32) -> (Mesh, Mesh) {
     let mut rng = dispbake::samples::Rng::new(seed);
     let low = adversarial_low(&mut rng);
-    let (a, b, c) = (
-        rng.range(-0.1, 0.1),
-        rng.range(3.0, 12.0),
-        rng.range(3.0, 12.0),
-    );
-    let mut high = mesh("heightfield", Vec::new(), None, Vec::new());
-    for j in 0..=n {
-        for i in 0..=n {
-            let step = 1.6 / n as f64;
-            let x = -0.3 + step * (i as f64 + rng.range(-0.2, 0.2));
-            let y = -0.3 + step * (j as f64 + rng.range(-0.2, 0.2));
-            let z = a + 0.05 * (b * x).sin() * (c * y).cos();
-            high.positions.push([x as f32, y as f32, z as f32]);
-        }
-    }
-    let at = |i: u32, j: u32| j * (n + 1) + i;
-    for j in 0..n {
-        for i in 0..n {
-            let (p, q, r, s) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
-            high.triangles.extend([[p, q, r], [p, r, s]]);
-        }
-    }
+    let offset = rng.range(-0.1, 0.1);
+    let high = dispbake::samples::heightfield(&mut rng, n, offset);
     (high, low)
 }
