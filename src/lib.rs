@@ -166,14 +166,17 @@ pub fn human_bytes(b: u64) -> String {
 /// `u64::MAX` where it cannot tell.
 #[must_use]
 pub fn available_memory() -> u64 {
-    std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("MemAvailable:"))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok())
-        })
-        .map_or(u64::MAX, |kb| kb * 1024)
+    proc_kib("/proc/meminfo", "MemAvailable:").map_or(u64::MAX, |kb| kb * 1024)
+}
+
+/// One `key: value kB` figure of a `/proc` file (`/proc/meminfo`,
+/// `/proc/self/status`), in KiB; `None` where the file or the line is not
+/// there (not Linux).
+#[must_use]
+pub fn proc_kib(file: &str, key: &str) -> Option<u64> {
+    let text = std::fs::read_to_string(file).ok()?;
+    let line = text.lines().find(|l| l.starts_with(key))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// Time spent in each stage of a bake, in milliseconds.

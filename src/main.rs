@@ -683,14 +683,9 @@ fn machine() -> String {
         })
         .unwrap_or_else(|| "unknown CPU".into());
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let mem = std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("MemTotal:"))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        })
-        .map_or("? GiB".into(), |kb| format!("{:.0} GiB", kb / 1048576.0));
+    let mem = dispbake::proc_kib("/proc/meminfo", "MemTotal:").map_or("? GiB".into(), |kb| {
+        format!("{:.0} GiB", kb as f64 / 1048576.0)
+    });
     format!("{cores} cores of an `{cpu}`, {mem}")
 }
 

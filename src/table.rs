@@ -147,14 +147,7 @@ fn reset_peak() {
 
 /// A figure of `/proc/self/status` in MiB (Linux; 0 elsewhere).
 fn status_mib(key: &str) -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with(key))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        })
-        .map_or(0.0, |kb| kb / 1024.0)
+    crate::proc_kib("/proc/self/status", key).map_or(0.0, |kb| kb as f64 / 1024.0)
 }
 
 /// Peak resident memory since the last reset, MiB.
