@@ -181,10 +181,13 @@ struct Footprint {
     height_pad: f64,
     /// From frame `(x, y)` to texel coordinates (centres at integers).
     to_texel: (glam::DVec2, glam::DMat2),
-    /// How far, in texels, rounding may move a ray's origin from its texel
-    /// or a point's texel coordinates: per unit of frame magnitude, per
-    /// unit of texel magnitude, and for the origins themselves.
-    slack: (f64, f64, f64),
+    /// How far, in texels, rounding may move a point's texel coordinates
+    /// from a ray's origin: per unit of the point's frame magnitude ...
+    slack_per_frame_unit: f64,
+    /// ... per texel of its texel coordinates' magnitude ...
+    slack_per_texel: f64,
+    /// ... and for the rounding of the origins themselves.
+    slack_origins: f64,
 }
 
 impl Footprint {
@@ -240,19 +243,23 @@ impl Footprint {
             max_dist,
             height_pad: 1e-9 * (lp.corners[0].abs().max_element() + max_dist),
             to_texel: (xy(rays.frame[0]), inverse),
-            slack: (
-                1e-14 * per_unit,
-                1e-12 + 1e-15 * cond,
-                1e-14 * per_unit * reach,
-            ),
+            slack_per_frame_unit: 1e-14 * per_unit,
+            slack_per_texel: 1e-12 + 1e-15 * cond,
+            slack_origins: 1e-14 * per_unit * reach,
         }
+    }
+
+    /// Whether heights from `lo` to `hi` may meet `[-D, D]`, with the
+    /// slack (and, conservatively, where they are not numbers).
+    fn within_heights(&self, lo: f64, hi: f64) -> bool {
+        !(lo - self.height_pad > self.max_dist || hi + self.height_pad < -self.max_dist)
     }
 
     /// Whether a world box (centre, half extents) may hold a hit.
     fn may_hold(&self, rays: &LowRays, centre: DVec3, half: DVec3) -> bool {
         let h = self.n.dot(centre - self.p0);
-        let reach = self.n.abs().dot(half) + self.height_pad;
-        if h - reach > self.max_dist || h + reach < -self.max_dist {
+        let reach = self.n.abs().dot(half);
+        if !self.within_heights(h - reach, h + reach) {
             return false;
         }
         let [kx, ky, kz] = rays.shear.k;
@@ -272,7 +279,7 @@ impl Footprint {
     fn may_hit(&self, frame: &[DVec3; 3], world: &[[f32; 3]; 3]) -> bool {
         let hs = world.map(|p| self.n.dot(d3(p) - self.p0));
         let (lo, hi) = (hs[0].min(hs[1]).min(hs[2]), hs[0].max(hs[1]).max(hs[2]));
-        if lo - self.height_pad > self.max_dist || hi + self.height_pad < -self.max_dist {
+        if !self.within_heights(lo, hi) {
             return false;
         }
         self.edges.iter().all(|(m, o)| {
@@ -295,7 +302,9 @@ impl Footprint {
             m.max(q.x.abs()).max(q.y.abs())
         });
         let texels = t.iter().fold(0f64, |m, q| m.max(q.abs().max_element()));
-        1e-7 + self.slack.0 * frame + self.slack.1 * texels + self.slack.2
+        1e-7 + self.slack_per_frame_unit * frame
+            + self.slack_per_texel * texels
+            + self.slack_origins
     }
 }
 
