@@ -64,6 +64,28 @@ impl TexelMap {
             .collect()
     }
 
+    /// A 64-bit FNV-1a hash of the map's size, `D`, owners, winners and
+    /// depth bits: two maps with the same fingerprint are, for any practical
+    /// purpose, the same bits. Tests pin the maps of the sample meshes with
+    /// it, so a change that moves a single bit says so.
+    #[must_use]
+    pub fn fingerprint(&self) -> u64 {
+        let mut h = Fnv1a::default();
+        h.write(&self.width.to_le_bytes());
+        h.write(&self.height.to_le_bytes());
+        h.write(&self.max_dist.to_bits().to_le_bytes());
+        for &o in self.owner.iter() {
+            h.write(&o.to_le_bytes());
+        }
+        for &w in &self.winner {
+            h.write(&w.to_le_bytes());
+        }
+        for &d in &self.depth {
+            h.write(&d.to_bits().to_le_bytes());
+        }
+        h.0
+    }
+
     /// Counts owned, hit and missed texels; `overlap` comes from the owner
     /// map's set-up and is filled in by the caller.
     #[must_use]
@@ -129,6 +151,25 @@ impl TexelMap {
             }
         }
         img
+    }
+}
+
+/// The 64-bit FNV-1a hash, for fingerprints of maps and images.
+#[derive(Clone, Copy, Debug)]
+pub struct Fnv1a(pub u64);
+
+impl Default for Fnv1a {
+    fn default() -> Fnv1a {
+        Fnv1a(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv1a {
+    /// Hashes `bytes` into the state.
+    pub fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+        }
     }
 }
 

@@ -12,7 +12,7 @@ pub fn pairs() -> Vec<(&'static str, Pair)> {
     let mut out = vec![("sphere", Pair::new(&h, &l).unwrap())];
     let dir = std::env::var_os("DISPBAKE_MESHES")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes"));
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data"));
     match Mesh::load(&dir.join("stanford-bunny.obj")) {
         Ok(high) => {
             let low = Mesh::load(&dir.join("bunny_low.obj")).unwrap();

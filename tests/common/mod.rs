@@ -89,7 +89,7 @@ pub fn assert_same_bits(a: &TexelMap, b: &TexelMap, what: &str) {
 pub fn meshes_dir() -> Option<PathBuf> {
     let dir = std::env::var_os("DISPBAKE_MESHES")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes"));
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data"));
     if dir.join("stanford-bunny.obj").exists() {
         Some(dir)
     } else {
