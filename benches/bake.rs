@@ -1,49 +1,37 @@
 //! Tree build and bake times for the paper's pairs (issue targets: bunny
 //! tree and 2048 bake <= 50 ms, Sphere <= 100 ms each, on 2 cores).
 //!
-//! `cargo bench --bench bake`; the bunny needs `../shared/meshes` (or
-//! `DISPBAKE_MESHES`), and is left out, saying so, when it is absent.
+//! `cargo bench --bench bake`; the bunny is read from `tests/data` (or
+//! `DISPBAKE_MESHES`).
 
 mod common;
 
+use std::sync::Arc;
+
 use criterion::{criterion_group, criterion_main, Criterion};
-use dispbake::backend::cpu::{self, Candidates};
-use dispbake::cull::Octree;
-use dispbake::LowSetup;
+use dispbake::{BakeParams, Baker, Tree, TreeKind};
 
 fn bench(c: &mut Criterion) {
     for (name, pair) in common::pairs() {
         let mut g = c.benchmark_group(name);
         g.sample_size(20);
-        g.bench_function("tree", |b| b.iter(|| Octree::build(&pair.high)));
-        let tree = Octree::build(&pair.high);
+        g.bench_function("tree", |b| {
+            b.iter(|| Tree::build(&pair.high, TreeKind::Octree))
+        });
         let d = pair.default_max_dist();
+        let baker = Baker::new(Arc::new(pair), TreeKind::Octree);
         for size in [512u32, 2048] {
+            let params = BakeParams::new(size, size, d);
             g.bench_function(format!("bake_{size}"), |b| {
                 b.iter(|| {
-                    let setup = LowSetup::new(&pair.low, size, size);
-                    cpu::bake(
-                        &pair.high,
-                        &setup,
-                        Candidates::Octree(&tree),
-                        d,
-                        false,
-                        &|_| {},
-                    )
+                    baker.forget_setup();
+                    baker.bake(&params).unwrap()
                 })
             });
-            let setup = LowSetup::new(&pair.low, size, size);
+            let params = BakeParams::new(size, size, 0.5 * d);
+            drop(baker.low_setup(size, size));
             g.bench_function(format!("rebake_{size}"), |b| {
-                b.iter(|| {
-                    cpu::bake(
-                        &pair.high,
-                        &setup,
-                        Candidates::Octree(&tree),
-                        0.5 * d,
-                        false,
-                        &|_| {},
-                    )
-                })
+                b.iter(|| baker.bake(&params).unwrap())
             });
         }
         g.finish();

@@ -3,27 +3,32 @@
 //! owner map is set up once, outside the timing; the oracle's BVH too.
 //!
 //! `cargo bench --bench ray`; criterion prints the throughput in elements
-//! (rays) per second. The bunny needs `../shared/meshes` (or
-//! `DISPBAKE_MESHES`), and is left out, saying so, when it is absent.
+//! (rays) per second. The bunny is read from `tests/data` (or
+//! `DISPBAKE_MESHES`).
 
 mod common;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use dispbake::backend::ray::RayOracle;
-use dispbake::LowSetup;
+use dispbake::{Backend, BakeParams, Baker, TreeKind};
 
 fn bench(c: &mut Criterion) {
     for (name, pair) in common::pairs() {
         let mut g = c.benchmark_group(format!("ray_{name}"));
         g.sample_size(10);
-        let oracle = RayOracle::build(&pair.high);
         let d = pair.default_max_dist();
+        let baker = Baker::new(pair, TreeKind::None);
         for size in [256u32, 1024, 2048] {
-            let setup = LowSetup::new(&pair.low, size, size);
-            let (_, rays) = oracle.bake(&pair.high, &setup, d, false);
+            let params = BakeParams::new(size, size, d);
+            // The first bake builds the oracle's BVH and the set-up.
+            let rays = baker
+                .bake_with(Backend::RAY, &params)
+                .unwrap()
+                .ray
+                .unwrap()
+                .rays;
             g.throughput(Throughput::Elements(rays));
             g.bench_function(format!("{size}"), |b| {
-                b.iter(|| oracle.bake(&pair.high, &setup, d, false))
+                b.iter(|| baker.bake_with(Backend::RAY, &params).unwrap())
             });
         }
         g.finish();

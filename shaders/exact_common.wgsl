@@ -13,6 +13,7 @@
 // The hardware rasterizer decides coverage (8 sub-pixel bits, top-left
 // rule); every position it sees is already snapped, so it rounds nothing.
 
+// Twin: ExactParams in src/backend/gpu/layout.rs.
 struct Params {
     width: u32,
     height: u32,
@@ -32,7 +33,8 @@ struct Params {
     _pad1: u32,
 }
 
-// One projected pair; h == SKIP when it covers nothing.
+// One projected pair; h == SKIP when it covers nothing (twin: ExactPairRec
+// in src/backend/gpu/layout.rs).
 struct PairRec {
     v: array<i32, 6>,
     h: u32,
@@ -44,9 +46,19 @@ struct PairRec {
 const SKIP: u32 = 0xffffffffu;
 // Mirrors cpu.rs: all corners beyond the far plane by this much.
 const FAR_REJECT: f64 = 1.000000001lf;
-const LOW_STRIDE: u32 = 16u;
 
 @group(0) @binding(0) var<uniform> params: Params;
-// Per low triangle: p0 (3), rx (3), ry (3), n (3), s0 (2), valid (takes part
-// in the bake), drawn (inside the viewport, so the owner pass draws it).
-@group(0) @binding(1) var<storage, read> low: array<f64>;
+// Per low triangle (twin: ExactLow in src/backend/gpu/layout.rs): the
+// projection's P0, rows and N, the screen position S0 of P0, and 1 when it
+// takes part in the bake.
+struct LowRec {
+    p0: array<f64, 3>,
+    rx: array<f64, 3>,
+    ry: array<f64, 3>,
+    n: array<f64, 3>,
+    s0: array<f64, 2>,
+    valid: f64,
+    _pad: f64,
+}
+
+@group(0) @binding(1) var<storage, read> low: array<LowRec>;

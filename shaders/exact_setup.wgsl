@@ -19,13 +19,12 @@ fn corner(k: u32, j: u32) -> vec3<f32> {
 
 // LowProjection::project: d = P - P0, each row's dot summed x, y, z.
 fn project(l: u32, p: vec3<f32>) -> vec3<f64> {
-    let b = l * LOW_STRIDE;
-    let dx = f64(p.x) - low[b];
-    let dy = f64(p.y) - low[b + 1u];
-    let dz = f64(p.z) - low[b + 2u];
-    let sx = low[b + 12u] + (low[b + 3u] * dx + low[b + 4u] * dy + low[b + 5u] * dz);
-    let sy = low[b + 13u] + (low[b + 6u] * dx + low[b + 7u] * dy + low[b + 8u] * dz);
-    let c = low[b + 9u] * dx + low[b + 10u] * dy + low[b + 11u] * dz;
+    let dx = f64(p.x) - low[l].p0[0];
+    let dy = f64(p.y) - low[l].p0[1];
+    let dz = f64(p.z) - low[l].p0[2];
+    let sx = low[l].s0[0] + (low[l].rx[0] * dx + low[l].rx[1] * dy + low[l].rx[2] * dz);
+    let sy = low[l].s0[1] + (low[l].ry[0] * dx + low[l].ry[1] * dy + low[l].ry[2] * dz);
+    let c = low[l].n[0] * dx + low[l].n[1] * dy + low[l].n[2] * dz;
     return vec3<f64>(sx, sy, c);
 }
 
@@ -47,7 +46,7 @@ fn setup(@builtin(global_invocation_id) gid: vec3<u32>) {
     let pr = pair_at(p);
     let l = pr.x;
     let k = pr.y;
-    if low[l * LOW_STRIDE + 14u] == 0.0lf {
+    if low[l].valid == 0.0lf {
         return;
     }
     let a = corner(k, 0u);
@@ -69,8 +68,7 @@ fn setup(@builtin(global_invocation_id) gid: vec3<u32>) {
         let cx = e1.y * e2.z - e2.y * e1.z;
         let cy = e1.z * e2.x - e2.z * e1.x;
         let cz = e1.x * e2.y - e2.x * e1.y;
-        let nb = l * LOW_STRIDE + 9u;
-        if cx * low[nb] + cy * low[nb + 1u] + cz * low[nb + 2u] <= 0.0lf {
+        if cx * low[l].n[0] + cy * low[l].n[1] + cz * low[l].n[2] <= 0.0lf {
             return;
         }
     }

@@ -22,6 +22,7 @@
 //           takes part in an atomicMin of the depth's bits (non-negative f32
 //           sort as their bits), then of the high index among equal depths.
 
+// Twin: PortableParams in src/backend/gpu/layout.rs.
 struct Params {
     width: u32,
     height: u32,
@@ -43,7 +44,8 @@ struct Params {
     _pad1: u32,
 }
 
-// One projected pair, oriented to a positive area.
+// One projected pair, oriented to a positive area (twin: PortablePairRec in
+// src/backend/gpu/layout.rs).
 struct PairRec {
     v: array<i32, 6>,
     h: u32,
@@ -61,6 +63,8 @@ const SKIP: u32 = 0xffffffffu;
 // when it takes part in the bake, N times 2^F_n (3 i32) with its shift
 // E + F_n - 32, N . (origin - P0) times 2^32 (3 limbs), for the height
 // c = N . (P - P0), and the rows' remainders times 2^(F + 31) (6 i32).
+// Twin: PortableLow in src/backend/gpu/layout.rs (a test checks these
+// offsets against its fields).
 const LOW_STRIDE: u32 = 37u;
 const LOW_NROW: u32 = 24u;
 const LOW_NSHIFT: u32 = 27u;

@@ -9,10 +9,12 @@
 
 use glam::DVec2;
 
+use crate::backend::{Backend, GpuMode};
 use crate::input::Pair;
+use crate::limits::NONE;
 use crate::map::TexelMap;
-use crate::owner::{LowSetup, NONE};
 use crate::projection::LowProjection;
+use crate::setup::LowSetup;
 
 /// The bounds one pair of backends must meet.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -74,6 +76,21 @@ impl Bounds {
         edge_dist: 1.0 / 256.0,
         snap_allowance: false,
     };
+
+    /// The bounds of SPEC 9 between the maps of two backends: bit for bit
+    /// within the exact family (the CPU and the exact GPU mode, with or
+    /// without the tree) and between two walks of the oracle, the portable
+    /// bounds between the families, the oracle's against the oracle.
+    #[must_use]
+    pub fn between(a: Backend, b: Backend) -> Bounds {
+        let exact_family = |x: Backend| x != Backend::Gpu(GpuMode::Portable);
+        match (a, b) {
+            (Backend::Ray(_), Backend::Ray(_)) => Bounds::EXACT,
+            (Backend::Ray(_), _) | (_, Backend::Ray(_)) => Bounds::RAY,
+            _ if exact_family(a) == exact_family(b) => Bounds::EXACT,
+            _ => Bounds::PORTABLE,
+        }
+    }
 }
 
 /// The figures of one comparison. `#[must_use]`: look at
@@ -120,6 +137,38 @@ pub struct Comparison {
     /// `disp_tol` but within the snapping allowance.
     #[serde(skip)]
     pub picture: Vec<u8>,
+}
+
+impl Comparison {
+    /// One line for a person: every agreement count against its total, the
+    /// differences as fractions of `D`, and the verdict.
+    #[must_use]
+    pub fn summary(&self, a: &str, b: &str, max_dist: f64) -> String {
+        let plain = if self.bounds.snap_allowance {
+            format!(
+                ", {}/{} within {} D alone",
+                self.disp_within_plain, self.winner_agree, self.bounds.disp_tol
+            )
+        } else {
+            String::new()
+        };
+        let verdict = if self.within_bounds {
+            "within bounds".to_string()
+        } else {
+            format!("OUT OF BOUNDS ({})", self.failures.join("; "))
+        };
+        format!(
+            "{a} vs {b}: owner {}/{}, winner {}/{}, hit/miss {}/{}, |d| max {:.3e} D, p99.9 {:.3e} D{plain}: {verdict}",
+            self.owner_agree,
+            self.owned,
+            self.winner_agree,
+            self.hit_both,
+            self.hit_agree,
+            self.owned,
+            self.max_diff / max_dist,
+            self.p999_diff / max_dist,
+        )
+    }
 }
 
 /// Distance from `p` to the segment `a b`.

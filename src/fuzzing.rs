@@ -4,11 +4,13 @@
 //! case, runs it, and returns what happened; a broken invariant panics, as
 //! libFuzzer needs.
 
-use crate::backend::cpu::{self, Candidates};
-use crate::backend::gpu::{self, Gpu, GpuMode, GpuPairs};
-use crate::backend::ray::RayOracle;
+#[cfg(feature = "gpu")]
+use std::sync::Arc;
+
+#[cfg(feature = "gpu")]
+use crate::backend::gpu::Gpu;
+use crate::backend::{Backend, RayWalk};
 use crate::compare::{compare, Bounds};
-use crate::cull::{Bvh, Octree};
 use crate::{samples, BakeParams, Baker, LowSetup, Mesh, Pair, TreeKind, NONE};
 
 /// What one input led to.
@@ -55,6 +57,14 @@ struct Case {
     cull: bool,
     seed: u8,
     low: Mesh,
+}
+
+impl Case {
+    fn params(&self) -> BakeParams {
+        let mut p = BakeParams::new(self.size, self.size, self.max_dist);
+        p.cull_backfaces = self.cull;
+        p
+    }
 }
 
 fn case(data: &[u8], max_size: u32) -> Option<Case> {
@@ -124,8 +134,7 @@ pub fn uv_layout(data: &[u8]) -> Outcome {
     let n_low = pair.low.len();
     let bvh = Baker::new(pair.clone(), TreeKind::Bvh);
     let baker = Baker::new(pair, TreeKind::Octree);
-    let mut p = BakeParams::new(c.size, c.size, c.max_dist);
-    p.cull_backfaces = c.cull;
+    let mut p = c.params();
     let tree = baker.bake(&p).expect("valid parameters");
     let by_bvh = bvh.bake(&p).expect("valid parameters");
     p.use_tree = false;
@@ -187,8 +196,9 @@ fn well_conditioned(pair: &Pair, setup: &LowSetup) -> bool {
 ///
 /// # Panics
 /// When a bound breaks, or the GPU fails.
+#[cfg(feature = "gpu")]
 #[must_use]
-pub fn gpu_vs_cpu(gpu: &Gpu, data: &[u8]) -> Outcome {
+pub fn gpu_vs_cpu(gpu: &Arc<Gpu>, data: &[u8]) -> Outcome {
     let Some(c) = case(data, 96) else {
         return Outcome::TooShort;
     };
@@ -196,43 +206,24 @@ pub fn gpu_vs_cpu(gpu: &Gpu, data: &[u8]) -> Outcome {
         Ok(p) => p,
         Err(e) => return Outcome::Refused(e.to_string()),
     };
-    let setup = LowSetup::new(&pair.low, c.size, c.size);
-    let tree = Octree::build(&pair.high);
-    let cpu = cpu::bake(
-        &pair.high,
-        &setup,
-        Candidates::Octree(&tree),
-        c.max_dist,
-        c.cull,
-        &|_| {},
-    );
+    let baker = Baker::new(pair, TreeKind::Octree);
+    baker.use_gpu(Arc::clone(gpu));
+    let p = c.params();
+    let cpu = baker.bake(&p).expect("valid parameters").map;
     if gpu.supports_exact() {
-        let g = gpu::bake(
-            gpu,
-            GpuMode::Exact,
-            &pair.high,
-            &setup,
-            GpuPairs::Tree(&tree),
-            c.max_dist,
-            c.cull,
-        )
-        .expect("the exact GPU bake runs");
+        let g = baker
+            .bake_with(Backend::GPU_EXACT, &p)
+            .expect("the exact GPU bake runs");
         same_bits(&cpu, &g.map, "CPU vs GPU exact");
     }
-    let g = gpu::bake(
-        gpu,
-        GpuMode::Portable,
-        &pair.high,
-        &setup,
-        GpuPairs::Tree(&tree),
-        c.max_dist,
-        c.cull,
-    )
-    .expect("the portable GPU bake runs");
-    let cmp = compare(&cpu, &g.map, &pair, &setup, Bounds::PORTABLE);
+    let g = baker
+        .bake_with(Backend::GPU, &p)
+        .expect("the portable GPU bake runs");
+    let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
+    let cmp = compare(&cpu, &g.map, pair, &setup, Bounds::PORTABLE);
     // The portable bounds compare with the CPU's f64 projection, which is
     // only as good as its rounding (see `well_conditioned`).
-    let well_conditioned = well_conditioned(&pair, &setup);
+    let well_conditioned = well_conditioned(pair, &setup);
     if cmp.hit_both >= 1000 && well_conditioned {
         assert!(cmp.within_bounds, "CPU vs GPU portable: {:?}", cmp.failures);
     }
@@ -257,27 +248,25 @@ pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
         Ok(p) => p,
         Err(e) => return Outcome::Refused(e.to_string()),
     };
-    let setup = LowSetup::new(&pair.low, c.size, c.size);
-    let tree = Bvh::build(&pair.high);
-    let cpu = cpu::bake(
-        &pair.high,
-        &setup,
-        Candidates::Bvh(&tree),
-        c.max_dist,
-        c.cull,
-        &|_| {},
-    );
-    let oracle = RayOracle::build(&pair.high);
-    let (ray, _) = oracle.bake_binned(&pair.high, &setup, c.max_dist, c.cull);
-
-    let cmp = compare(&cpu, &ray, &pair, &setup, Bounds::RAY);
+    let baker = Baker::new(pair, TreeKind::Bvh);
+    let p = c.params();
+    let cpu = baker.bake(&p).expect("valid parameters").map;
+    let bake = |walk| {
+        baker
+            .bake_with(Backend::Ray(walk), &p)
+            .expect("valid parameters")
+            .map
+    };
+    let ray = bake(RayWalk::Binned);
+    let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
+    let cmp = compare(&cpu, &ray, pair, &setup, Bounds::RAY);
     assert_eq!(cmp.owner_agree, cmp.owned, "the owner map is shared");
-    if !well_conditioned(&pair, &setup) {
+    if !well_conditioned(pair, &setup) {
         return Outcome::Baked { hit: cmp.hit_both };
     }
     // The traversal walks obvhs's f32 boxes with an f32 ray, which lose
     // hits where the projection is ill conditioned (a low corner at -1.7e38).
-    let (walked, _) = oracle.bake_traversal(&pair.high, &setup, c.max_dist, c.cull);
+    let walked = bake(RayWalk::PerRay);
     same_bits(&ray, &walked, "ray oracle binned vs traversal");
     if cmp.disp_within != cmp.winner_agree {
         // Name the first texel beyond, with its figures.

@@ -39,9 +39,9 @@ pub struct LowProjection {
     /// Screen positions of the corners, in texels, before snapping.
     pub s: [DVec2; 3],
     /// Screen positions after snapping (1/256 texel).
-    pub snapped: [Fixed; 3],
+    pub(crate) snapped: [Fixed; 3],
     /// The snapped triangle, set up for the rasterizer.
-    pub setup: Setup,
+    pub(crate) setup: Setup,
 }
 
 /// The screen position of a UV (SPEC 2): `(u W, (1 - v) H)`.

@@ -8,7 +8,7 @@ use std::path::Path;
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 
-use crate::cull::Bvh;
+use crate::cull::{Tree, TreeKind};
 use crate::error::Result;
 use crate::input::{area_vector, HighMesh, LowTri, Mesh};
 
@@ -197,15 +197,91 @@ pub struct Quality {
     pub max: f64,
 }
 
+/// The nearest point of the tree's triangles to `p`: its squared distance
+/// and the index `k` of its triangle in the `HighMesh` arrays; `None` for
+/// an empty tree. Best first, pruning nodes whose boxes lie farther than
+/// the best so far.
+fn closest(tree: &Tree, p: DVec3) -> Option<(f64, u32)> {
+    if tree.nodes.is_empty() {
+        return None;
+    }
+    let box_dist2 = |n: &crate::cull::Node| -> f64 {
+        let d = ((p - DVec3::from(n.centre)).abs() - DVec3::from(n.half)).max(DVec3::ZERO);
+        d.length_squared()
+    };
+    let mut best = (f64::INFINITY, u32::MAX);
+    let mut stack = vec![(0.0, 0u32)];
+    let mut children = Vec::with_capacity(8);
+    while let Some((d2, n)) = stack.pop() {
+        if d2 >= best.0 {
+            continue;
+        }
+        let node = &tree.nodes[n as usize];
+        if node.is_leaf() {
+            for t in node.run() {
+                let e = (closest_on_triangle(p, &tree.tris[t]) - p).length_squared();
+                if e < best.0 {
+                    best = (e, tree.index[t]);
+                }
+            }
+        } else {
+            children.clear();
+            children.extend(
+                node.children()
+                    .map(|c| (box_dist2(&tree.nodes[c as usize]), c)),
+            );
+            // The nearest child is popped first.
+            children.sort_by(|a, b| b.0.total_cmp(&a.0));
+            stack.extend_from_slice(&children);
+        }
+    }
+    Some(best)
+}
+
+/// The point of triangle `t` nearest to `p` (Ericson, "Real-Time Collision
+/// Detection", 5.1.5), in `f64`.
+#[must_use]
+fn closest_on_triangle(p: DVec3, t: &[[f32; 3]; 3]) -> DVec3 {
+    let [a, b, c] = t.map(|v| glam::Vec3::from(v).as_dvec3());
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    a + ab * (vb * denom) + ac * (vc * denom)
+}
+
 /// Distances from `points` to the surface in `tree`, in world units: the
 /// sum of squares and the largest.
-fn one_way(points: &[[f32; 3]], tree: &Bvh) -> (f64, f64) {
+fn one_way(points: &[[f32; 3]], tree: &Tree) -> (f64, f64) {
     points
         .par_iter()
         .map(|p| {
-            let d2 = tree
-                .closest(glam::Vec3::from(*p).as_dvec3())
-                .map_or(f64::INFINITY, |(d2, _)| d2);
+            let d2 =
+                closest(tree, glam::Vec3::from(*p).as_dvec3()).map_or(f64::INFINITY, |(d2, _)| d2);
             (d2, d2.sqrt())
         })
         .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1.max(b.1)))
@@ -219,8 +295,8 @@ fn one_way(points: &[[f32; 3]], tree: &Bvh) -> (f64, f64) {
 /// non-zero area.
 pub fn quality(recon: &Mesh, high: &HighMesh) -> Result<Quality> {
     let recon_high = HighMesh::new(recon)?;
-    let high_tree = Bvh::build(high);
-    let recon_tree = Bvh::build(&recon_high);
+    let high_tree = Tree::build(high, TreeKind::Bvh).expect("a BVH");
+    let recon_tree = Tree::build(&recon_high, TreeKind::Bvh).expect("a BVH");
     let diagonal = high.diagonal();
     let high_points: Vec<[f32; 3]> = high.tris.iter().flatten().copied().collect();
     let (sa, ma) = one_way(&recon.positions, &high_tree);

@@ -2,10 +2,10 @@
 
 use serde::Serialize;
 
-use crate::backend::gpu::GpuTimings;
+use crate::backend::GpuReport;
 use crate::cull::TreeStats;
 use crate::map::TexelCounts;
-use crate::owner::LowSkips;
+use crate::setup::LowSkips;
 
 /// Texel counts as the report shows them.
 #[derive(Clone, Copy, Debug, Serialize)]
@@ -126,13 +126,188 @@ pub struct QualityReport {
     pub ms: f64,
 }
 
-/// What a GPU bake reports.
+impl QualityReport {
+    /// Measures a bake's padded map (SPEC 10): the reconstruction both ways
+    /// and the coverage loss; also the coverage picture as a PNG.
+    ///
+    /// # Errors
+    /// As [`crate::quality`].
+    pub fn measure(
+        pair: &crate::Pair,
+        map: &crate::TexelMap,
+        padded: &[f32],
+    ) -> crate::Result<(QualityReport, std::result::Result<Vec<u8>, String>)> {
+        let start = std::time::Instant::now();
+        let image = crate::DisplacementImage {
+            width: map.width,
+            height: map.height,
+            data: padded.to_vec(),
+        };
+        let recon = crate::reconstruct(&pair.low, &image);
+        let reconstruction = crate::quality(&recon, &pair.high)?;
+        let coverage = crate::coverage(&pair.high, &pair.low, map.max_dist, 512);
+        let v = coverage.view;
+        let picture = crate::encode_png_rgb(3 * v, v, &coverage.picture);
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        let q = QualityReport {
+            reconstruction,
+            coverage,
+            ms,
+        };
+        Ok((q, picture))
+    }
+
+    /// One line for a person.
+    #[must_use]
+    pub fn summary(&self) -> String {
+        format!(
+            "quality: reconstruction RMS {:.3e}, max {:.3e} of the diagonal; coverage loss {:.4}% of the high surface",
+            self.reconstruction.rms,
+            self.reconstruction.max,
+            100.0 * self.coverage.lost_fraction
+        )
+    }
+}
+
+/// What a run knows about a bake that the bake itself does not: where the
+/// meshes and `D` came from, and the stages around the bake.
+#[derive(Clone, Debug)]
+pub struct RunInfo {
+    /// The high mesh (a path or the name of a built-in sample).
+    pub high: String,
+    /// The low mesh.
+    pub low: String,
+    /// Where `D` came from.
+    pub max_dist_source: String,
+    /// Rings of padding applied.
+    pub padding: u32,
+    /// Reading and validating both meshes, ms.
+    pub load_ms: f64,
+    /// Padding, encoding and writing the outputs, ms.
+    pub output_ms: f64,
+    /// The quality figures, when measured.
+    pub quality: Option<QualityReport>,
+    /// Files written, relative to the output folder.
+    pub outputs: Vec<String>,
+}
+
+impl Report {
+    /// The report of `bake`, made by `baker` with `params`.
+    #[must_use]
+    pub fn new(
+        run: RunInfo,
+        baker: &crate::Baker,
+        bake: &crate::Bake,
+        params: &crate::BakeParams,
+    ) -> Report {
+        let pair = baker.pair();
+        let c = bake.counts;
+        Report {
+            generator: format!("dispbake {}", env!("CARGO_PKG_VERSION")),
+            high: run.high,
+            low: run.low,
+            backend: bake.backend.label().into(),
+            max_dist: params.max_dist,
+            max_dist_source: run.max_dist_source,
+            width: params.width,
+            height: params.height,
+            cull_backfaces: params.cull_backfaces,
+            tree: if bake.used_tree {
+                baker.tree_kind().label().into()
+            } else {
+                "none".into()
+            },
+            tree_stats: baker.tree().filter(|_| bake.used_tree).map(|t| t.stats()),
+            threads: params.threads.unwrap_or_else(rayon::current_num_threads),
+            high_triangles: pair.high.input_triangles,
+            low_triangles: pair.low.len(),
+            texels: c.into(),
+            skipped_low_triangles: SkipReport {
+                total: bake.low_skips.total(),
+                by_reason: bake.low_skips,
+            },
+            skipped_high_triangles: pair.high.skipped_degenerate,
+            padding: run.padding,
+            timings_ms: Timings {
+                load: run.load_ms,
+                tree: baker.tree_ms(),
+                bake: bake.timings.total_ms(),
+                setup: bake.timings.setup_ms,
+                raster: bake.timings.raster_ms,
+                output: run.output_ms,
+            },
+            gpu: bake.gpu.clone(),
+            quality: run.quality,
+            outputs: run.outputs,
+        }
+    }
+}
+
+/// One pair of backends in `compare.json`.
 #[derive(Clone, Debug, Serialize)]
-pub struct GpuReport {
-    /// Adapter, backend and driver.
-    pub adapter: String,
-    /// `gpu` or `gpu-exact`.
-    pub mode: String,
-    /// Upload, culling, GPU time and readback, separately.
-    pub timings_ms: GpuTimings,
+pub struct PairReport {
+    /// The first backend's label.
+    pub a: String,
+    /// The second's.
+    pub b: String,
+    /// The figures, against the bounds of SPEC 9 between the two.
+    pub comparison: crate::Comparison,
+    /// The difference picture's file.
+    pub picture: String,
+}
+
+/// One backend in `compare.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct BackendSummary {
+    /// Its label.
+    pub backend: String,
+    /// Its texel counts.
+    pub texels: TexelReport,
+    /// Its bake time, set-up included.
+    pub bake_ms: f64,
+    /// The GPU's report, with how much of the map the CPU computed.
+    pub gpu: Option<GpuReport>,
+}
+
+/// Everything `compare.json` holds.
+#[derive(Clone, Debug, Serialize)]
+pub struct CompareReport {
+    /// The program and its version.
+    pub generator: String,
+    /// The high mesh.
+    pub high: String,
+    /// The low mesh.
+    pub low: String,
+    /// `D`.
+    pub max_dist: f64,
+    /// Map width.
+    pub width: u32,
+    /// Map height.
+    pub height: u32,
+    /// Back-face culling on or off.
+    pub cull_backfaces: bool,
+    /// Every backend baked.
+    pub backends: Vec<BackendSummary>,
+    /// Every pair of them.
+    pub pairs: Vec<PairReport>,
+    /// Whether every pair is within its bounds.
+    pub within_bounds: bool,
+    /// What the colours of the difference pictures mean.
+    pub legend: String,
+}
+
+/// What the colours of a difference picture mean.
+pub const PICTURE_LEGEND: &str = "grey: agree; red: owner differs; yellow: winner differs; blue: hit vs miss; magenta: displacement beyond the tolerance; orange: beyond 1e-4 D but within the snapping allowance (CPU vs ray)";
+
+impl BackendSummary {
+    /// The summary of one labelled bake.
+    #[must_use]
+    pub fn new(label: &str, bake: &crate::Bake) -> BackendSummary {
+        BackendSummary {
+            backend: label.into(),
+            texels: bake.counts.into(),
+            bake_ms: bake.timings.total_ms(),
+            gpu: bake.gpu.clone(),
+        }
+    }
 }

@@ -13,11 +13,12 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::backend::cpu::{self, Candidates};
-use crate::backend::gpu::{self, Gpu, GpuMode, GpuPairs};
-use crate::cull::{Bvh, Octree};
+use std::sync::Arc;
+
+use crate::backend::gpu::Gpu;
+use crate::cull::{Tree, TreeKind};
 use crate::error::Result;
-use crate::{samples, LowSetup, Mesh, Pair};
+use crate::{samples, Backend, BakeParams, Baker, Mesh, Pair};
 
 /// A cell whose first run takes longer than this (ms) is not repeated.
 pub const SLOW_CELL_MS: f64 = 10_000.0;
@@ -46,7 +47,7 @@ pub struct Model {
     /// As the paper names it.
     pub name: &'static str,
     /// The pair baked.
-    pub pair: Pair,
+    pub pair: Arc<Pair>,
     /// What the pair is, when it is not the paper's own model.
     pub note: String,
     /// The paper's row.
@@ -92,7 +93,7 @@ pub struct Options<'a> {
     /// Timed runs per cell (after a warm-up).
     pub repeats: usize,
     /// The GPU, for the GPU rows.
-    pub gpu: Option<&'a Gpu>,
+    pub gpu: Option<&'a Arc<Gpu>>,
     /// Leave out the GPU's bakes without the tree (the quick mode does).
     pub gpu_brute_force: bool,
 }
@@ -120,20 +121,20 @@ pub fn models(meshes: &Path) -> Result<Vec<Model>> {
     Ok(vec![
         Model {
             name: "Sphere",
-            pair: sphere,
+            pair: Arc::new(sphere),
             note: "built-in latitude-longitude pair (samples::sphere_pair)".into(),
             paper: row(118724.9, 131838.6, 126.3, 170696.3, 139.3),
         },
         Model {
             name: "Sword",
-            pair: sword,
+            pair: Arc::new(sword),
             note: "generated stand-in (samples::sword_pair): the paper's model is not public"
                 .into(),
             paper: row(3531.8, 4076.8, 24.9, 4738.4, 27.8),
         },
         Model {
             name: "Bunny",
-            pair: bunny,
+            pair: Arc::new(bunny),
             note: "Stanford bunny scan split in two (138902), bunny_low.obj".into(),
             paper: row(5463.3, 3325.8, 24.0, 3511.1, 24.5),
         },
@@ -181,17 +182,42 @@ fn cell(repeats: usize, mut f: impl FnMut()) -> (f64, f64) {
     (times[times.len() / 2], mib)
 }
 
-/// Measures every row of one model, reporting progress through `log`.
-#[allow(clippy::too_many_lines)]
-pub fn measure(model: &Model, opts: &Options<'_>, log: &dyn Fn(&str)) -> Result<Vec<Row>> {
-    let pair = &model.pair;
-    let high = &pair.high;
-    let d = pair.default_max_dist();
-    let r = opts.repeats;
-    let new_row = |backend: &str, tree: &str| Row {
+/// A first bake at `size`: the low set-up included, as a bake at a new
+/// size costs it.
+fn first_bake(baker: &Baker, backend: Backend, size: u32, d: f64) -> Result<()> {
+    baker.forget_setup();
+    std::hint::black_box(baker.bake_with(backend, &BakeParams::new(size, size, d))?);
+    Ok(())
+}
+
+/// A cell of bakes that may fail (the GPU's): the first error ends it.
+fn try_cell(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<(f64, f64)> {
+    let mut err = None;
+    let out = cell(repeats, || {
+        if err.is_none() {
+            err = f().err();
+        }
+    });
+    err.map_or(Ok(out), Err)
+}
+
+/// Sets the bake cell `name` (`r512`, `rt512`, `r2048`, `rt2048`) of a row.
+fn set_cell(row: &mut Row, name: &str, ms: f64, mib: f64) {
+    let slot = match name {
+        "r512" => &mut row.r512_ms,
+        "rt512" => &mut row.rt512_ms,
+        "r2048" => &mut row.r2048_ms,
+        _ => &mut row.rt2048_ms,
+    };
+    *slot = Some(ms);
+    row.peak_rss_mib.insert(name.into(), mib);
+}
+
+fn new_row(model: &Model, backend: &str, tree: &str) -> Row {
+    Row {
         model: model.name.into(),
-        high_tris: high.input_triangles,
-        low_tris: pair.low.len(),
+        high_tris: model.pair.high.input_triangles,
+        low_tris: model.pair.low.len(),
         backend: backend.into(),
         tree: tree.into(),
         t_tree_ms: None,
@@ -203,133 +229,107 @@ pub fn measure(model: &Model, opts: &Options<'_>, log: &dyn Fn(&str)) -> Result<
         rebake_cull_ms: None,
         peak_rss_mib: Default::default(),
         paper: model.paper,
-    };
-    let cpu_bake = |size: u32, candidates: Candidates<'_>| {
-        let setup = LowSetup::new(&pair.low, size, size);
-        std::hint::black_box(cpu::bake(high, &setup, candidates, d, false, &|_| {}));
-    };
-    let (t_octree, _) = cell(r, || {
-        std::hint::black_box(Octree::build(high));
-    });
-    let octree = Octree::build(high);
-    let (t_bvh, _) = cell(r, || {
-        std::hint::black_box(Bvh::build(high));
-    });
-    let bvh = Bvh::build(high);
-    log(&format!(
-        "{}: octree {t_octree:.1} ms, BVH {t_bvh:.1} ms",
-        model.name
-    ));
+    }
+}
 
-    // The CPU without a tree: one set of R cells for every CPU row.
-    let mut none = new_row("cpu", "none");
-    for (size, slot, name) in [(512u32, 0, "r512"), (2048, 1, "r2048")] {
-        let (ms, mib) = cell(r, || cpu_bake(size, Candidates::All));
-        if slot == 0 {
-            none.r512_ms = Some(ms);
-        } else {
-            none.r2048_ms = Some(ms);
+/// The CPU row of one tree: its build, its bakes, and the re-bakes that
+/// keep the set-up at 2048 and the tree.
+fn cpu_tree_row(
+    model: &Model,
+    kind: TreeKind,
+    none: &Row,
+    r: usize,
+    log: &dyn Fn(&str),
+) -> Result<Row> {
+    let (t, _) = cell(r, || {
+        std::hint::black_box(Tree::build(&model.pair.high, kind));
+    });
+    let baker = Baker::new(Arc::clone(&model.pair), kind);
+    let d = model.pair.default_max_dist();
+    let mut row = new_row(model, "cpu", kind.label());
+    row.t_tree_ms = Some(t);
+    row.r512_ms = none.r512_ms;
+    row.r2048_ms = none.r2048_ms;
+    for (size, name) in [(512u32, "rt512"), (2048, "rt2048")] {
+        let (ms, mib) = try_cell(r, || first_bake(&baker, Backend::Cpu, size, d))?;
+        set_cell(&mut row, name, ms, mib);
+        log(&format!(
+            "{} cpu {} {name}: {ms:.2} ms",
+            model.name,
+            kind.label()
+        ));
+    }
+    let rebake = |p: BakeParams| {
+        try_cell(r, || {
+            std::hint::black_box(baker.bake(&p)?);
+            Ok(())
+        })
+        .map(|c| c.0)
+    };
+    drop(baker.low_setup(2048, 2048));
+    row.rebake_d_ms = Some(rebake(BakeParams::new(2048, 2048, 0.5 * d))?);
+    let mut cull = BakeParams::new(2048, 2048, d);
+    cull.cull_backfaces = true;
+    row.rebake_cull_ms = Some(rebake(cull)?);
+    log(&format!("{}: {} {t:.1} ms", model.name, kind.label()));
+    Ok(row)
+}
+
+/// The GPU row (portable mode, the octree), with the brute-force cells
+/// where they take minutes at most.
+fn gpu_row(
+    model: &Model,
+    gpu: &Arc<Gpu>,
+    opts: &Options<'_>,
+    t_octree: Option<f64>,
+    log: &dyn Fn(&str),
+) -> Result<Row> {
+    let pair = &model.pair;
+    let d = pair.default_max_dist();
+    let mut row = new_row(model, "gpu", "octree");
+    row.t_tree_ms = t_octree;
+    let tree = Baker::new(Arc::clone(pair), TreeKind::Octree);
+    let none = Baker::new(Arc::clone(pair), TreeKind::None);
+    tree.use_gpu(Arc::clone(gpu));
+    none.use_gpu(Arc::clone(gpu));
+    let pairs = pair.high.tris.len() as u64 * pair.low.len() as u64;
+    let brute = opts.gpu_brute_force && pairs <= GPU_BRUTE_FORCE_PAIRS;
+    for (size, rt, r) in [(512u32, "rt512", "r512"), (2048, "rt2048", "r2048")] {
+        for (baker, name) in [(&tree, rt), (&none, r)] {
+            if name == r && !brute {
+                continue;
+            }
+            let (ms, mib) = try_cell(opts.repeats, || first_bake(baker, Backend::GPU, size, d))?;
+            set_cell(&mut row, name, ms, mib);
+            log(&format!("{} gpu {name}: {ms:.1} ms", model.name));
         }
-        none.peak_rss_mib.insert(name.into(), mib);
+    }
+    Ok(row)
+}
+
+/// Measures every row of one model, reporting progress through `log`.
+///
+/// # Errors
+/// When a GPU bake fails.
+pub fn measure(model: &Model, opts: &Options<'_>, log: &dyn Fn(&str)) -> Result<Vec<Row>> {
+    let d = model.pair.default_max_dist();
+    let r = opts.repeats;
+    // The CPU without a tree: one set of R cells for every CPU row.
+    let brute = Baker::new(Arc::clone(&model.pair), TreeKind::None);
+    let mut none = new_row(model, "cpu", "none");
+    for (size, name) in [(512u32, "r512"), (2048, "r2048")] {
+        let (ms, mib) = try_cell(r, || first_bake(&brute, Backend::Cpu, size, d))?;
+        set_cell(&mut none, name, ms, mib);
         log(&format!("{} cpu {name}: {ms:.1} ms", model.name));
     }
     let mut rows = Vec::new();
-    for (tree, t) in [("octree", t_octree), ("bvh", t_bvh)] {
-        let mut row = new_row("cpu", tree);
-        row.t_tree_ms = Some(t);
-        row.r512_ms = none.r512_ms;
-        row.r2048_ms = none.r2048_ms;
-        for (size, name) in [(512u32, "rt512"), (2048, "rt2048")] {
-            let candidates = || match tree {
-                "octree" => Candidates::Octree(&octree),
-                _ => Candidates::Bvh(&bvh),
-            };
-            let (ms, mib) = cell(r, || cpu_bake(size, candidates()));
-            if size == 512 {
-                row.rt512_ms = Some(ms);
-            } else {
-                row.rt2048_ms = Some(ms);
-            }
-            row.peak_rss_mib.insert(name.into(), mib);
-            log(&format!("{} cpu {tree} {name}: {ms:.2} ms", model.name));
-        }
-        // Re-bakes: the set-up at 2048 and the tree kept.
-        let setup = LowSetup::new(&pair.low, 2048, 2048);
-        let candidates = || match tree {
-            "octree" => Candidates::Octree(&octree),
-            _ => Candidates::Bvh(&bvh),
-        };
-        row.rebake_d_ms = Some(
-            cell(r, || {
-                std::hint::black_box(cpu::bake(
-                    high,
-                    &setup,
-                    candidates(),
-                    0.5 * d,
-                    false,
-                    &|_| {},
-                ));
-            })
-            .0,
-        );
-        row.rebake_cull_ms = Some(
-            cell(r, || {
-                std::hint::black_box(cpu::bake(high, &setup, candidates(), d, true, &|_| {}));
-            })
-            .0,
-        );
-        rows.push(row);
+    for kind in [TreeKind::Octree, TreeKind::Bvh] {
+        rows.push(cpu_tree_row(model, kind, &none, r, log)?);
     }
     rows.push(none);
-
     if let Some(g) = opts.gpu {
-        let mut row = new_row("gpu", "octree");
-        row.t_tree_ms = Some(t_octree);
-        let pairs = high.tris.len() as u64 * pair.low.len() as u64;
-        for size in [512u32, 2048] {
-            let bake = |p: GpuPairs<'_>| -> Result<()> {
-                let setup = LowSetup::new(&pair.low, size, size);
-                std::hint::black_box(gpu::bake(g, GpuMode::Portable, high, &setup, p, d, false)?);
-                Ok(())
-            };
-            let mut err = None;
-            let (ms, mib) = cell(r, || {
-                if let Err(e) = bake(GpuPairs::Tree(&octree)) {
-                    err = Some(e);
-                }
-            });
-            if let Some(e) = err {
-                return Err(e);
-            }
-            let name = if size == 512 { "rt512" } else { "rt2048" };
-            row.peak_rss_mib.insert(name.into(), mib);
-            if size == 512 {
-                row.rt512_ms = Some(ms);
-            } else {
-                row.rt2048_ms = Some(ms);
-            }
-            log(&format!("{} gpu {name}: {ms:.1} ms", model.name));
-            if opts.gpu_brute_force && pairs <= GPU_BRUTE_FORCE_PAIRS {
-                let mut err = None;
-                let (ms, mib) = cell(r, || {
-                    if let Err(e) = bake(GpuPairs::All) {
-                        err = Some(e);
-                    }
-                });
-                if let Some(e) = err {
-                    return Err(e);
-                }
-                let name = if size == 512 { "r512" } else { "r2048" };
-                row.peak_rss_mib.insert(name.into(), mib);
-                if size == 512 {
-                    row.r512_ms = Some(ms);
-                } else {
-                    row.r2048_ms = Some(ms);
-                }
-                log(&format!("{} gpu {name}: {ms:.1} ms", model.name));
-            }
-        }
-        rows.push(row);
+        let t_octree = rows[0].t_tree_ms;
+        rows.push(gpu_row(model, g, opts, t_octree, log)?);
     }
     Ok(rows)
 }
@@ -485,26 +485,26 @@ fn series(label: &str, points: Vec<(f64, f64)>) -> Series {
 /// Bake time against map size (`sizes`) on `pair`, with the octree and
 /// without a tree (brute force only up to `max_brute` texels a side).
 pub fn scaling_by_size(
-    pair: &Pair,
+    pair: &Arc<Pair>,
     sizes: &[u32],
     max_brute: u32,
     repeats: usize,
     log: &dyn Fn(&str),
 ) -> Vec<Series> {
     let d = pair.default_max_dist();
-    let tree = Octree::build(&pair.high);
+    let tree = Baker::new(Arc::clone(pair), TreeKind::Octree);
+    let none = Baker::new(Arc::clone(pair), TreeKind::None);
     let mut with = Vec::new();
     let mut without = Vec::new();
     for &size in sizes {
-        let bake = |c: Candidates<'_>| {
-            let setup = LowSetup::new(&pair.low, size, size);
-            std::hint::black_box(cpu::bake(&pair.high, &setup, c, d, false, &|_| {}));
+        let bake = |b: &Baker| {
+            first_bake(b, Backend::Cpu, size, d).expect("valid parameters");
         };
-        let (ms, _) = cell(repeats, || bake(Candidates::Octree(&tree)));
+        let (ms, _) = cell(repeats, || bake(&tree));
         log(&format!("size {size}: octree {ms:.1} ms"));
         with.push((size as f64, ms));
         if size <= max_brute {
-            let (ms, _) = cell(repeats, || bake(Candidates::All));
+            let (ms, _) = cell(repeats, || bake(&none));
             log(&format!("size {size}: no tree {ms:.1} ms"));
             without.push((size as f64, ms));
         }
@@ -533,25 +533,25 @@ pub fn scaling_by_high(
             (1u32 << (k / 2), 1u32 << (k / 2))
         };
         let (h, l) = samples::sphere_pair_sized(cols, rows);
-        let pair = Pair::new(&h, &l)?;
+        let pair = Arc::new(Pair::new(&h, &l)?);
         let n = h.triangles.len() as f64;
         let d = pair.default_max_dist();
         let (t, _) = cell(repeats, || {
-            std::hint::black_box(Octree::build(&pair.high));
+            std::hint::black_box(Tree::build(&pair.high, TreeKind::Octree));
         });
         build.push((n, t));
-        let tree = Octree::build(&pair.high);
-        let bake = |c: Candidates<'_>| {
-            let setup = LowSetup::new(&pair.low, size, size);
-            std::hint::black_box(cpu::bake(&pair.high, &setup, c, d, false, &|_| {}));
+        let tree = Baker::new(Arc::clone(&pair), TreeKind::Octree);
+        let none = Baker::new(Arc::clone(&pair), TreeKind::None);
+        let bake = |b: &Baker| {
+            first_bake(b, Backend::Cpu, size, d).expect("valid parameters");
         };
-        let (ms, _) = cell(repeats, || bake(Candidates::Octree(&tree)));
+        let (ms, _) = cell(repeats, || bake(&tree));
         log(&format!(
             "2^{k} high: tree {t:.1} ms, octree bake {ms:.1} ms"
         ));
         with.push((n, ms));
         if k <= max_brute_k {
-            let (ms, _) = cell(repeats, || bake(Candidates::All));
+            let (ms, _) = cell(repeats, || bake(&none));
             log(&format!("2^{k} high: no tree {ms:.1} ms"));
             without.push((n, ms));
         }
@@ -657,7 +657,7 @@ pub fn plot(series: &[Series], title: &str, x_label: &str, svg: &Path, png: &Pat
         true,
     )
     .map_err(|e| fail(svg, &e))?;
-    crate::map::write_atomic(svg, svg_text.as_bytes())?;
+    crate::output::write_atomic(svg, svg_text.as_bytes())?;
     let (w, h) = (800u32, 560u32);
     let mut rgb = vec![0u8; (w * h * 3) as usize];
     draw(
@@ -670,8 +670,8 @@ pub fn plot(series: &[Series], title: &str, x_label: &str, svg: &Path, png: &Pat
         font,
     )
     .map_err(|e| fail(png, &e))?;
-    let bytes = crate::map::encode_png_rgb(w, h, &rgb).map_err(|e| fail(png, &e))?;
-    crate::map::write_atomic(png, &bytes)
+    let bytes = crate::output::encode_png_rgb(w, h, &rgb).map_err(|e| fail(png, &e))?;
+    crate::output::write_atomic(png, &bytes)
 }
 
 /// Registers a system TrueType font for the bitmap plots, once; whether
@@ -741,6 +741,205 @@ pub fn scaling_text(by_size: &[Series], by_high: &[Series]) -> String {
          low mesh - the paper's R column, which the tree turns into work proportional to the \
          candidates.\n"
     )
+}
+
+/// `YYYY-MM-DD` (UTC) of a time since the epoch.
+fn civil_date(secs: u64) -> String {
+    // Howard Hinnant's days-to-civil.
+    let z = (secs / 86400) as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}")
+}
+
+/// Today's date, UTC.
+#[must_use]
+pub fn today() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    civil_date(secs)
+}
+
+/// The CPU's model name, the core count and the memory, as Linux reports
+/// them: the machine line of every generated report.
+#[must_use]
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mem = crate::proc_kib("/proc/meminfo", "MemTotal:").map_or("? GiB".into(), |kb| {
+        format!("{:.0} GiB", kb as f64 / 1048576.0)
+    });
+    format!("{cores} cores of an `{cpu}`, {mem}")
+}
+
+/// The commit the running binary was built from (`DISPBAKE_COMMIT` at
+/// build time, else `git rev-parse` in the working folder), for the
+/// reports' provenance lines.
+#[must_use]
+pub fn commit() -> String {
+    if let Some(c) = option_env!("DISPBAKE_COMMIT") {
+        return c.into();
+    }
+    std::process::Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// How a table run was asked for, for its header.
+#[derive(Clone, Debug)]
+pub struct RunHeader {
+    /// The command line.
+    pub command: String,
+    /// The GPU adapter, or why there is none.
+    pub gpu: String,
+    /// Timed runs per cell.
+    pub repeats: usize,
+    /// Whether it is the quick smoke run.
+    pub quick: bool,
+}
+
+impl RunHeader {
+    /// The header lines of `table1.md`.
+    #[must_use]
+    pub fn markdown(&self) -> String {
+        format!(
+            "- Machine: {}\n- GPU adapter: {}\n- Date: {}\n- Command: `{}`{}\n- Commit: {}\n- Cells: median of {} runs after a warm-up; a cell whose warm-up takes over 10 s is that one run. GPU bakes without the tree are left out above {} pairs (the Sphere's 4.3 billion take minutes on a software rasterizer){}.\n",
+            machine(),
+            self.gpu,
+            today(),
+            self.command,
+            if self.quick { " (quick: a smoke test, not figures to quote)" } else { "" },
+            commit(),
+            self.repeats,
+            GPU_BRUTE_FORCE_PAIRS,
+            if self.quick { " and, in the quick mode, everywhere" } else { "" },
+        )
+    }
+
+    /// `table1.md` and `table1.json` of `rows`.
+    ///
+    /// # Errors
+    /// When the JSON cannot be made.
+    pub fn files(&self, rows: &[Row], models: &[Model]) -> Result<crate::OutputSet> {
+        let md = markdown(rows, models, &self.markdown());
+        let json = serde_json::json!({
+            "machine": machine(),
+            "gpu": self.gpu,
+            "date": today(),
+            "command": self.command,
+            "commit": commit(),
+            "quick": self.quick,
+            "rows": rows,
+        });
+        let mut set = crate::OutputSet::new();
+        set.add("table1.md", md.into_bytes());
+        set.add(
+            "table1.json",
+            crate::json_bytes("table1.json".as_ref(), &json)?,
+        );
+        Ok(set)
+    }
+}
+
+/// The scaling runs (`dispbake table --scaling`): bake time against map
+/// side on the bunny and against the Sphere family's high count, written
+/// as `scaling.md`, `scaling.json` and the plots into `out`. Returns the
+/// slopes in words.
+///
+/// # Errors
+/// When a pair cannot be built or a file cannot be written.
+pub fn scaling(
+    out: &Path,
+    models: &[Model],
+    quick: bool,
+    command: &str,
+    log: &dyn Fn(&str),
+) -> Result<String> {
+    let repeats = if quick { 1 } else { 3 };
+    let (sizes, max_brute, ks, max_brute_k): (&[u32], u32, &[u32], u32) = if quick {
+        (&[256, 512, 1024], 1024, &[14, 15, 16], 15)
+    } else {
+        (
+            &[256, 512, 1024, 2048, 4096, 8192],
+            8192,
+            &[14, 15, 16, 17, 18, 19, 20, 21, 22],
+            18,
+        )
+    };
+    let bunny = models
+        .iter()
+        .find(|m| m.name == "Bunny")
+        .map(|m| &m.pair)
+        .expect("the table's models include the bunny");
+    let by_size = scaling_by_size(bunny, sizes, max_brute, repeats, log);
+    let size = 1024;
+    let by_high = scaling_by_high(ks, size, max_brute_k, repeats, log)?;
+    plot(
+        &by_size,
+        "Bunny (138902 / 1698): bake time against map side",
+        "map side (texels)",
+        &out.join("scaling-size.svg"),
+        &out.join("scaling-size.png"),
+    )?;
+    plot(
+        &by_high,
+        &format!("Sphere family at {size}x{size}: time against high triangles"),
+        "high triangles",
+        &out.join("scaling-high.svg"),
+        &out.join("scaling-high.png"),
+    )?;
+    let text = scaling_text(&by_size, &by_high);
+    let mut md = format!(
+        "# How the cost grows\n\n- Machine: {}\n- Command: `{command}`\n- Commit: {}\n- Each point: median of {repeats} runs after a warm-up (points over 10 s: one run). Brute force (no tree) up to {max_brute} texels a side and 2^{max_brute_k} high triangles; beyond, minutes per point.\n\n![by map side](scaling-size.png)\n\n![by high triangles](scaling-high.png)\n\n{text}\n",
+        machine(),
+        commit(),
+    );
+    for (name, series) in [("map side", &by_size), ("high triangles", &by_high)] {
+        md.push_str(&format!(
+            "\n## Against {name}\n\n| series | points (x: ms) | slope |\n| --- | --- | --- |\n"
+        ));
+        for s in series.iter() {
+            let pts: Vec<String> = s
+                .points
+                .iter()
+                .map(|(x, y)| format!("{x}: {y:.1}"))
+                .collect();
+            md.push_str(&format!(
+                "| {} | {} | {:.2} |\n",
+                s.label,
+                pts.join(", "),
+                s.slope
+            ));
+        }
+    }
+    let json = serde_json::json!({ "by_size": by_size, "by_high": by_high });
+    let mut set = crate::OutputSet::new();
+    set.add("scaling.md", md.into_bytes());
+    set.add(
+        "scaling.json",
+        crate::json_bytes(&out.join("scaling.json"), &json)?,
+    );
+    set.write(out)?;
+    Ok(text)
 }
 
 #[cfg(test)]

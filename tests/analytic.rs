@@ -152,7 +152,6 @@ fn rebake_reuses_the_tree_and_matches_a_fresh_baker() {
 
 #[test]
 fn the_ray_oracle_finds_the_analytic_planes() {
-    use dispbake::backend::ray::RayOracle;
     for (h, flip, cull, want_hit) in [
         (0.25f32, false, false, true),
         (-0.125, false, true, true),
@@ -160,9 +159,12 @@ fn the_ray_oracle_finds_the_analytic_planes() {
         (0.6, false, false, false),
     ] {
         let pair = Pair::new(&big_plane(|_, _| h, flip), &unit_square_low()).unwrap();
-        let setup = dispbake::LowSetup::new(&pair.low, 32, 32);
-        let (map, rays) = RayOracle::build(&pair.high).bake(&pair.high, &setup, 0.5, cull);
-        assert_eq!(rays, 32 * 32);
+        let baker = Baker::new(pair, TreeKind::None);
+        let mut p = BakeParams::new(32, 32, 0.5);
+        p.cull_backfaces = cull;
+        let bake = baker.bake_with(dispbake::Backend::RAY, &p).unwrap();
+        let map = bake.map;
+        assert_eq!(bake.ray.unwrap().rays, 32 * 32);
         for t in 0..map.owner.len() {
             match map.displacement(t) {
                 Some(d) => {

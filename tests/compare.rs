@@ -4,7 +4,7 @@
 mod common;
 
 use common::*;
-use dispbake::compare::{compare, Bounds};
+use dispbake::{compare, Bounds};
 use dispbake::{BakeParams, Baker, Pair, TexelMap, TreeKind, NONE};
 
 fn baked() -> (Baker, TexelMap) {
@@ -15,19 +15,13 @@ fn baked() -> (Baker, TexelMap) {
     (baker, map)
 }
 
-fn check(
-    baker: &Baker,
-    a: &TexelMap,
-    b: &TexelMap,
-    bounds: Bounds,
-) -> dispbake::compare::Comparison {
+fn check(baker: &Baker, a: &TexelMap, b: &TexelMap, bounds: Bounds) -> dispbake::Comparison {
     let setup = baker.low_setup(a.width, a.height);
     compare(a, b, baker.pair(), &setup, bounds)
 }
 
 /// A hit texel in the middle of a low triangle, away from its edges.
 fn interior_hit(baker: &Baker, map: &TexelMap) -> usize {
-    let setup = baker.low_setup(map.width, map.height);
     (0..map.owner.len())
         .find(|&t| {
             let o = map.owner[t];
@@ -38,7 +32,7 @@ fn interior_hit(baker: &Baker, map: &TexelMap) -> usize {
                 && [1, w, w + 1, w - 1]
                     .iter()
                     .all(|&d| map.owner.get(t + d) == Some(&o) && map.owner.get(t - d) == Some(&o))
-                && setup.projections[o as usize].is_ok()
+                && (o as usize) < baker.pair().low.len()
         })
         .expect("an interior hit")
 }
@@ -133,7 +127,7 @@ fn one_depth_beyond_the_snapping_allowance_fails_the_ray_bounds() {
     let pair = baker.pair();
     let k = pair.high.ids.binary_search(&map.winner[t]).unwrap();
     let d = map.max_dist;
-    let allowance = dispbake::compare::snap_allowance(&pair.high.tris[k], map.owner[t], &setup, d);
+    let allowance = dispbake::snap_allowance(&pair.high.tris[k], map.owner[t], &setup, d);
     assert!(allowance.is_finite());
     // Within 1e-4 D plus the allowance: still within; just beyond: out.
     let dz = |disp: f64| disp / (2.0 * d);

@@ -75,8 +75,8 @@ fn ray_regressions_stay_within_the_ray_bounds() {
 
 #[test]
 fn gpu_regressions_stay_within_the_gpu_bounds() {
-    let gpu = match dispbake::backend::gpu::Gpu::acquire() {
-        Ok(g) => g,
+    let gpu = match dispbake::Gpu::acquire() {
+        Ok(g) => std::sync::Arc::new(g),
         Err(e) if std::env::var_os("DISPBAKE_NO_GPU").is_some() => {
             eprintln!("SKIPPED: no GPU and DISPBAKE_NO_GPU is set ({e})");
             return;

@@ -2,22 +2,20 @@
 
 mod common;
 
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use common::*;
-use dispbake::backend::cpu::{self, Candidates};
-use dispbake::backend::gpu::{self, Gpu, GpuMode, GpuPairs};
-use dispbake::cull::Octree;
-use dispbake::{LowSetup, Pair};
+use dispbake::{compare, Backend, Baker, Bounds, Gpu, GpuMode, Mesh, Pair, TreeKind};
+use proptest::prelude::*;
 
 /// The device every test shares; `None` (the test then says it was skipped)
 /// only when `DISPBAKE_NO_GPU` says on purpose that there is none.
-fn device() -> Option<&'static Gpu> {
-    static GPU: OnceLock<Option<Gpu>> = OnceLock::new();
+fn device() -> Option<&'static Arc<Gpu>> {
+    static GPU: OnceLock<Option<Arc<Gpu>>> = OnceLock::new();
     GPU.get_or_init(|| match Gpu::acquire() {
         Ok(g) => {
             eprintln!("GPU: {}", g.describe());
-            Some(g)
+            Some(Arc::new(g))
         }
         Err(e) if std::env::var_os("DISPBAKE_NO_GPU").is_some() => {
             eprintln!("SKIPPED: no GPU and DISPBAKE_NO_GPU is set ({e})");
@@ -28,86 +26,58 @@ fn device() -> Option<&'static Gpu> {
     .as_ref()
 }
 
+/// A baker of `pair` with `kind` on the shared device.
+fn baker(pair: Pair, kind: TreeKind) -> Option<Baker> {
+    let gpu = device()?;
+    let b = Baker::new(pair, kind);
+    b.use_gpu(Arc::clone(gpu));
+    Some(b)
+}
+
+/// The backend of a GPU mode.
+fn gpu(mode: GpuMode) -> Backend {
+    Backend::Gpu(mode)
+}
+
 #[test]
 fn exact_mode_matches_the_cpu_on_random_pairs() {
-    let Some(gpu) = device() else { return };
     for seed in 0..20 {
         let (high, low) = adversarial_pair(seed, 150);
-        let pair = Pair::new(&high, &low).unwrap();
-        let tree = Octree::build(&pair.high);
+        let Some(b) = baker(Pair::new(&high, &low).unwrap(), TreeKind::Octree) else {
+            return;
+        };
         for (size, cull) in [(32, false), (64, true)] {
-            let setup = LowSetup::new(&pair.low, size, size);
-            let c = cpu::bake(
-                &pair.high,
-                &setup,
-                Candidates::Octree(&tree),
-                0.3,
-                cull,
-                &|_| {},
-            );
-            let g = gpu::bake(
-                gpu,
-                GpuMode::Exact,
-                &pair.high,
-                &setup,
-                GpuPairs::Tree(&tree),
-                0.3,
-                cull,
-            )
-            .unwrap();
-            assert_eq!(g.overlap, setup.overlap, "seed {seed}");
-            assert_same_bits(&c, &g.map, &format!("seed {seed} size {size}"));
+            let c = bake_with(&b, Backend::Cpu, size, 0.3, cull);
+            let g = bake_with(&b, Backend::GPU_EXACT, size, 0.3, cull);
+            assert_eq!(g.counts.overlap, c.counts.overlap, "seed {seed}");
+            assert_same_bits(&c.map, &g.map, &format!("seed {seed} size {size}"));
         }
     }
 }
 
-use dispbake::compare::{compare, Bounds};
-use dispbake::Mesh;
-use proptest::prelude::*;
-
 fn cpu_and_gpu(seed: u64, n_high: usize, size: u32, d: f64, cull: bool, mode: GpuMode) {
-    let Some(gpu) = device() else { return };
     // The portable bounds hold for surfaces whose triangles meet at edges;
     // a soup of intersecting triangles has depth ties anywhere.
     let (high, low) = match mode {
         GpuMode::Exact => adversarial_pair(seed, n_high),
         GpuMode::Portable => heightfield_pair(seed, 2 + n_high as u32 / 8),
     };
-    let pair = Pair::new(&high, &low).unwrap();
-    let tree = Octree::build(&pair.high);
-    let setup = LowSetup::new(&pair.low, size, size);
-    let c = cpu::bake(
-        &pair.high,
-        &setup,
-        Candidates::Octree(&tree),
-        d,
-        cull,
-        &|_| {},
-    );
-    let g = gpu::bake(
-        gpu,
-        mode,
-        &pair.high,
-        &setup,
-        GpuPairs::Tree(&tree),
-        d,
-        cull,
-    )
-    .unwrap();
-    let bounds = if mode == GpuMode::Exact {
-        Bounds::EXACT
-    } else {
-        Bounds::PORTABLE
+    let Some(b) = baker(Pair::new(&high, &low).unwrap(), TreeKind::Octree) else {
+        return;
     };
-    let cmp = compare(&c, &g.map, &pair, &setup, bounds);
+    let c = bake_with(&b, Backend::Cpu, size, d, cull);
+    let g = bake_with(&b, gpu(mode), size, d, cull);
+    let bounds = Bounds::between(Backend::Cpu, gpu(mode));
+    let setup = b.low_setup(size, size);
+    let cmp = compare(&c.map, &g.map, b.pair(), &setup, bounds);
     assert!(
         cmp.within_bounds,
         "seed {seed} size {size} D {d} cull {cull} {mode:?}: {:?}",
         cmp.failures
     );
     if mode == GpuMode::Exact {
-        assert_same_bits(&c, &g.map, "exact");
-        assert_eq!(g.overlap, setup.overlap);
+        assert_same_bits(&c.map, &g.map, "exact");
+        assert_eq!(g.counts.overlap, setup.overlap);
     }
 }
 
@@ -148,35 +118,17 @@ fn bunny() -> Option<Pair> {
 
 #[test]
 fn bunny_on_the_gpu_within_the_bounds_of_each_mode() {
-    let Some(gpu) = device() else { return };
     let Some(pair) = bunny() else { return };
-    let tree = Octree::build(&pair.high);
     let d = pair.default_max_dist();
+    let Some(b) = baker(pair, TreeKind::Octree) else {
+        return;
+    };
     for size in [256, 1024] {
-        let setup = LowSetup::new(&pair.low, size, size);
-        let c = cpu::bake(
-            &pair.high,
-            &setup,
-            Candidates::Octree(&tree),
-            d,
-            false,
-            &|_| {},
-        );
-        for (mode, bounds) in [
-            (GpuMode::Exact, Bounds::EXACT),
-            (GpuMode::Portable, Bounds::PORTABLE),
-        ] {
-            let g = gpu::bake(
-                gpu,
-                mode,
-                &pair.high,
-                &setup,
-                GpuPairs::Tree(&tree),
-                d,
-                false,
-            )
-            .unwrap();
-            let cmp = compare(&c, &g.map, &pair, &setup, bounds);
+        let c = bake_with(&b, Backend::Cpu, size, d, false);
+        for mode in [GpuMode::Exact, GpuMode::Portable] {
+            let g = bake_with(&b, gpu(mode), size, d, false);
+            let bounds = Bounds::between(Backend::Cpu, gpu(mode));
+            let cmp = compare(&c.map, &g.map, b.pair(), &b.low_setup(size, size), bounds);
             eprintln!(
                 "bunny {size} {mode:?}: owner {}/{} winner {}/{} p99.9 {:.3e} D max {:.3e} D",
                 cmp.owner_agree,
@@ -197,32 +149,26 @@ fn bunny_on_the_gpu_within_the_bounds_of_each_mode() {
 
 #[test]
 fn bunny_gpu_with_tree_equals_gpu_without() {
-    let Some(gpu) = device() else { return };
     let Some(pair) = bunny() else { return };
-    let tree = Octree::build(&pair.high);
     let d = pair.default_max_dist();
+    let Some(b) = baker(pair, TreeKind::Octree) else {
+        return;
+    };
     for (size, mode) in [
         (256, GpuMode::Exact),
         (1024, GpuMode::Exact),
         (256, GpuMode::Portable),
     ] {
-        let setup = LowSetup::new(&pair.low, size, size);
-        let t = gpu::bake(
-            gpu,
-            mode,
-            &pair.high,
-            &setup,
-            GpuPairs::Tree(&tree),
-            d,
-            false,
-        )
-        .unwrap();
+        let t = bake_with(&b, gpu(mode), size, d, false);
+        let mut p = params(size, d, false);
+        p.use_tree = false;
         let start = std::time::Instant::now();
-        let a = gpu::bake(gpu, mode, &pair.high, &setup, GpuPairs::All, d, false).unwrap();
+        let a = b.bake_with(gpu(mode), &p).unwrap();
+        let timings = a.gpu.as_ref().unwrap().timings_ms;
         eprintln!(
             "no tree {size} {mode:?}: {} pairs in {} batches, {:.0} ms",
-            a.timings.pairs,
-            a.timings.batches,
+            timings.pairs,
+            timings.batches,
             start.elapsed().as_secs_f64() * 1e3
         );
         assert_same_bits(
@@ -235,44 +181,20 @@ fn bunny_gpu_with_tree_equals_gpu_without() {
 
 #[test]
 fn gpu_with_either_tree_equals_gpu_without_on_random_pairs() {
-    let Some(gpu) = device() else { return };
     for seed in 0..8 {
         for mode in [GpuMode::Exact, GpuMode::Portable] {
             let (high, low) = heightfield_pair(seed, 12);
             let pair = Pair::new(&high, &low).unwrap();
-            let tree = Octree::build(&pair.high);
-            let setup = LowSetup::new(&pair.low, 96, 96);
-            let t = gpu::bake(
-                gpu,
-                mode,
-                &pair.high,
-                &setup,
-                GpuPairs::Tree(&tree),
-                0.2,
-                seed % 2 == 0,
-            )
-            .unwrap();
-            let a = gpu::bake(
-                gpu,
-                mode,
-                &pair.high,
-                &setup,
-                GpuPairs::All,
-                0.2,
-                seed % 2 == 0,
-            )
-            .unwrap();
-            let bvh = dispbake::cull::Bvh::build(&pair.high);
-            let b = gpu::bake(
-                gpu,
-                mode,
-                &pair.high,
-                &setup,
-                GpuPairs::Bvh(&bvh),
-                0.2,
-                seed % 2 == 0,
-            )
-            .unwrap();
+            let Some(octree) = baker(pair.clone(), TreeKind::Octree) else {
+                return;
+            };
+            let bvh = baker(pair, TreeKind::Bvh).unwrap();
+            let cull = seed % 2 == 0;
+            let t = bake_with(&octree, gpu(mode), 96, 0.2, cull);
+            let mut p = params(96, 0.2, cull);
+            p.use_tree = false;
+            let a = octree.bake_with(gpu(mode), &p).unwrap();
+            let b = bake_with(&bvh, gpu(mode), 96, 0.2, cull);
             assert!(t.map.winner.iter().any(|&w| w != dispbake::NONE));
             assert_same_bits(
                 &t.map,

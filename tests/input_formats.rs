@@ -369,7 +369,7 @@ fn the_generated_sword_has_the_papers_counts_and_faces_outwards() {
         let mut inward = 0;
         for t in 0..m.triangles.len() {
             let c = m.corners(t);
-            let n = dispbake::input::area_vector(&c);
+            let n = dispbake::area_vector(&c);
             if n.length() == 0.0 {
                 continue;
             }

@@ -3,7 +3,7 @@
 mod common;
 
 use common::*;
-use dispbake::map::{self, png16_value, write_atomic};
+use dispbake::{png16_value, write_atomic};
 use dispbake::{samples, BakeParams, Baker, Pair, TreeKind, NONE};
 
 #[test]
@@ -83,7 +83,7 @@ fn atomic_writes_replace_whole_files_and_leave_no_temporary() {
 #[test]
 fn encoders_round_trip() {
     let data: Vec<f32> = (0..12).map(|i| i as f32 * 0.5 - 2.0).collect();
-    let bytes = map::encode_exr(4, 3, &data).unwrap();
+    let bytes = dispbake::encode_exr(4, 3, &data).unwrap();
     let img = exr::prelude::read_first_flat_layer_from_file({
         let dir = temp_dir("exr");
         let p = dir.join("d.exr");
@@ -97,7 +97,7 @@ fn encoders_round_trip() {
         .values_as_f32()
         .collect();
     assert_eq!(back, data);
-    let png = map::encode_png16(4, 3, &[7u16; 12]).unwrap();
+    let png = dispbake::encode_png16(4, 3, &[7u16; 12]).unwrap();
     let back = image::load_from_memory(&png).unwrap().into_luma16();
     assert!(back.pixels().all(|p| p.0[0] == 7));
 }

@@ -4,9 +4,9 @@
 mod common;
 
 use common::*;
-use dispbake::input::HighMesh;
-use dispbake::quality::{coverage, quality, reconstruct, DisplacementImage};
 use dispbake::samples::{icosahedron_pair, ICOSAHEDRON_MARGIN};
+use dispbake::HighMesh;
+use dispbake::{coverage, quality, reconstruct, DisplacementImage};
 use dispbake::{BakeParams, Baker, Pair, TreeKind};
 use glam::DVec3;
 
@@ -20,7 +20,7 @@ fn the_icosahedron_pair_is_well_formed() {
     for m in [&high, &low] {
         for t in 0..m.triangles.len() {
             let c = m.corners(t);
-            let n = dispbake::input::area_vector(&c);
+            let n = dispbake::area_vector(&c);
             let centre: DVec3 = c.iter().map(|p| glam::Vec3::from(*p).as_dvec3()).sum();
             assert!(
                 n.dot(centre) > 0.0,

@@ -4,28 +4,16 @@
 mod common;
 
 use common::*;
-use dispbake::backend::cpu::{self, Candidates};
-use dispbake::backend::ray::RayOracle;
-use dispbake::compare::{compare, Bounds};
-use dispbake::cull::Octree;
-use dispbake::{LowSetup, Pair};
+use dispbake::{compare, Backend, Baker, Bounds, Pair, RayWalk, TreeKind};
 use proptest::prelude::*;
 
-fn cpu_and_ray(seed: u64, n: u32, size: u32, d: f64, cull: bool) -> dispbake::compare::Comparison {
+fn cpu_and_ray(seed: u64, n: u32, size: u32, d: f64, cull: bool) -> dispbake::Comparison {
     let (high, low) = heightfield_pair(seed, n);
-    let pair = Pair::new(&high, &low).unwrap();
-    let setup = LowSetup::new(&pair.low, size, size);
-    let tree = Octree::build(&pair.high);
-    let c = cpu::bake(
-        &pair.high,
-        &setup,
-        Candidates::Octree(&tree),
-        d,
-        cull,
-        &|_| {},
-    );
-    let (r, _) = RayOracle::build(&pair.high).bake(&pair.high, &setup, d, cull);
-    let cmp = compare(&c, &r, &pair, &setup, Bounds::RAY);
+    let baker = Baker::new(Pair::new(&high, &low).unwrap(), TreeKind::Octree);
+    let c = bake_with(&baker, Backend::Cpu, size, d, cull).map;
+    let r = bake_with(&baker, Backend::RAY, size, d, cull).map;
+    let setup = baker.low_setup(size, size);
+    let cmp = compare(&c, &r, baker.pair(), &setup, Bounds::RAY);
     assert!(
         cmp.within_bounds,
         "seed {seed} n {n} size {size} D {d} cull {cull}: {:?}",
@@ -61,17 +49,19 @@ fn the_oracle_on_the_sphere_over_the_icosahedron_is_the_icosphere() {
     // plane from the centre (its sagitta, ~6e-5 at level 6), seen along the
     // face normal at most 37.4 degrees off the sphere's.
     let (high, low) = dispbake::samples::icosahedron_pair(6);
-    let pair = Pair::new(&high, &low).unwrap();
-    let setup = LowSetup::new(&pair.low, 256, 256);
+    let baker = Baker::new(Pair::new(&high, &low).unwrap(), TreeKind::None);
+    let pair = baker.pair();
     let d = 0.25;
-    let (map, rays) = RayOracle::build(&pair.high).bake(&pair.high, &setup, d, false);
-    assert!(rays > 10_000);
+    let bake = bake_with(&baker, Backend::RAY, 256, d, false);
+    let map = bake.map;
+    assert!(bake.ray.unwrap().rays > 10_000);
+    let setup = baker.low_setup(256, 256);
     let sagitta = pair
         .high
         .tris
         .iter()
         .map(|t| {
-            let n = dispbake::input::area_vector(t).normalize();
+            let n = dispbake::area_vector(t).normalize();
             1.0 - n.dot(glam::Vec3::from(t[0]).as_dvec3())
         })
         .fold(0.0f64, f64::max);
@@ -81,7 +71,7 @@ fn the_oracle_on_the_sphere_over_the_icosahedron_is_the_icosphere() {
         let Some(disp) = map.displacement(t) else {
             continue;
         };
-        let lp = setup.projections[map.owner[t] as usize].as_ref().unwrap();
+        let lp = setup.projection(map.owner[t] as usize).unwrap();
         let (x, y) = ((t % 256) as f64 + 0.5, (t / 256) as f64 + 0.5);
         let s = lp.s;
         let area = (s[1] - s[0]).perp_dot(s[2] - s[0]);
@@ -108,16 +98,14 @@ fn binned_oracle_equals_the_traversal() {
         } else {
             adversarial_pair(seed, 300)
         };
-        let pair = Pair::new(&high, &low).unwrap();
-        let oracle = RayOracle::build(&pair.high);
+        let baker = Baker::new(Pair::new(&high, &low).unwrap(), TreeKind::None);
         for (size, cull) in [(64u32, false), (150, true)] {
-            let setup = LowSetup::new(&pair.low, size, size);
-            let (a, ra) = oracle.bake_binned(&pair.high, &setup, 0.2, cull);
-            let (b, rb) = oracle.bake_traversal(&pair.high, &setup, 0.2, cull);
-            assert_eq!(ra, rb);
+            let a = bake_with(&baker, Backend::Ray(RayWalk::Binned), size, 0.2, cull);
+            let b = bake_with(&baker, Backend::Ray(RayWalk::PerRay), size, 0.2, cull);
+            assert_eq!(a.ray.unwrap().rays, b.ray.unwrap().rays);
             assert_same_bits(
-                &a,
-                &b,
+                &a.map,
+                &b.map,
                 &format!("seed {seed} size {size}: binned vs traversal"),
             );
         }
@@ -125,10 +113,9 @@ fn binned_oracle_equals_the_traversal() {
     // And on the bunny.
     let Some(dir) = meshes_dir() else { return };
     let pair = Pair::load(&dir.join("stanford-bunny.obj"), &dir.join("bunny_low.obj")).unwrap();
-    let oracle = RayOracle::build(&pair.high);
-    let setup = LowSetup::new(&pair.low, 512, 512);
     let d = pair.default_max_dist();
-    let (a, _) = oracle.bake_binned(&pair.high, &setup, d, false);
-    let (b, _) = oracle.bake_traversal(&pair.high, &setup, d, false);
-    assert_same_bits(&a, &b, "bunny 512: binned vs traversal");
+    let baker = Baker::new(pair, TreeKind::None);
+    let a = bake_with(&baker, Backend::Ray(RayWalk::Binned), 512, d, false);
+    let b = bake_with(&baker, Backend::Ray(RayWalk::PerRay), 512, d, false);
+    assert_same_bits(&a.map, &b.map, "bunny 512: binned vs traversal");
 }

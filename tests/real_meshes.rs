@@ -4,7 +4,6 @@
 mod common;
 
 use common::*;
-use dispbake::cull::Tree;
 use dispbake::{BakeParams, Baker, Mesh, Pair, TreeKind};
 
 fn bunny(split: bool) -> Option<Pair> {
@@ -25,10 +24,9 @@ fn check(split: bool, size: u32) {
     let d = pair.default_max_dist();
     let bvh = Baker::new(pair.clone(), TreeKind::Bvh);
     let baker = Baker::new(pair, TreeKind::Octree);
-    let Some(Tree::Octree(t)) = baker.tree() else {
-        panic!("no octree")
-    };
-    t.validate().unwrap();
+    let t = baker.tree().expect("an octree");
+    assert_eq!(t.kind(), TreeKind::Octree);
+    t.validate(&baker.pair().high).unwrap();
     let mut p = BakeParams::new(size, size, d);
     let tree = baker.bake(&p).unwrap();
     let c = tree.counts;
@@ -81,7 +79,7 @@ fn split_in_two_keeps_the_surface() {
     let split = high.split_in_two();
     let area = |m: &Mesh| -> f64 {
         (0..m.triangles.len())
-            .map(|t| dispbake::input::area_vector(&m.corners(t)).length() / 2.0)
+            .map(|t| dispbake::area_vector(&m.corners(t)).length() / 2.0)
             .sum()
     };
     let (a, b) = (area(&high), area(&split));

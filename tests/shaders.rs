@@ -1,7 +1,7 @@
 //! Every shader parses and validates with naga on the CPU, with the
 //! capabilities its mode asks of the adapter.
 
-use dispbake::backend::gpu::shaders;
+use dispbake::Shader;
 
 fn check(name: &str, source: &str, caps: naga::valid::Capabilities) {
     let module = naga::front::wgsl::parse_str(source)
@@ -14,10 +14,9 @@ fn check(name: &str, source: &str, caps: naga::valid::Capabilities) {
 #[test]
 fn every_shader_parses_and_validates() {
     use naga::valid::Capabilities as C;
-    let list = shaders();
-    assert!(list.len() >= 3);
-    for (name, source, exact) in list {
-        let caps = if exact {
+    for shader in Shader::ALL {
+        let (name, source) = (shader.name(), shader.source());
+        let caps = if shader.needs_f64() {
             C::FLOAT64 | C::SHADER_INT64
         } else {
             C::empty()
@@ -28,8 +27,9 @@ fn every_shader_parses_and_validates() {
 
 #[test]
 fn the_exact_shaders_need_64_bit_floats() {
-    for (name, source, exact) in shaders() {
-        if exact {
+    for shader in Shader::ALL {
+        let (name, source) = (shader.name(), shader.source());
+        if shader.needs_f64() {
             let module = naga::front::wgsl::parse_str(&source).unwrap();
             let r = naga::valid::Validator::new(
                 naga::valid::ValidationFlags::all(),

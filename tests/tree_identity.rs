@@ -5,23 +5,20 @@
 mod common;
 
 use common::*;
-use dispbake::cull::{Bvh, Octree, Tree};
-use dispbake::{BakeParams, Baker, Pair, TreeKind};
+use dispbake::{BakeParams, Baker, Pair, Tree, TreeKind};
 use proptest::prelude::*;
 
 fn check(seed: u64, n_high: usize, size: u32, d: f64, cull: bool) -> dispbake::Bake {
     let (high, low) = adversarial_pair(seed, n_high);
     let pair = Pair::new(&high, &low).unwrap();
     let bvh = Baker::new(pair.clone(), TreeKind::Bvh);
-    let Some(Tree::Bvh(t)) = bvh.tree() else {
-        panic!("no BVH")
-    };
+    let t = bvh.tree().expect("a BVH");
+    assert_eq!(t.kind(), TreeKind::Bvh);
     t.validate(&bvh.pair().high).unwrap();
     let baker = Baker::new(pair, TreeKind::Octree);
-    let Some(Tree::Octree(t)) = baker.tree() else {
-        panic!("no octree")
-    };
-    t.validate().unwrap();
+    let t = baker.tree().expect("an octree");
+    assert_eq!(t.kind(), TreeKind::Octree);
+    t.validate(&baker.pair().high).unwrap();
     let mut p = BakeParams::new(size, size, d);
     p.cull_backfaces = cull;
     p.threads = Some(1);
@@ -65,8 +62,8 @@ fn the_random_pairs_do_hit() {
 fn octree_invariants_hold() {
     let (high, low) = adversarial_pair(7, 2000);
     let pair = Pair::new(&high, &low).unwrap();
-    let tree = Octree::build(&pair.high);
-    tree.validate().unwrap();
+    let tree = Tree::build(&pair.high, TreeKind::Octree).unwrap();
+    tree.validate(&pair.high).unwrap();
     let s = tree.stats();
     assert_eq!(s.triangles, pair.high.tris.len());
     assert!(s.leaves > 1 && s.depth >= 1);
@@ -82,8 +79,10 @@ fn octree_invariants_hold() {
             &low,
         )
         .unwrap();
-        Octree::build(&one.high).validate().unwrap();
-        Bvh::build(&one.high).validate(&one.high).unwrap();
+        for kind in [TreeKind::Octree, TreeKind::Bvh] {
+            let t = Tree::build(&one.high, kind).unwrap();
+            t.validate(&one.high).unwrap();
+        }
     }
 }
 
@@ -91,7 +90,7 @@ fn octree_invariants_hold() {
 fn bvh_invariants_hold() {
     let (high, low) = adversarial_pair(7, 2000);
     let pair = Pair::new(&high, &low).unwrap();
-    let tree = Bvh::build(&pair.high);
+    let tree = Tree::build(&pair.high, TreeKind::Bvh).unwrap();
     tree.validate(&pair.high).unwrap();
     let s = tree.stats();
     assert_eq!(s.triangles, pair.high.tris.len());

@@ -1,6 +1,6 @@
 //! The pairs both benches time: the built-in Sphere, and the bunny split in
-//! two to the paper's 138902 triangles. The bunny needs `../shared/meshes`
-//! (or `DISPBAKE_MESHES`), and is left out, saying so, when it is absent.
+//! two to the paper's 138902 triangles, from `tests/data` (or
+//! `DISPBAKE_MESHES`).
 
 use std::path::PathBuf;
 
@@ -13,12 +13,8 @@ pub fn pairs() -> Vec<(&'static str, Pair)> {
     let dir = std::env::var_os("DISPBAKE_MESHES")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data"));
-    match Mesh::load(&dir.join("stanford-bunny.obj")) {
-        Ok(high) => {
-            let low = Mesh::load(&dir.join("bunny_low.obj")).unwrap();
-            out.push(("bunny", Pair::new(&high.split_in_two(), &low).unwrap()));
-        }
-        Err(e) => eprintln!("bunny left out: {e}"),
-    }
+    let high = Mesh::load(&dir.join("stanford-bunny.obj")).unwrap();
+    let low = Mesh::load(&dir.join("bunny_low.obj")).unwrap();
+    out.push(("bunny", Pair::new(&high.split_in_two(), &low).unwrap()));
     out
 }

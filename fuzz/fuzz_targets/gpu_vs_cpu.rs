@@ -4,14 +4,16 @@
 //! portable one.
 #![no_main]
 
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
-use dispbake::backend::gpu::Gpu;
+use dispbake::Gpu;
 use libfuzzer_sys::fuzz_target;
 
-fn gpu() -> &'static Gpu {
-    static GPU: OnceLock<Gpu> = OnceLock::new();
-    GPU.get_or_init(|| Gpu::acquire().expect("a GPU adapter (lavapipe: mesa-vulkan-drivers)"))
+fn gpu() -> &'static Arc<Gpu> {
+    static GPU: OnceLock<Arc<Gpu>> = OnceLock::new();
+    GPU.get_or_init(|| {
+        Arc::new(Gpu::acquire().expect("a GPU adapter (lavapipe: mesa-vulkan-drivers)"))
+    })
 }
 
 fuzz_target!(|data: &[u8]| {

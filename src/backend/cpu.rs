@@ -11,32 +11,12 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use crate::cull::{Bvh, Octree, Prism, Tree};
-use crate::input::{area_vector, HighMesh};
+use super::{candidates, Job};
+use crate::input::area_vector;
+use crate::limits::NONE;
 use crate::map::TexelMap;
-use crate::owner::{LowSetup, NONE};
 use crate::projection::{depth, LowProjection};
 use crate::raster::{snap2, Rect, Setup};
-
-/// Where the candidates for a low triangle come from.
-#[derive(Clone, Copy, Debug)]
-pub enum Candidates<'a> {
-    /// Every high triangle, in input order (the paper's `R`).
-    All,
-    /// The culling tree (the paper's `RT`).
-    Octree(&'a Octree),
-    /// A BVH as the culling tree: the same triangles, in another order.
-    Bvh(&'a Bvh),
-}
-
-impl<'a> From<&'a Tree> for Candidates<'a> {
-    fn from(tree: &'a Tree) -> Candidates<'a> {
-        match tree {
-            Tree::Octree(t) => Candidates::Octree(t),
-            Tree::Bvh(t) => Candidates::Bvh(t),
-        }
-    }
-}
 
 /// The output buffers, shared by the tasks. Each texel is written only by
 /// the task of its owner.
@@ -49,25 +29,39 @@ struct Out {
 unsafe impl Sync for Out {}
 unsafe impl Send for Out {}
 
+/// One low triangle as [`bake_pair`] sees it: its projection, index and
+/// texel rectangle, the owner map, and the bake's parameters.
+pub(crate) struct Target<'a> {
+    pub(crate) lp: &'a LowProjection,
+    pub(crate) i: u32,
+    pub(crate) rect: Rect,
+    pub(crate) width: u32,
+    pub(crate) owner: &'a [u32],
+    pub(crate) max_dist: f64,
+    pub(crate) cull_backfaces: bool,
+}
+
 /// The bake of low triangle `i` against one high triangle: project, reject,
 /// snap, scan the texels it covers within `rect`, and call `sample(t, z)`
 /// at each that `i` owns with a depth in `[0, 1]`.
 ///
 /// The ordering of steps matches `shaders/exact_setup.wgsl` and
 /// `shaders/exact_raster.wgsl`.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub fn bake_pair(
-    lp: &LowProjection,
-    i: u32,
-    rect: &Rect,
+pub(crate) fn bake_pair(
+    target: &Target<'_>,
     tri: &[[f32; 3]; 3],
-    max_dist: f64,
-    cull_backfaces: bool,
-    width: u32,
-    owner: &[u32],
     mut sample: impl FnMut(usize, f64),
 ) {
+    let Target {
+        lp,
+        i,
+        ref rect,
+        width,
+        owner,
+        max_dist,
+        cull_backfaces,
+    } = *target;
     let p = tri.map(|v| lp.project(v));
     let z = p.map(|q| depth(q.2, max_dist));
     // All corners in front of the near plane, or all clearly behind the far
@@ -109,24 +103,17 @@ pub fn bake_pair(
 
 /// Keeps the smallest `(z, h)` in a texel: the winner rule of SPEC 5.
 #[inline(always)]
-pub fn keep_min(depth: &mut f64, winner: &mut u32, z: f64, h: u32) {
+pub(crate) fn keep_min(depth: &mut f64, winner: &mut u32, z: f64, h: u32) {
     if *winner == NONE || z < *depth || (z == *depth && h < *winner) {
         *depth = z;
         *winner = h;
     }
 }
 
-/// Bakes every owned texel on the CPU. `progress` is called with the number
-/// of low triangles done.
+/// Bakes every owned texel on the CPU.
 #[must_use]
-pub fn bake(
-    high: &HighMesh,
-    setup: &LowSetup,
-    candidates: Candidates<'_>,
-    max_dist: f64,
-    cull_backfaces: bool,
-    progress: &(dyn Fn(u64) + Sync),
-) -> TexelMap {
+pub(crate) fn bake(job: &Job<'_>) -> TexelMap {
+    let setup = job.setup;
     let (width, height) = (setup.width, setup.height);
     let n = width as usize * height as usize;
     // Filled in parallel, so that the first touch of each page is shared
@@ -141,57 +128,40 @@ pub fn bake(
         depth: depth_buf.as_mut_ptr(),
         winner: winner.as_mut_ptr(),
     };
-    // A bound on the coordinates, for the prisms' rounding margins.
-    let scale = high.coordinate_bound();
     let done = AtomicU64::new(0);
-    let owner = &setup.owner[..];
     // Borrowed whole: the closure must capture the Sync wrapper, not its fields.
     let out = &out;
     (0..setup.projections.len()).into_par_iter().for_each(|i| {
         let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) else {
             return;
         };
-        let i = i as u32;
-        let visit = |tri: &[[f32; 3]; 3], h: u32| {
-            bake_pair(
-                lp,
-                i,
-                &rect,
-                tri,
-                max_dist,
-                cull_backfaces,
-                width,
-                owner,
-                |t, z| {
-                    // SAFETY: texel t is owned by i, and only the task of i
-                    // touches it.
-                    unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) }
-                },
-            );
+        let target = Target {
+            lp,
+            i: i as u32,
+            rect,
+            width,
+            owner: &setup.owner,
+            max_dist: job.max_dist,
+            cull_backfaces: job.cull_backfaces,
         };
-        match candidates {
-            Candidates::All => {
-                for (tri, &h) in high.tris.iter().zip(&high.ids) {
-                    visit(tri, h);
-                }
-            }
-            Candidates::Octree(tree) => tree.query(&Prism::new(lp, max_dist, scale), |tri, k| {
-                visit(tri, high.ids[k as usize])
-            }),
-            Candidates::Bvh(tree) => tree.query(&Prism::new(lp, max_dist, scale), |tri, k| {
-                visit(tri, high.ids[k as usize])
-            }),
-        }
+        candidates(job, lp, |tri, k| {
+            let h = job.high.ids[k as usize];
+            bake_pair(&target, tri, |t, z| {
+                // SAFETY: texel t is owned by i, and only the task of i
+                // touches it.
+                unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) }
+            });
+        });
         let d = done.fetch_add(1, Ordering::Relaxed) + 1;
         if d % 64 == 0 {
-            progress(d);
+            (job.progress)(d);
         }
     });
-    progress(setup.projections.len() as u64);
+    (job.progress)(setup.projections.len() as u64);
     TexelMap {
         width,
         height,
-        max_dist,
+        max_dist: job.max_dist,
         owner: Arc::clone(&setup.owner),
         winner,
         depth: depth_buf,

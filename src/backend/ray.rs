@@ -10,7 +10,7 @@
 //!
 //! Two ways to find the candidates, with the same answer:
 //! [`RayOracle::bake_traversal`] walks an `obvhs` BVH per ray (the plain
-//! reference); [`RayOracle::bake`] works per low triangle, whose rays are
+//! reference); [`RayOracle::bake_binned`] works per low triangle, whose rays are
 //! all parallel: the BVH gives the high triangles whose boxes meet the
 //! triangle's prism, each is projected along the rays onto the texel grid,
 //! and each texel's ray is tested against the triangles whose projected
@@ -24,13 +24,15 @@ use glam::DVec3;
 use obvhs::ray::{Ray, RayHit};
 use rayon::prelude::*;
 
+use super::RayWalk;
 use crate::input::{area_vector, HighMesh};
+use crate::limits::NONE;
 use crate::map::TexelMap;
-use crate::owner::{LowSetup, NONE};
 use crate::projection::depth;
+use crate::setup::LowSetup;
 
 /// A BVH over the high triangles, built once per mesh.
-pub struct RayOracle {
+pub(crate) struct RayOracle {
     bvh: obvhs::bvh2::Bvh2,
 }
 
@@ -321,7 +323,7 @@ fn nearer(best: Option<(f64, u32)>, t: f64, h: u32) -> Option<(f64, u32)> {
 impl RayOracle {
     /// Builds the BVH.
     #[must_use]
-    pub fn build(high: &HighMesh) -> RayOracle {
+    pub(crate) fn build(high: &HighMesh) -> RayOracle {
         let tris = high.obvhs_triangles();
         let bvh = obvhs::bvh2::builder::build_bvh2_from_tris(
             &tris,
@@ -363,10 +365,10 @@ impl RayOracle {
     }
 
     /// Casts one ray per owned texel, walking the BVH per ray (the
-    /// reference for [`RayOracle::bake`]). Returns the map and the number
+    /// reference for [`RayOracle::bake_binned`]). Returns the map and the number
     /// of rays cast.
     #[must_use]
-    pub fn bake_traversal(
+    pub(crate) fn bake_traversal(
         &self,
         high: &HighMesh,
         setup: &LowSetup,
@@ -452,11 +454,27 @@ fn texel_map(setup: &LowSetup, max_dist: f64, winner: Vec<u32>, depth: Vec<f64>)
 }
 
 impl RayOracle {
-    /// Casts one ray per owned texel: binned per low triangle where they
-    /// own 32 texels or more on average, by BVH traversal otherwise (see
-    /// the module's notes). Returns the map and the number of rays cast.
+    /// Casts one ray per owned texel, finding candidates the `walk` way.
+    /// Returns the map and the number of rays cast.
     #[must_use]
-    pub fn bake(
+    pub(crate) fn bake(
+        &self,
+        walk: RayWalk,
+        high: &HighMesh,
+        setup: &LowSetup,
+        max_dist: f64,
+        cull_backfaces: bool,
+    ) -> (TexelMap, u64) {
+        match walk {
+            RayWalk::Auto => self.bake_auto(high, setup, max_dist, cull_backfaces),
+            RayWalk::Binned => self.bake_binned(high, setup, max_dist, cull_backfaces),
+            RayWalk::PerRay => self.bake_traversal(high, setup, max_dist, cull_backfaces),
+        }
+    }
+
+    /// Binned per low triangle where they own 32 texels or more on
+    /// average, by BVH traversal otherwise (see the module's notes).
+    fn bake_auto(
         &self,
         high: &HighMesh,
         setup: &LowSetup,
@@ -479,7 +497,7 @@ impl RayOracle {
     /// Casts one ray per owned texel, low triangle by low triangle, the
     /// candidates binned by texel (see the module's notes).
     #[must_use]
-    pub fn bake_binned(
+    pub(crate) fn bake_binned(
         &self,
         high: &HighMesh,
         setup: &LowSetup,

@@ -5,68 +5,15 @@
 //! (ours). Anything wholly outside one plane cannot reach a texel that `i`
 //! owns. The planes are written in screen units (texels) and heights, so
 //! their safety margins are stated in the units that snapping moves things
-//! by. The [`Octree`] (the paper's) and the [`Bvh`] apply the test to whole
-//! nodes; [`Tree`] holds either.
+//! by. A [`Tree`], built as the paper's octree or as a BVH, applies the test
+//! to whole nodes.
 
 mod bvh;
 mod octree;
+mod tree;
 
-pub use bvh::{Bvh, BvhStats, BVH_LEAF_SIZE};
-pub use octree::{Octree, OctreeStats};
-
-use crate::input::HighMesh;
-
-/// A built culling tree of either kind.
-#[derive(Clone, Debug)]
-pub enum Tree {
-    /// The paper's octree.
-    Octree(Octree),
-    /// A bounding volume hierarchy.
-    Bvh(Bvh),
-}
-
-/// Node counts of a tree, for reports.
-#[derive(Clone, Copy, Debug, serde::Serialize)]
-#[serde(tag = "kind", rename_all = "lowercase")]
-pub enum TreeStats {
-    /// Of an octree.
-    Octree(OctreeStats),
-    /// Of a BVH.
-    Bvh(BvhStats),
-}
-
-impl Tree {
-    /// Builds an octree.
-    #[must_use]
-    pub fn octree(high: &HighMesh) -> Tree {
-        Tree::Octree(Octree::build(high))
-    }
-
-    /// Builds a BVH.
-    #[must_use]
-    pub fn bvh(high: &HighMesh) -> Tree {
-        Tree::Bvh(Bvh::build(high))
-    }
-
-    /// Calls `f(corners, k)` for every triangle that may project onto the
-    /// prism's triangle; `k` indexes the `HighMesh` arrays.
-    #[inline]
-    pub fn query(&self, prism: &Prism, f: impl FnMut(&[[f32; 3]; 3], u32)) {
-        match self {
-            Tree::Octree(t) => t.query(prism, f),
-            Tree::Bvh(t) => t.query(prism, f),
-        }
-    }
-
-    /// Node counts.
-    #[must_use]
-    pub fn stats(&self) -> TreeStats {
-        match self {
-            Tree::Octree(t) => TreeStats::Octree(t.stats()),
-            Tree::Bvh(t) => TreeStats::Bvh(t.stats()),
-        }
-    }
-}
+pub(crate) use tree::Node;
+pub use tree::{Tree, TreeKind, TreeStats};
 
 use glam::DVec3;
 

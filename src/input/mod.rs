@@ -335,6 +335,30 @@ impl HighMesh {
     }
 }
 
+impl Mesh {
+    /// The mesh as low triangles, validated, in input order.
+    ///
+    /// # Errors
+    /// As [`Mesh::validate`], and [`Error::InvalidInput`] when it has no UVs.
+    pub fn low_triangles(&self) -> Result<Vec<LowTri>> {
+        self.validate()?;
+        let Some(uvs) = &self.uvs else {
+            return Err(Error::invalid(
+                &self.source,
+                "the low mesh has no UVs (texture coordinates); the bake needs them",
+            ));
+        };
+        Ok(self
+            .triangles
+            .iter()
+            .map(|t| LowTri {
+                p: t.map(|i| self.positions[i as usize]),
+                uv: t.map(|i| uvs[i as usize]),
+            })
+            .collect())
+    }
+}
+
 /// One low-poly triangle: corners and their UVs.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LowTri {
@@ -365,38 +389,24 @@ impl Pair {
     /// mesh has only zero-area triangles.
     pub fn new(high: &Mesh, low: &Mesh) -> Result<Pair> {
         high.validate()?;
-        low.validate()?;
-        let Some(uvs) = &low.uvs else {
-            return Err(Error::invalid(
-                &low.source,
-                "the low mesh has no UVs (texture coordinates); the bake needs them",
-            ));
-        };
-        if high.triangles.len() >= (crate::owner::NONE - 1) as usize {
+        let low_tris = low.low_triangles()?;
+        if high.triangles.len() >= (crate::limits::NONE - 1) as usize {
             return Err(Error::invalid(
                 &high.source,
                 "too many triangles for 32-bit indices",
             ));
         }
-        if low.triangles.len() > crate::owner::MAX_LOW_TRIANGLES {
+        if low.triangles.len() > crate::limits::MAX_LOW_TRIANGLES {
             return Err(Error::invalid(
                 &low.source,
                 format!(
                     "{} triangles, more than the {} a low mesh may have",
                     low.triangles.len(),
-                    crate::owner::MAX_LOW_TRIANGLES
+                    crate::limits::MAX_LOW_TRIANGLES
                 ),
             ));
         }
         let high_mesh = HighMesh::new(high)?;
-        let low_tris = low
-            .triangles
-            .iter()
-            .map(|t| LowTri {
-                p: t.map(|i| low.positions[i as usize]),
-                uv: t.map(|i| uvs[i as usize]),
-            })
-            .collect();
         Ok(Pair {
             high: high_mesh,
             low: low_tris,

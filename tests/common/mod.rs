@@ -239,3 +239,23 @@ pub fn heightfield_pair(seed: u64, n: u32) -> (Mesh, Mesh) {
     let high = dispbake::samples::heightfield(&mut rng, n, offset);
     (high, low)
 }
+
+/// The parameters of a square bake of side `size`.
+pub fn params(size: u32, d: f64, cull: bool) -> dispbake::BakeParams {
+    let mut p = dispbake::BakeParams::new(size, size, d);
+    p.cull_backfaces = cull;
+    p
+}
+
+/// Bakes `baker`'s pair with `backend`, panicking on an error.
+pub fn bake_with(
+    baker: &dispbake::Baker,
+    backend: dispbake::Backend,
+    size: u32,
+    d: f64,
+    cull: bool,
+) -> dispbake::Bake {
+    baker
+        .bake_with(backend, &params(size, d, cull))
+        .unwrap_or_else(|e| panic!("{} bake: {e}", backend.label()))
+}

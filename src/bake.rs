@@ -1,0 +1,379 @@
+//! One door to every backend: [`Baker`] keeps what a pair's bakes share
+//! (the culling tree, the low set-up of the last size, the oracle's BVH and
+//! the GPU device) and bakes with any [`Backend`] from [`BakeParams`].
+
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::Instant;
+
+use crate::backend::{self, Backend, GpuReport, Job, RayReport};
+use crate::cull::{Tree, TreeKind};
+use crate::error::{Error, Result};
+use crate::input::Pair;
+use crate::limits::{BYTES_PER_TEXEL, MAX_SIZE};
+use crate::map::{TexelCounts, TexelMap};
+use crate::setup::{LowSetup, LowSkips};
+
+/// The parameters of one bake; everything that may change between
+/// re-bakes of one pair.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BakeParams {
+    /// Map width in texels, 1..=16384.
+    pub width: u32,
+    /// Map height in texels, 1..=16384.
+    pub height: u32,
+    /// `D > 0`, the largest displacement looked for, in world units.
+    pub max_dist: f64,
+    /// Ignore high triangles facing away from the low triangle.
+    pub cull_backfaces: bool,
+    /// Use the culling tree (when the baker has one); `false` bakes brute
+    /// force over every high triangle, with the same bits.
+    pub use_tree: bool,
+    /// Worker threads; `None` for rayon's default (one per core).
+    pub threads: Option<usize>,
+}
+
+impl BakeParams {
+    /// A bake of `width x height` with `D = max_dist`, the tree on, no
+    /// back-face culling.
+    #[must_use]
+    pub fn new(width: u32, height: u32, max_dist: f64) -> BakeParams {
+        BakeParams {
+            width,
+            height,
+            max_dist,
+            cull_backfaces: false,
+            use_tree: true,
+            threads: None,
+        }
+    }
+
+    /// Checks the ranges of SPEC 1.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParams`] saying which parameter and why.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [("width", self.width), ("height", self.height)] {
+            if !(1..=MAX_SIZE).contains(&v) {
+                return Err(Error::InvalidParams(format!(
+                    "map {name} {v} is outside 1..={MAX_SIZE}"
+                )));
+            }
+        }
+        if !(self.max_dist > 0.0 && self.max_dist.is_finite()) {
+            return Err(Error::InvalidParams(format!(
+                "max distance D = {} must be a positive finite number",
+                self.max_dist
+            )));
+        }
+        if self.threads == Some(0) {
+            return Err(Error::InvalidParams(
+                "thread count must be at least 1".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Bytes of memory the bake will need for its texels.
+    #[must_use]
+    pub fn texel_bytes(&self) -> u64 {
+        self.width as u64 * self.height as u64 * BYTES_PER_TEXEL
+    }
+
+    /// Refuses, before anything is allocated, a map whose texels need more
+    /// than `limit` bytes, saying how much it would need.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParams`] with both figures.
+    pub fn check_memory(&self, limit: u64) -> Result<()> {
+        let need = self.texel_bytes();
+        if need > limit {
+            return Err(Error::InvalidParams(format!(
+                "a {}x{} map needs {} of memory for its texels, more than the {} available",
+                self.width,
+                self.height,
+                crate::human_bytes(need),
+                crate::human_bytes(limit)
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Time spent in each stage of a bake, in milliseconds.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct BakeTimings {
+    /// Projections and owner map (reused by re-bakes at the same size).
+    pub setup_ms: f64,
+    /// Computing the owned texels: rasterizing (CPU, GPU) or casting (ray).
+    pub raster_ms: f64,
+}
+
+impl BakeTimings {
+    /// The whole bake.
+    #[must_use]
+    pub fn total_ms(&self) -> f64 {
+        self.setup_ms + self.raster_ms
+    }
+}
+
+/// A finished bake: the map, and what the report needs.
+#[derive(Clone, Debug)]
+pub struct Bake {
+    /// The backend that baked it.
+    pub backend: Backend,
+    /// Whether the culling tree found the candidates.
+    pub used_tree: bool,
+    /// The per-texel result.
+    pub map: TexelMap,
+    /// Texel counts, overlap included.
+    pub counts: TexelCounts,
+    /// Low triangles skipped, by reason.
+    pub low_skips: LowSkips,
+    /// Stage timings.
+    pub timings: BakeTimings,
+    /// The GPU backend's own report, when it baked.
+    pub gpu: Option<GpuReport>,
+    /// The oracle's own report, when it baked.
+    pub ray: Option<RayReport>,
+}
+
+/// Bakes one pair again and again: the culling tree is built once, and the
+/// low set-up is kept for re-bakes at the same size (the paper's point about
+/// interactive tuning).
+pub struct Baker {
+    pair: Arc<Pair>,
+    tree: Option<Tree>,
+    kind: TreeKind,
+    tree_ms: f64,
+    setup: Mutex<Option<Arc<LowSetup>>>,
+    oracle: OnceLock<backend::ray::RayOracle>,
+    #[cfg(feature = "gpu")]
+    gpu: OnceLock<Arc<backend::gpu::Gpu>>,
+}
+
+impl std::fmt::Debug for Baker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Baker")
+            .field("tree", &self.kind)
+            .field("high", &self.pair.high.tris.len())
+            .field("low", &self.pair.low.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Baker {
+    /// Builds the culling tree of `kind` for `pair`.
+    #[must_use]
+    pub fn new(pair: impl Into<Arc<Pair>>, kind: TreeKind) -> Baker {
+        let pair = pair.into();
+        let start = Instant::now();
+        let tree = Tree::build(&pair.high, kind);
+        Baker {
+            tree_ms: ms(start),
+            pair,
+            tree,
+            kind,
+            setup: Mutex::new(None),
+            oracle: OnceLock::new(),
+            #[cfg(feature = "gpu")]
+            gpu: OnceLock::new(),
+        }
+    }
+
+    /// The pair being baked.
+    #[must_use]
+    pub fn pair(&self) -> &Pair {
+        &self.pair
+    }
+
+    /// The culling tree, if one was built.
+    #[must_use]
+    pub fn tree(&self) -> Option<&Tree> {
+        self.tree.as_ref()
+    }
+
+    /// The kind of tree asked for.
+    #[must_use]
+    pub fn tree_kind(&self) -> TreeKind {
+        self.kind
+    }
+
+    /// Milliseconds it took to build the tree.
+    #[must_use]
+    pub fn tree_ms(&self) -> f64 {
+        self.tree_ms
+    }
+
+    /// The low set-up for a size, from the cache or fresh.
+    #[must_use]
+    pub fn low_setup(&self, width: u32, height: u32) -> Arc<LowSetup> {
+        let mut cache = self.setup.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(s) = cache.as_ref() {
+            if s.width == width && s.height == height {
+                return Arc::clone(s);
+            }
+        }
+        let s = Arc::new(LowSetup::new(&self.pair.low, width, height));
+        *cache = Some(Arc::clone(&s));
+        s
+    }
+
+    /// Drops the cached low set-up, so that the next bake builds its own
+    /// (what a first bake at a size costs, as the table measures it).
+    pub fn forget_setup(&self) {
+        *self.setup.lock().unwrap_or_else(|e| e.into_inner()) = None;
+    }
+
+    /// The GPU device the GPU backends use: the one given to
+    /// [`Baker::use_gpu`], else the default adapter, acquired once.
+    ///
+    /// # Errors
+    /// [`Error::Gpu`] when there is no adapter.
+    #[cfg(feature = "gpu")]
+    pub fn gpu(&self) -> Result<&Arc<backend::gpu::Gpu>> {
+        if let Some(g) = self.gpu.get() {
+            return Ok(g);
+        }
+        let g = Arc::new(backend::gpu::Gpu::acquire()?);
+        Ok(self.gpu.get_or_init(|| g))
+    }
+
+    /// Bakes on `gpu` rather than on a device of the baker's own; `false`
+    /// when the baker already has one.
+    #[cfg(feature = "gpu")]
+    pub fn use_gpu(&self, gpu: Arc<backend::gpu::Gpu>) -> bool {
+        self.gpu.set(gpu).is_ok()
+    }
+
+    /// Bakes with the CPU reference.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParams`] when the parameters are out of range.
+    pub fn bake(&self, params: &BakeParams) -> Result<Bake> {
+        self.bake_with(Backend::Cpu, params)
+    }
+
+    /// Bakes with `backend`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParams`] when the parameters are out of range;
+    /// [`Error::Gpu`] when a GPU backend has no device or the device fails.
+    pub fn bake_with(&self, backend: Backend, params: &BakeParams) -> Result<Bake> {
+        self.bake_with_progress(backend, params, &|_| {})
+    }
+
+    /// Bakes with `backend`, calling `progress(n)` as low triangles finish
+    /// (from worker threads; the CPU backend only).
+    ///
+    /// # Errors
+    /// As [`Baker::bake_with`].
+    pub fn bake_with_progress(
+        &self,
+        backend: Backend,
+        params: &BakeParams,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Result<Bake> {
+        params.validate()?;
+        match params.threads {
+            Some(n) => rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| Error::InvalidParams(format!("cannot start {n} threads: {e}")))?
+                .install(|| self.run(backend, params, progress)),
+            None => self.run(backend, params, progress),
+        }
+    }
+
+    fn run(
+        &self,
+        backend: Backend,
+        params: &BakeParams,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Result<Bake> {
+        let start = Instant::now();
+        let setup = self.low_setup(params.width, params.height);
+        let setup_ms = ms(start);
+        let used_tree = params.use_tree && self.tree.is_some() && backend.uses_tree();
+        let job = Job {
+            high: &self.pair.high,
+            setup: &setup,
+            tree: self.tree.as_ref().filter(|_| used_tree),
+            max_dist: params.max_dist,
+            cull_backfaces: params.cull_backfaces,
+            progress,
+        };
+        let start = Instant::now();
+        let (map, gpu, ray, overlap) = match backend {
+            Backend::Cpu => (backend::cpu::bake(&job), None, None, setup.overlap),
+            Backend::Gpu(mode) => {
+                let (m, report, overlap) = self.bake_gpu(mode, &job)?;
+                (m, Some(report), None, overlap)
+            }
+            Backend::Ray(walk) => {
+                let (m, report) = self.bake_ray(walk, &job);
+                (m, None, Some(report), setup.overlap)
+            }
+        };
+        let mut counts = map.counts();
+        counts.overlap = overlap;
+        Ok(Bake {
+            backend,
+            used_tree,
+            map,
+            counts,
+            low_skips: setup.skips(),
+            timings: BakeTimings {
+                setup_ms,
+                raster_ms: ms(start),
+            },
+            gpu,
+            ray,
+        })
+    }
+
+    #[cfg(feature = "gpu")]
+    fn bake_gpu(
+        &self,
+        mode: backend::GpuMode,
+        job: &Job<'_>,
+    ) -> Result<(TexelMap, GpuReport, u64)> {
+        let gpu = self.gpu()?;
+        let g = backend::gpu::bake(gpu, mode, job)?;
+        let report = GpuReport {
+            adapter: gpu.describe(),
+            mode: Backend::Gpu(mode).label().into(),
+            timings_ms: g.timings,
+        };
+        Ok((g.map, report, g.overlap))
+    }
+
+    #[cfg(not(feature = "gpu"))]
+    fn bake_gpu(&self, _: backend::GpuMode, _: &Job<'_>) -> Result<(TexelMap, GpuReport, u64)> {
+        Err(Error::Gpu(
+            "this build of dispbake has no GPU backend (cargo feature `gpu`)".into(),
+        ))
+    }
+
+    fn bake_ray(&self, walk: backend::RayWalk, job: &Job<'_>) -> (TexelMap, RayReport) {
+        let start = Instant::now();
+        let mut bvh_ms = 0.0;
+        let oracle = self.oracle.get_or_init(|| {
+            let o = backend::ray::RayOracle::build(job.high);
+            bvh_ms = ms(start);
+            o
+        });
+        let start = Instant::now();
+        let (map, rays) = oracle.bake(walk, job.high, job.setup, job.max_dist, job.cull_backfaces);
+        let report = RayReport {
+            bvh_ms,
+            rays,
+            cast_ms: ms(start),
+        };
+        (map, report)
+    }
+}
+
+/// Milliseconds since `start`.
+pub(crate) fn ms(start: Instant) -> f64 {
+    start.elapsed().as_secs_f64() * 1e3
+}

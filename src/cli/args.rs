@@ -1,0 +1,229 @@
+//! The command line's arguments: what each subcommand and option means
+//! (`--help` shows these comments).
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use dispbake::Backend;
+
+/// Bakes displacement maps from a detailed mesh onto a simplified mesh with
+/// UVs, by projecting the detailed mesh along each low triangle's normal
+/// (Tisevich and Ignatenko, 2005).
+#[derive(Parser)]
+#[command(version, about, long_about = None)]
+pub(crate) struct Cli {
+    #[command(subcommand)]
+    pub(crate) command: Command,
+}
+
+#[derive(Subcommand)]
+pub(crate) enum Command {
+    /// Bake a displacement map. Without --high and --low, bakes the built-in
+    /// Sphere sample (262144 high, 16384 low triangles).
+    Bake(BakeArgs),
+    /// Bake with two or more backends and measure how far they differ,
+    /// against the bounds of SPEC 9. Exits with status 2 when a pair is out
+    /// of bounds. Without --high and --low, compares on the Sphere sample.
+    Compare(CompareArgs),
+    /// Rebuild a detailed mesh from a low mesh and its displacement map:
+    /// each low triangle tessellated to texel density, each vertex moved
+    /// along the face normal by the bilinearly sampled map. With --high,
+    /// also measure it against the detailed mesh (SPEC 10).
+    Reconstruct(ReconstructArgs),
+    /// Reproduce the paper's Table 1 (SPEC 11) on this machine: tree build
+    /// and bakes with and without the tree at 512 and 2048, for the Sphere,
+    /// the Sword (a generated stand-in) and the bunny, on the CPU with the
+    /// octree, the BVH and no tree, and on the GPU; writes table1.md and
+    /// table1.json.
+    Table(TableArgs),
+}
+
+/// The meshes and the map's `D`, shared by `bake` and `compare`.
+#[derive(Args)]
+pub(crate) struct PairArgs {
+    /// The detailed mesh (.obj, .gltf, .glb, .ply).
+    #[arg(long, requires = "low")]
+    pub(crate) high: Option<PathBuf>,
+    /// The simplified mesh, with UVs (.obj, .gltf, .glb, .ply).
+    #[arg(long, requires = "high")]
+    pub(crate) low: Option<PathBuf>,
+    /// D: the largest displacement looked for, in world units [default: 2%
+    /// of the high mesh's bounding-box diagonal].
+    #[arg(long = "max-dist", value_name = "D", allow_negative_numbers = true)]
+    pub(crate) max_dist: Option<f64>,
+    /// Ignore high triangles facing away from the low triangle.
+    #[arg(long)]
+    pub(crate) cull_backfaces: bool,
+}
+
+#[derive(Args)]
+pub(crate) struct BakeArgs {
+    #[command(flatten)]
+    pub(crate) pair: PairArgs,
+    /// Map size in texels (width and height).
+    #[arg(long, default_value_t = 1024)]
+    pub(crate) size: u32,
+    /// Map width, overriding --size.
+    #[arg(long)]
+    pub(crate) width: Option<u32>,
+    /// Map height, overriding --size.
+    #[arg(long)]
+    pub(crate) height: Option<u32>,
+    /// The culling tree; the map is the same bit for bit.
+    #[arg(long, value_enum, default_value_t = TreeName::Octree, conflicts_with = "no_tree")]
+    pub(crate) tree: TreeName,
+    /// Bake brute force over every high triangle, without the culling tree
+    /// (same result, much slower).
+    #[arg(long)]
+    pub(crate) no_tree: bool,
+    /// Rings of texels to fill around the islands (0 turns padding off).
+    #[arg(long, default_value_t = 16)]
+    pub(crate) padding: u32,
+    /// Worker threads [default: one per core].
+    #[arg(long)]
+    pub(crate) threads: Option<usize>,
+    /// Refuse maps whose texels need more memory than this many GiB
+    /// [default: the memory the system has available].
+    #[arg(long, value_name = "GIB")]
+    pub(crate) max_memory: Option<f64>,
+    /// Which backend bakes.
+    #[arg(long, value_enum, default_value_t = BakeBackend::Cpu)]
+    pub(crate) backend: BakeBackend,
+    /// Also write owner.exr, winner.exr (u32, 4294967295 for none) and
+    /// hit.png (black: empty, grey: miss, white: hit).
+    #[arg(long)]
+    pub(crate) maps: bool,
+    /// Also measure the map (SPEC 10): reconpub(crate) struct the high mesh from the
+    /// low mesh and the padded map and report the distances both ways, and
+    /// the coverage loss, with a picture of it (coverage.png).
+    #[arg(long)]
+    pub(crate) quality: bool,
+    /// Output folder; created if missing.
+    #[arg(long, default_value = "out")]
+    pub(crate) out: PathBuf,
+}
+
+/// A culling tree as the command line names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub(crate) enum TreeName {
+    /// The paper's octree.
+    Octree,
+    /// A bounding volume hierarchy.
+    Bvh,
+}
+
+/// A backend `bake` can use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub(crate) enum BakeBackend {
+    /// The CPU reference.
+    Cpu,
+    /// The GPU with 32-bit shader floats, any adapter.
+    Gpu,
+    /// The GPU with 64-bit shader floats, bit for bit with cpu.
+    GpuExact,
+}
+
+#[derive(Args)]
+pub(crate) struct CompareArgs {
+    #[command(flatten)]
+    pub(crate) pair: PairArgs,
+    /// Map size in texels.
+    #[arg(long, default_value_t = 256)]
+    pub(crate) size: u32,
+    /// Backends, comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu,gpu")]
+    pub(crate) backends: Vec<BackendName>,
+    /// Output folder for compare.json and the difference pictures.
+    #[arg(long, default_value = "out")]
+    pub(crate) out: PathBuf,
+}
+
+/// A backend as `compare` names it: the library's backend, and whether it
+/// uses the culling tree.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub(crate) enum BackendName {
+    Cpu,
+    CpuNotree,
+    Gpu,
+    GpuExact,
+    GpuNotree,
+    GpuExactNotree,
+    /// The ray-cast oracle.
+    Ray,
+}
+
+impl BackendName {
+    pub(crate) fn backend(self) -> (Backend, bool) {
+        match self {
+            BackendName::Cpu => (Backend::Cpu, true),
+            BackendName::CpuNotree => (Backend::Cpu, false),
+            BackendName::Gpu => (Backend::GPU, true),
+            BackendName::GpuNotree => (Backend::GPU, false),
+            BackendName::GpuExact => (Backend::GPU_EXACT, true),
+            BackendName::GpuExactNotree => (Backend::GPU_EXACT, false),
+            BackendName::Ray => (Backend::RAY, true),
+        }
+    }
+
+    pub(crate) fn label(self) -> String {
+        let (b, tree) = self.backend();
+        let notree = if tree || !b.uses_tree() {
+            ""
+        } else {
+            "-notree"
+        };
+        format!("{}{notree}", b.label())
+    }
+}
+
+#[derive(Args)]
+pub(crate) struct ReconstructArgs {
+    /// The simplified mesh the map was baked onto, with UVs.
+    #[arg(long)]
+    pub(crate) low: PathBuf,
+    /// The displacement map (OpenEXR, world units, as `bake` writes it).
+    #[arg(long)]
+    pub(crate) map: PathBuf,
+    /// The reconstructed mesh to write (Wavefront OBJ).
+    #[arg(long)]
+    pub(crate) out: PathBuf,
+    /// The detailed mesh: print the RMS and largest distance between it and
+    /// the reconstruction, both ways, as fractions of its bounding-box
+    /// diagonal.
+    #[arg(long)]
+    pub(crate) high: Option<PathBuf>,
+    /// Where to write those figures as JSON [default: next to --out, with
+    /// the extension .quality.json].
+    #[arg(long, requires = "high")]
+    pub(crate) json: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub(crate) struct TableArgs {
+    /// Output folder.
+    #[arg(long, default_value = "reports")]
+    pub(crate) out: PathBuf,
+    /// Where the bunny's files are [default: $DISPBAKE_MESHES, else the
+    /// repository's tests/data].
+    #[arg(long)]
+    pub(crate) meshes: Option<PathBuf>,
+    /// Timed runs per cell, after a warm-up (cells slower than 10 s are
+    /// one run).
+    #[arg(long, default_value_t = 5)]
+    pub(crate) repeats: usize,
+    /// A smoke test: one timed run per cell, no GPU bakes without the tree.
+    #[arg(long)]
+    pub(crate) quick: bool,
+    /// Leave out the GPU rows.
+    #[arg(long)]
+    pub(crate) no_gpu: bool,
+    /// Also measure how the cost grows: bake time against map size (256 to
+    /// 8192, on the bunny) and against the Sphere family's high triangle
+    /// count (2^14 to 2^22), with and without the tree, as log-log plots
+    /// (scaling-*.png, .svg) and scaling.md.
+    #[arg(long)]
+    pub(crate) scaling: bool,
+    /// With --scaling, only the scaling runs.
+    #[arg(long, requires = "scaling")]
+    pub(crate) only_scaling: bool,
+}

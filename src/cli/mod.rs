@@ -1,0 +1,4 @@
+//! The command line's own parts (the binary only; the library has none of
+//! this).
+
+pub(crate) mod args;

@@ -1,0 +1,306 @@
+//! The shape both culling trees share: nodes whose triangles are one
+//! contiguous run, boxes as `f64` centres and half extents, and the one
+//! prism query, statistics and validation that serve either builder
+//! ([`super::octree`], [`super::bvh`]).
+
+use serde::Serialize;
+
+use super::{Prism, Side};
+use crate::input::HighMesh;
+
+/// Which culling structure to build.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TreeKind {
+    /// The paper's octree.
+    Octree,
+    /// A bounding volume hierarchy (obvhs): the same bits, another shape.
+    Bvh,
+    /// No tree: every bake is brute force.
+    None,
+}
+
+impl TreeKind {
+    /// The name reports and the command line use.
+    #[must_use]
+    pub fn label(self) -> &'static str {
+        match self {
+            TreeKind::Octree => "octree",
+            TreeKind::Bvh => "bvh",
+            TreeKind::None => "none",
+        }
+    }
+}
+
+/// One node. Its triangles are the run `start..end` of the tree's arrays;
+/// an inner node's `count` children are the nodes `first..first + count`,
+/// whose runs split its own in order. A leaf has no children.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Node {
+    pub(crate) centre: [f64; 3],
+    pub(crate) half: [f64; 3],
+    pub(crate) first: u32,
+    pub(crate) count: u32,
+    pub(crate) start: u32,
+    pub(crate) end: u32,
+}
+
+impl Node {
+    pub(crate) fn is_leaf(&self) -> bool {
+        self.count == 0
+    }
+
+    pub(crate) fn children(&self) -> std::ops::Range<u32> {
+        self.first..self.first + self.count
+    }
+
+    pub(crate) fn run(&self) -> std::ops::Range<usize> {
+        self.start as usize..self.end as usize
+    }
+}
+
+/// A culling tree over the high triangles, built once per pair.
+#[derive(Clone, Debug)]
+pub struct Tree {
+    pub(crate) kind: TreeKind,
+    pub(crate) nodes: Vec<Node>,
+    /// Triangle corners in tree order.
+    pub(crate) tris: Vec<[[f32; 3]; 3]>,
+    /// Index in the `HighMesh` arrays of each triangle in tree order.
+    pub(crate) index: Vec<u32>,
+}
+
+/// Sizes of a built tree, for reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct TreeStats {
+    /// `octree` or `bvh`.
+    pub kind: TreeKind,
+    /// All nodes.
+    pub nodes: usize,
+    /// Leaves.
+    pub leaves: usize,
+    /// Deepest level (the root is 0).
+    pub depth: usize,
+    /// Triangles stored.
+    pub triangles: usize,
+}
+
+impl Tree {
+    /// Builds a tree of `kind` over every triangle of `high`; `None` for
+    /// [`TreeKind::None`].
+    #[must_use]
+    pub fn build(high: &HighMesh, kind: TreeKind) -> Option<Tree> {
+        match kind {
+            TreeKind::Octree => Some(super::octree::build(high)),
+            TreeKind::Bvh => Some(super::bvh::build(high)),
+            TreeKind::None => None,
+        }
+    }
+
+    /// Which builder made it.
+    #[must_use]
+    pub fn kind(&self) -> TreeKind {
+        self.kind
+    }
+
+    /// Calls `f(corners, k)` for every triangle that may project onto the
+    /// prism's triangle: those in nodes not wholly outside a plane, and not
+    /// themselves wholly outside one. `k` indexes the `HighMesh` arrays; the
+    /// input index is `high.ids[k]`.
+    #[inline]
+    pub fn query(&self, prism: &Prism, mut f: impl FnMut(&[[f32; 3]; 3], u32)) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let mut stack = Vec::with_capacity(64);
+        stack.push(0u32);
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n as usize];
+            match prism.classify(node.centre, node.half) {
+                Side::Outside => {}
+                Side::Inside => {
+                    for t in node.run() {
+                        f(&self.tris[t], self.index[t]);
+                    }
+                }
+                Side::Partial if node.is_leaf() => {
+                    for t in node.run() {
+                        if prism.may_touch(&self.tris[t]) {
+                            f(&self.tris[t], self.index[t]);
+                        }
+                    }
+                }
+                // The first child is popped first.
+                Side::Partial => stack.extend(node.children().rev()),
+            }
+        }
+    }
+
+    /// Node, leaf and triangle counts.
+    #[must_use]
+    pub fn stats(&self) -> TreeStats {
+        let mut depth = vec![0usize; self.nodes.len()];
+        let (mut leaves, mut max_depth) = (0, 0);
+        for (i, n) in self.nodes.iter().enumerate() {
+            max_depth = max_depth.max(depth[i]);
+            if n.is_leaf() {
+                leaves += 1;
+            }
+            for c in n.children() {
+                depth[c as usize] = depth[i] + 1;
+            }
+        }
+        TreeStats {
+            kind: self.kind,
+            nodes: self.nodes.len(),
+            leaves,
+            depth: max_depth,
+            triangles: self.tris.len(),
+        }
+    }
+
+    /// Checks the invariants: every triangle of `high` stored exactly once
+    /// with its own corners, each inner node's run split in order among
+    /// its 2 to 8 children, every box holding its triangles.
+    ///
+    /// # Errors
+    /// What is broken, in words.
+    pub fn validate(&self, high: &HighMesh) -> Result<(), String> {
+        self.validate_triangles(high)?;
+        for (i, n) in self.nodes.iter().enumerate() {
+            if n.start > n.end || n.end as usize > self.tris.len() {
+                return Err(format!("node {i} has run {}..{}", n.start, n.end));
+            }
+            if !n.is_leaf() {
+                if !(2..=8).contains(&n.count) || n.end as usize > self.tris.len() {
+                    return Err(format!("inner node {i} has {} children", n.count));
+                }
+                let mut at = n.start;
+                for c in n.children() {
+                    let ch = self
+                        .nodes
+                        .get(c as usize)
+                        .ok_or(format!("node {i}: child {c} out of range"))?;
+                    if ch.start != at {
+                        return Err(format!("node {i}: children do not split its run"));
+                    }
+                    at = ch.end;
+                }
+                if at != n.end {
+                    return Err(format!("node {i}: children do not split its run"));
+                }
+            }
+            if self.tris[n.run()].iter().flatten().any(|p| outside(n, p)) {
+                return Err(format!("node {i}: box misses a corner"));
+            }
+        }
+        if let Some(root) = self.nodes.first() {
+            if root.run() != (0..self.tris.len()) {
+                return Err("the root does not hold every triangle".into());
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_triangles(&self, high: &HighMesh) -> Result<(), String> {
+        if self.tris.len() != self.index.len() {
+            return Err("corners and indices differ in length".into());
+        }
+        let mut seen = vec![false; high.tris.len()];
+        for (t, &k) in self.index.iter().enumerate() {
+            let slot = seen
+                .get_mut(k as usize)
+                .ok_or(format!("triangle index {k} out of range"))?;
+            if std::mem::replace(slot, true) {
+                return Err(format!("triangle {k} stored twice"));
+            }
+            if self.tris[t] != high.tris[k as usize] {
+                return Err(format!("triangle {k} stored with other corners"));
+            }
+        }
+        match seen.iter().position(|s| !s) {
+            Some(k) => Err(format!("triangle {k} missing")),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Whether corner `p` lies outside the node's box. Centre and half extent
+/// round in `f64` when the box's ends differ by more than 2^29 in
+/// magnitude: a relative slack covers that.
+fn outside(n: &Node, p: &[f32; 3]) -> bool {
+    (0..3).any(|k| {
+        let slack = 1e-12 * (n.centre[k].abs() + n.half[k]);
+        (p[k] as f64 - n.centre[k]).abs() > n.half[k] + slack
+    })
+}
+
+/// A node box from `f32` corners, exact in `f64`.
+pub(crate) fn query_box(lo: [f32; 3], hi: [f32; 3]) -> ([f64; 3], [f64; 3]) {
+    (
+        [0, 1, 2].map(|k| 0.5 * (lo[k] as f64 + hi[k] as f64)),
+        [0, 1, 2].map(|k| 0.5 * (hi[k] as f64 - lo[k] as f64)),
+    )
+}
+
+/// The tight box of a set of corners.
+pub(crate) fn corner_box<'a>(
+    corners: impl IntoIterator<Item = &'a [f32; 3]>,
+) -> ([f32; 3], [f32; 3]) {
+    let mut b = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+    for p in corners {
+        for k in 0..3 {
+            b.0[k] = b.0[k].min(p[k]);
+            b.1[k] = b.1[k].max(p[k]);
+        }
+    }
+    b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::samples;
+
+    fn trees() -> (HighMesh, Vec<Tree>) {
+        let (high, low) = samples::random_pair(3, 4, 500);
+        let high = crate::Pair::new(&high, &low).unwrap().high;
+        let trees = [TreeKind::Octree, TreeKind::Bvh]
+            .map(|k| Tree::build(&high, k).unwrap())
+            .into();
+        (high, trees)
+    }
+
+    #[test]
+    fn validate_accepts_built_trees() {
+        let (high, trees) = trees();
+        for t in &trees {
+            t.validate(&high).unwrap();
+            assert_eq!(t.stats().triangles, high.tris.len());
+        }
+    }
+
+    #[test]
+    fn validate_catches_a_shrunken_box() {
+        let (high, trees) = trees();
+        for mut t in trees {
+            let leaf = t.nodes.iter().position(|n| n.is_leaf() && n.end > n.start);
+            t.nodes[leaf.unwrap()].half = [0.0; 3];
+            assert!(t.validate(&high).unwrap_err().contains("misses a corner"));
+        }
+    }
+
+    #[test]
+    fn validate_catches_a_lost_or_doubled_triangle() {
+        let (high, trees) = trees();
+        for t in &trees {
+            let mut bad = t.clone();
+            bad.index[1] = bad.index[0];
+            assert!(bad.validate(&high).unwrap_err().contains("twice"));
+            let mut bad = t.clone();
+            let inner = bad.nodes.iter().position(|n| !n.is_leaf()).unwrap();
+            bad.nodes[inner].end -= 1;
+            assert!(bad.validate(&high).is_err());
+        }
+    }
+}

@@ -1,0 +1,376 @@
+//! The outputs of a bake (SPEC 8): padding, the encoders (OpenEXR, 16-bit
+//! PNG, JSON), and writing the files of one bake as one set, so that an
+//! interrupted or failed run leaves the previous set as it was.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::limits::NONE;
+use crate::map::TexelMap;
+
+impl TexelMap {
+    /// The displacement image with `passes` rings of padding: each pass
+    /// gives every empty (unowned) texel next to a filled one the mean of
+    /// its filled 8-neighbours. Owned texels are never changed; misses keep
+    /// 0 and are not spread.
+    #[must_use]
+    pub fn padded(&self, passes: u32) -> Vec<f32> {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let mut img = self.displacement_f32();
+        let mut filled: Vec<bool> = self.winner.iter().map(|&x| x != NONE).collect();
+        for _ in 0..passes {
+            let (prev, prev_filled) = (img.clone(), filled.clone());
+            let changed: usize = img
+                .par_chunks_mut(w)
+                .zip(filled.par_chunks_mut(w))
+                .enumerate()
+                .map(|(y, (row, frow))| {
+                    let mut changed = 0;
+                    for x in 0..w {
+                        let t = y * w + x;
+                        if prev_filled[t] || self.owner[t] != NONE {
+                            continue;
+                        }
+                        let (mut sum, mut n) = (0.0f64, 0u32);
+                        for dy in [-1i64, 0, 1] {
+                            for dx in [-1i64, 0, 1] {
+                                let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                                if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                                    continue;
+                                }
+                                let u = ny as usize * w + nx as usize;
+                                if prev_filled[u] {
+                                    sum += prev[u] as f64;
+                                    n += 1;
+                                }
+                            }
+                        }
+                        if n > 0 {
+                            row[x] = (sum / n as f64) as f32;
+                            frow[x] = true;
+                            changed += 1;
+                        }
+                    }
+                    changed
+                })
+                .sum();
+            if changed == 0 {
+                break;
+            }
+        }
+        img
+    }
+}
+
+/// The 16-bit PNG value of a displacement (SPEC 8):
+/// `round((d + D) / (2 D) * 65535)`, clamped to the range.
+#[must_use]
+pub fn png16_value(d: f32, max_dist: f64) -> u16 {
+    ((d as f64 + max_dist) / (2.0 * max_dist) * 65535.0)
+        .round()
+        .clamp(0.0, 65535.0) as u16
+}
+
+/// Encodes a single-channel `f32` image as OpenEXR (channel `Y`).
+///
+/// # Errors
+/// When the encoder fails.
+pub fn encode_exr(width: u32, height: u32, data: &[f32]) -> Result<Vec<u8>, String> {
+    use exr::prelude::*;
+    let channel = AnyChannel::new("Y", FlatSamples::F32(data.to_vec()));
+    let layer = Layer::new(
+        (width as usize, height as usize),
+        LayerAttributes::named("displacement"),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(SmallVec::from_vec(vec![channel])),
+    );
+    let image = Image::from_layer(layer);
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    image
+        .write()
+        .to_buffered(&mut bytes)
+        .map_err(|e| e.to_string())?;
+    Ok(bytes.into_inner())
+}
+
+/// Encodes a single-channel `u32` image as OpenEXR (channel `Y`); used for
+/// the owner and winner maps, with `u32::MAX` for none.
+///
+/// # Errors
+/// When the encoder fails.
+pub fn encode_exr_u32(
+    width: u32,
+    height: u32,
+    name: &str,
+    data: &[u32],
+) -> Result<Vec<u8>, String> {
+    use exr::prelude::*;
+    let channel = AnyChannel::new("Y", FlatSamples::U32(data.to_vec()));
+    let layer = Layer::new(
+        (width as usize, height as usize),
+        LayerAttributes::named(name),
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(SmallVec::from_vec(vec![channel])),
+    );
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    Image::from_layer(layer)
+        .write()
+        .to_buffered(&mut bytes)
+        .map_err(|e| e.to_string())?;
+    Ok(bytes.into_inner())
+}
+
+/// Encodes a 16-bit greyscale PNG.
+///
+/// # Errors
+/// When the encoder fails.
+pub fn encode_png16(width: u32, height: u32, data: &[u16]) -> Result<Vec<u8>, String> {
+    let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(width, height, data.to_vec())
+        .ok_or("buffer size does not match the image")?;
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut bytes, image::ImageFormat::Png)
+        .map_err(|e| e.to_string())?;
+    Ok(bytes.into_inner())
+}
+
+/// Encodes an 8-bit RGB PNG.
+///
+/// # Errors
+/// When the encoder fails.
+pub fn encode_png_rgb(width: u32, height: u32, data: &[u8]) -> Result<Vec<u8>, String> {
+    let img = image::RgbImage::from_raw(width, height, data.to_vec())
+        .ok_or("buffer size does not match the image")?;
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut bytes, image::ImageFormat::Png)
+        .map_err(|e| e.to_string())?;
+    Ok(bytes.into_inner())
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and
+/// a rename, so that `path` is either the old file or the whole new one.
+///
+/// # Errors
+/// [`Error::Output`] naming the file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let fail = |e: &dyn std::fmt::Display| Error::Output {
+        path: path.into(),
+        message: e.to_string(),
+    };
+    let tmp = temp_name(path);
+    let result = (|| -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(fail(&e));
+    }
+    Ok(())
+}
+
+/// The temporary name [`write_atomic`] uses beside `path`.
+#[must_use]
+pub fn temp_name(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+}
+
+/// Serializes `value` as pretty JSON.
+///
+/// # Errors
+/// [`Error::Output`] naming `path` when it cannot be serialized.
+pub fn json_bytes(path: &Path, value: &impl serde::Serialize) -> Result<Vec<u8>> {
+    serde_json::to_vec_pretty(value).map_err(|e| Error::Output {
+        path: path.into(),
+        message: e.to_string(),
+    })
+}
+
+/// The files of one run, encoded in memory and written together: each to
+/// a temporary name first, then every destination checked replaceable,
+/// then the old files moved aside and the new ones renamed in; a failure
+/// at any step puts the old set back and leaves no temporary file.
+#[derive(Debug, Default)]
+pub struct OutputSet {
+    files: Vec<(String, Vec<u8>)>,
+}
+
+impl OutputSet {
+    /// An empty set.
+    #[must_use]
+    pub fn new() -> OutputSet {
+        OutputSet::default()
+    }
+
+    /// Adds a file, by its name in the output folder.
+    pub fn add(&mut self, name: impl Into<String>, bytes: Vec<u8>) {
+        self.files.push((name.into(), bytes));
+    }
+
+    /// Adds a file whose encoder may fail, naming it in the error.
+    ///
+    /// # Errors
+    /// [`Error::Output`] naming `dir/name` with the encoder's message.
+    pub fn encode(
+        &mut self,
+        dir: &Path,
+        name: &str,
+        bytes: std::result::Result<Vec<u8>, String>,
+    ) -> Result<()> {
+        let bytes = bytes.map_err(|message| Error::Output {
+            path: dir.join(name),
+            message,
+        })?;
+        self.add(name, bytes);
+        Ok(())
+    }
+
+    /// The names of the files, in the order added.
+    #[must_use]
+    pub fn names(&self) -> Vec<String> {
+        self.files.iter().map(|(n, _)| n.clone()).collect()
+    }
+
+    /// Writes every file into `dir` as one set.
+    ///
+    /// # Errors
+    /// [`Error::Output`] naming the file at fault; the folder then holds
+    /// what it held before.
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        let dests: Vec<PathBuf> = self.files.iter().map(|(n, _)| dir.join(n)).collect();
+        let temps: Vec<PathBuf> = dests.iter().map(|d| temp_name(d)).collect();
+        let olds: Vec<PathBuf> = dests.iter().map(|d| backup_name(d)).collect();
+        let clean = |paths: &[PathBuf]| {
+            for p in paths {
+                let _ = std::fs::remove_file(p);
+            }
+        };
+        let fail = |path: &Path, e: &dyn std::fmt::Display| Error::Output {
+            path: path.into(),
+            message: e.to_string(),
+        };
+        for ((_, bytes), tmp) in self.files.iter().zip(&temps) {
+            if let Err(e) = write_synced(tmp, bytes) {
+                clean(&temps);
+                return Err(fail(tmp, &e));
+            }
+        }
+        for d in &dests {
+            if let Err(message) = replaceable(d) {
+                clean(&temps);
+                return Err(fail(d, &message));
+            }
+        }
+        // Move the old files aside, then the new ones in; undo on failure.
+        let mut moved: Vec<usize> = Vec::new();
+        let mut placed: Vec<usize> = Vec::new();
+        let mut result = Ok(());
+        for (k, d) in dests.iter().enumerate() {
+            if d.exists() {
+                if let Err(e) = std::fs::rename(d, &olds[k]) {
+                    result = Err(fail(d, &e));
+                    break;
+                }
+                moved.push(k);
+            }
+        }
+        if result.is_ok() {
+            for (k, (tmp, d)) in temps.iter().zip(&dests).enumerate() {
+                if let Err(e) = std::fs::rename(tmp, d) {
+                    result = Err(fail(d, &e));
+                    break;
+                }
+                placed.push(k);
+            }
+        }
+        if result.is_err() {
+            for &k in &placed {
+                let _ = std::fs::remove_file(&dests[k]);
+            }
+            for &k in &moved {
+                let _ = std::fs::rename(&olds[k], &dests[k]);
+            }
+        }
+        clean(&temps);
+        clean(&olds);
+        result
+    }
+}
+
+/// Whether `path` can be replaced by a file: absent, or a file (not a
+/// folder) in a folder that exists.
+fn replaceable(path: &Path) -> std::result::Result<(), String> {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.is_dir() => {
+            Err("a folder stands at this name; it cannot be replaced by a file".into())
+        }
+        Ok(_) | Err(_) => Ok(()),
+    }
+}
+
+fn write_synced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut f = std::fs::File::create(path)?;
+    f.write_all(bytes)?;
+    f.sync_all()
+}
+
+/// Where [`OutputSet::write`] keeps an old file while it renames the new
+/// set in.
+fn backup_name(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.{}.old", std::process::id()))
+}
+
+/// The outputs of one bake: the padded displacement as EXR and PNG16, and
+/// with `maps` the owner, winner and hit maps.
+///
+/// # Errors
+/// [`Error::Output`] when an encoder fails.
+pub fn bake_outputs(
+    map: &TexelMap,
+    padded: &[f32],
+    maps: bool,
+    dir: &Path,
+    set: &mut OutputSet,
+) -> Result<()> {
+    let (w, h) = (map.width, map.height);
+    let png: Vec<u16> = padded
+        .par_iter()
+        .map(|&d| png16_value(d, map.max_dist))
+        .collect();
+    set.encode(dir, "displacement.exr", encode_exr(w, h, padded))?;
+    set.encode(dir, "displacement.png", encode_png16(w, h, &png))?;
+    if maps {
+        set.encode(dir, "owner.exr", encode_exr_u32(w, h, "owner", &map.owner))?;
+        set.encode(
+            dir,
+            "winner.exr",
+            encode_exr_u32(w, h, "winner", &map.winner),
+        )?;
+        let hit: Vec<u8> = (0..map.owner.len())
+            .flat_map(|t| {
+                let v = if map.winner[t] != NONE {
+                    255
+                } else if map.owner[t] != NONE {
+                    128
+                } else {
+                    0
+                };
+                [v, v, v]
+            })
+            .collect();
+        set.encode(dir, "hit.png", encode_png_rgb(w, h, &hit))?;
+    }
+    Ok(())
+}
