@@ -6,6 +6,55 @@
 //! edge, a winner difference within 1/256 texel of an edge the two winners
 //! share), and returns a [`Comparison`] that says whether the pair is within
 //! [`Bounds`], with a picture of where the two differ.
+//!
+//! # The rasterizer against the oracle
+//!
+//! SPEC 9 asks the CPU rasterizer and the ray-cast oracle to agree on the
+//! winner on 99.5% of the texels hit by both, with displacements within
+//! `1e-4 D` where winners agree. They compute different things at one scale:
+//! the rasterizer snaps every projected corner to 1/256 texel (SPEC 6) and
+//! keeps the corner depths, the oracle intersects the exact triangles. Two
+//! kinds of texel differ (`reports/ray-vs-cpu-bunny-1024*.png`, yellow and
+//! orange):
+//!
+//! - **Edges of high triangles** (yellow, scattered dots): a texel centre
+//!   within 1/512 texel of an edge two high triangles share is covered by one
+//!   of them after snapping and hit on the other by the ray. The depth there
+//!   is the same surface, so only the winner differs. On the bunny this is
+//!   0.09% of the texels at 1024, 0.42% at 256 (triangles near a texel in
+//!   size); on the Sphere 0.11% at 256. Where texel centres sit exactly on
+//!   high edges (the Sphere's high meridians were aligned with the texel
+//!   columns of a 256 map: 3% of the texels), the snapping and the tie rules
+//!   decide every such texel; the sample's high mesh is therefore turned by
+//!   0.37 of a column, so that the sample measures the maps, not the tie rule.
+//! - **Grazing surfaces** (orange, along curves): the snapped triangle keeps
+//!   the corner depths but moves the corners, so its depth plane moves by the
+//!   depth gradient times the snap. `compare::snap_allowance` derives the
+//!   bound at a texel, `2 D (|a_x| + |a_y|) / 512` with `a` the exact depth
+//!   plane's screen gradient (each corner moves at most 1/512 texel per axis;
+//!   at a covered centre the weights are in `[0, 1]`). It is unbounded on a
+//!   surface seen edge-on, where rasterized depth is ill-conditioned. On the
+//!   bunny 0.27% of the texels at 1024 (7.6% at 256) are beyond `1e-4 D`;
+//!   every one is within `1e-4 D` plus its allowance, which is the bound the
+//!   comparator applies to the CPU/ray pair (and reports the literal share
+//!   beside it). A depth that is wrong for any other reason breaks it: the
+//!   comparator's tests move one texel's depth by the allowance and fail.
+//!
+//! `reports/ray-oracle.md` has the figures at 256, 1024 and 2048.
+//!
+//! **Where the bounds stop meaning anything.** Both the portable and the
+//! ray bounds compare with the CPU's `f64` projection, which is only as good
+//! as its rounding. A low triangle whose screen positions cancel from
+//! magnitudes beyond about 1e12 texels (a UV corner at 1e11 beside others near
+//! 0, a position at 4e11 beside others at 1e-14: fuzzing found both) has
+//! screen positions off by more than a snap unit in `f64` itself; the oracle's
+//! barycentric point is off likewise. There only the exact GPU mode can follow
+//! the CPU (bit for bit, and it does); the fuzz checks apply the portable and
+//! ray bounds only to well-conditioned layouts (`fuzzing::well_conditioned`),
+//! and the snapping allowance carries a few ulps of the projection's
+//! magnitudes so that the milder cases stay covered. Such triangles are
+//! corrupt data in practice; the tree stays conservative for them (the
+//! culling planes' rounding margins scale with the terms that cancel).
 
 use glam::DVec2;
 
@@ -199,9 +248,7 @@ pub fn compare(
         (b.width, b.height),
         "maps of different sizes"
     );
-    let w = a.width as usize;
     let n = a.owner.len();
-    let d = a.max_dist;
     let mut c = Comparison {
         bounds,
         texels: n as u64,
@@ -221,78 +268,10 @@ pub fn compare(
         failures: Vec::new(),
         picture: vec![0; 3 * n],
     };
-    let lookup = |h: u32| {
-        pair.high
-            .ids
-            .binary_search(&h)
-            .ok()
-            .map(|k| pair.high.tris[k])
-    };
+    let maps = Maps { a, b, pair, setup };
     let mut diffs = Vec::new();
     for t in 0..n {
-        let centre = DVec2::new((t % w) as f64 + 0.5, (t / w) as f64 + 0.5);
-        let (oa, ob) = (a.owner[t], b.owner[t]);
-        let (wa, wb) = (a.winner[t], b.winner[t]);
-        let mut colour = [0u8; 3];
-        if oa != NONE || ob != NONE {
-            c.owned += 1;
-            colour = [96, 96, 96];
-            if oa == ob {
-                c.owner_agree += 1;
-            } else {
-                colour = [255, 0, 0];
-                let near = [oa, ob].iter().any(|&o| {
-                    o != NONE
-                        && setup.projections[o as usize]
-                            .as_ref()
-                            .is_ok_and(|lp| near_low_edge(centre, lp, bounds.edge_dist))
-                });
-                if !near {
-                    c.owner_far += 1;
-                }
-            }
-            if (wa == NONE) == (wb == NONE) {
-                c.hit_agree += 1;
-            } else if colour[0] != 255 {
-                colour = [0, 96, 255];
-            }
-        }
-        if wa != NONE && wb != NONE {
-            c.hit_both += 1;
-            if wa == wb {
-                c.winner_agree += 1;
-                let diff =
-                    (a.displacement(t).unwrap_or(0.0) - b.displacement(t).unwrap_or(0.0)).abs();
-                if a.depth[t].to_bits() != b.depth[t].to_bits() {
-                    c.depth_bits_differ += 1;
-                }
-                let tol = bounds.disp_tol * d;
-                let allowance = if bounds.snap_allowance && diff > tol {
-                    lookup(wa).map_or(0.0, |h| snap_allowance(&h, oa, setup, d))
-                } else {
-                    0.0
-                };
-                c.disp_within_plain += (diff <= tol) as u64;
-                if diff <= tol + allowance {
-                    c.disp_within += 1;
-                    if diff > tol && colour == [96, 96, 96] {
-                        colour = [255, 150, 0];
-                    }
-                } else if colour == [96, 96, 96] {
-                    colour = [255, 0, 255];
-                }
-                diffs.push(diff);
-            } else {
-                if colour == [96, 96, 96] {
-                    colour = [255, 220, 0];
-                }
-                let shared =
-                    shared_edge_near(lookup(wa), lookup(wb), oa, setup, centre, bounds.edge_dist);
-                if !shared {
-                    c.winner_far += 1;
-                }
-            }
-        }
+        let colour = maps.texel(&mut c, t, &mut diffs);
         c.picture[3 * t..3 * t + 3].copy_from_slice(&colour);
     }
     diffs.sort_by(f64::total_cmp);
@@ -301,73 +280,173 @@ pub fn compare(
         .get(((diffs.len() as f64 * 0.999).ceil() as usize).saturating_sub(1))
         .copied()
         .unwrap_or(0.0);
-    let share = |num: u64, den: u64| {
-        if den == 0 {
-            1.0
-        } else {
-            num as f64 / den as f64
-        }
-    };
-    let mut fail = |ok: bool, what: String| {
-        if !ok {
-            c.failures.push(what);
-        }
-    };
-    let owner_share = share(c.owner_agree, c.owned);
-    let winner_share = share(c.winner_agree, c.hit_both);
-    let hit_share = share(c.hit_agree, c.owned);
-    let disp_share = share(c.disp_within, c.winner_agree);
-    fail(
-        owner_share >= bounds.owner_agree,
-        format!(
-            "owner agrees on {:.4}% of owned texels",
-            100.0 * owner_share
-        ),
-    );
-    fail(
-        winner_share >= bounds.winner_agree,
-        format!(
-            "winner agrees on {:.4}% of texels hit by both",
-            100.0 * winner_share
-        ),
-    );
-    fail(
-        hit_share >= bounds.hit_agree,
-        format!(
-            "hit/miss agrees on {:.4}% of owned texels",
-            100.0 * hit_share
-        ),
-    );
-    fail(
-        disp_share >= bounds.disp_share,
-        format!(
-            "{:.4}% of displacements within {} D{}",
-            100.0 * disp_share,
-            bounds.disp_tol,
-            if bounds.snap_allowance {
-                " and the snapping allowance"
-            } else {
-                ""
-            }
-        ),
-    );
-    if bounds.exact {
-        fail(
-            c.depth_bits_differ == 0,
-            format!("{} depths differ in their bits", c.depth_bits_differ),
-        );
-    } else if bounds.edge_dist.is_finite() {
-        fail(
-            c.owner_far == 0,
-            format!("{} owner differences away from low UV edges", c.owner_far),
-        );
-        fail(
-            c.winner_far == 0,
-            format!("{} winner differences away from shared edges", c.winner_far),
-        );
-    }
-    c.within_bounds = c.failures.is_empty();
+    c.judge();
     c
+}
+
+/// The two maps under comparison, with what their texels refer to.
+struct Maps<'a> {
+    a: &'a TexelMap,
+    b: &'a TexelMap,
+    pair: &'a Pair,
+    setup: &'a LowSetup,
+}
+
+const AGREE: [u8; 3] = [96, 96, 96];
+
+impl Maps<'_> {
+    fn lookup(&self, h: u32) -> Option<[[f32; 3]; 3]> {
+        let high = &self.pair.high;
+        high.ids.binary_search(&h).ok().map(|k| high.tris[k])
+    }
+
+    /// Counts texel `t` into `c`; its colour in the picture.
+    fn texel(&self, c: &mut Comparison, t: usize, diffs: &mut Vec<f64>) -> [u8; 3] {
+        let (a, b, bounds) = (self.a, self.b, c.bounds);
+        let w = a.width as usize;
+        let centre = DVec2::new((t % w) as f64 + 0.5, (t / w) as f64 + 0.5);
+        let (oa, ob) = (a.owner[t], b.owner[t]);
+        let (wa, wb) = (a.winner[t], b.winner[t]);
+        let mut colour = [0u8; 3];
+        if oa != NONE || ob != NONE {
+            c.owned += 1;
+            colour = AGREE;
+            if oa == ob {
+                c.owner_agree += 1;
+            } else {
+                colour = [255, 0, 0];
+                let near = [oa, ob].iter().any(|&o| {
+                    o != NONE
+                        && self.setup.projections[o as usize]
+                            .as_ref()
+                            .is_ok_and(|lp| near_low_edge(centre, lp, bounds.edge_dist))
+                });
+                c.owner_far += (!near) as u64;
+            }
+            if (wa == NONE) == (wb == NONE) {
+                c.hit_agree += 1;
+            } else if colour[0] != 255 {
+                colour = [0, 96, 255];
+            }
+        }
+        if wa == NONE || wb == NONE {
+            return colour;
+        }
+        c.hit_both += 1;
+        if wa != wb {
+            if colour == AGREE {
+                colour = [255, 220, 0];
+            }
+            let (ha, hb) = (self.lookup(wa), self.lookup(wb));
+            let shared = shared_edge_near(ha, hb, oa, self.setup, centre, bounds.edge_dist);
+            c.winner_far += (!shared) as u64;
+            return colour;
+        }
+        c.winner_agree += 1;
+        let d = a.max_dist;
+        let diff = (a.displacement(t).unwrap_or(0.0) - b.displacement(t).unwrap_or(0.0)).abs();
+        c.depth_bits_differ += (a.depth[t].to_bits() != b.depth[t].to_bits()) as u64;
+        let tol = bounds.disp_tol * d;
+        let allowance = if bounds.snap_allowance && diff > tol {
+            self.lookup(wa)
+                .map_or(0.0, |h| snap_allowance(&h, oa, self.setup, d))
+        } else {
+            0.0
+        };
+        c.disp_within_plain += (diff <= tol) as u64;
+        if diff <= tol + allowance {
+            c.disp_within += 1;
+            if diff > tol && colour == AGREE {
+                colour = [255, 150, 0];
+            }
+        } else if colour == AGREE {
+            colour = [255, 0, 255];
+        }
+        diffs.push(diff);
+        colour
+    }
+}
+
+impl Comparison {
+    /// Checks the counts against the bounds, filling `failures` and
+    /// `within_bounds`.
+    fn judge(&mut self) {
+        let bounds = self.bounds;
+        let share = |num: u64, den: u64| {
+            if den == 0 {
+                1.0
+            } else {
+                num as f64 / den as f64
+            }
+        };
+        let owner_share = share(self.owner_agree, self.owned);
+        let winner_share = share(self.winner_agree, self.hit_both);
+        let hit_share = share(self.hit_agree, self.owned);
+        let disp_share = share(self.disp_within, self.winner_agree);
+        let allowance = if bounds.snap_allowance {
+            " and the snapping allowance"
+        } else {
+            ""
+        };
+        let mut checks = vec![
+            (
+                owner_share >= bounds.owner_agree,
+                format!(
+                    "owner agrees on {:.4}% of owned texels",
+                    100.0 * owner_share
+                ),
+            ),
+            (
+                winner_share >= bounds.winner_agree,
+                format!(
+                    "winner agrees on {:.4}% of texels hit by both",
+                    100.0 * winner_share
+                ),
+            ),
+            (
+                hit_share >= bounds.hit_agree,
+                format!(
+                    "hit/miss agrees on {:.4}% of owned texels",
+                    100.0 * hit_share
+                ),
+            ),
+            (
+                disp_share >= bounds.disp_share,
+                format!(
+                    "{:.4}% of displacements within {} D{allowance}",
+                    100.0 * disp_share,
+                    bounds.disp_tol
+                ),
+            ),
+        ];
+        if bounds.exact {
+            checks.push((
+                self.depth_bits_differ == 0,
+                format!("{} depths differ in their bits", self.depth_bits_differ),
+            ));
+        } else if bounds.edge_dist.is_finite() {
+            checks.push((
+                self.owner_far == 0,
+                format!(
+                    "{} owner differences away from low UV edges",
+                    self.owner_far
+                ),
+            ));
+            checks.push((
+                self.winner_far == 0,
+                format!(
+                    "{} winner differences away from shared edges",
+                    self.winner_far
+                ),
+            ));
+        }
+        self.failures = checks
+            .into_iter()
+            .filter(|(ok, _)| !ok)
+            .map(|(_, what)| what)
+            .collect();
+        self.within_bounds = self.failures.is_empty();
+    }
 }
 
 /// How far SPEC 6's snapping can move the rasterizer's displacement at a

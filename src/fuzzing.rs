@@ -160,6 +160,14 @@ fn surface(seed: u8) -> Mesh {
     samples::heightfield(&mut samples::Rng::new(seed as u64), 12, 0.0)
 }
 
+/// The case of `data` over the heightfield, and its baker with `kind`;
+/// the outcome instead where there is no case or no valid pair.
+fn surface_case(data: &[u8], max_size: u32, kind: TreeKind) -> Result<(Case, Baker), Outcome> {
+    let c = case(data, max_size).ok_or(Outcome::TooShort)?;
+    let pair = Pair::new(&surface(c.seed), &c.low).map_err(|e| Outcome::Refused(e.to_string()))?;
+    Ok((c, Baker::new(pair, kind)))
+}
+
 /// Whether every low triangle's `f64` projection is accurate to far below a
 /// snap unit: its screen positions do not cancel from magnitudes beyond
 /// 1e12 texels. Where they do (a corner at 4e11 beside others at 1e-14,
@@ -199,14 +207,10 @@ fn well_conditioned(pair: &Pair, setup: &LowSetup) -> bool {
 #[cfg(feature = "gpu")]
 #[must_use]
 pub fn gpu_vs_cpu(gpu: &Arc<Gpu>, data: &[u8]) -> Outcome {
-    let Some(c) = case(data, 96) else {
-        return Outcome::TooShort;
+    let (c, baker) = match surface_case(data, 96, TreeKind::Octree) {
+        Ok(v) => v,
+        Err(outcome) => return outcome,
     };
-    let pair = match Pair::new(&surface(c.seed), &c.low) {
-        Ok(p) => p,
-        Err(e) => return Outcome::Refused(e.to_string()),
-    };
-    let baker = Baker::new(pair, TreeKind::Octree);
     baker.use_gpu(Arc::clone(gpu));
     let p = c.params();
     let cpu = baker.bake(&p).expect("valid parameters").map;
@@ -241,14 +245,10 @@ pub fn gpu_vs_cpu(gpu: &Arc<Gpu>, data: &[u8]) -> Outcome {
 /// When a bound breaks.
 #[must_use]
 pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
-    let Some(c) = case(data, 160) else {
-        return Outcome::TooShort;
+    let (c, baker) = match surface_case(data, 160, TreeKind::Bvh) {
+        Ok(v) => v,
+        Err(outcome) => return outcome,
     };
-    let pair = match Pair::new(&surface(c.seed), &c.low) {
-        Ok(p) => p,
-        Err(e) => return Outcome::Refused(e.to_string()),
-    };
-    let baker = Baker::new(pair, TreeKind::Bvh);
     let p = c.params();
     let cpu = baker.bake(&p).expect("valid parameters").map;
     let bake = |walk| {

@@ -28,6 +28,7 @@
 //! Cargo features, all on by default: `gpu` (the wgpu backend), `cli` (the
 //! command line) and `table` (the paper's table and its plots).
 #![warn(missing_docs)]
+#![warn(clippy::too_many_lines)]
 
 mod backend;
 mod bake;
@@ -50,7 +51,7 @@ mod setup;
 pub mod table;
 
 #[cfg(feature = "gpu")]
-pub use backend::gpu::{Gpu, Shader};
+pub use backend::gpu::{Gpu, ProjectionCheck, Shader};
 pub use backend::{Backend, GpuMode, GpuReport, GpuTimings, RayReport, RayWalk};
 pub use bake::{Bake, BakeParams, BakeTimings, Baker};
 pub use compare::{compare, snap_allowance, Bounds, Comparison};

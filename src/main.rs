@@ -1,4 +1,5 @@
 //! The `dispbake` command line: parse, call the library, print.
+#![warn(clippy::too_many_lines)]
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

@@ -38,7 +38,9 @@ pub struct LowProjection {
     pub corners: [DVec3; 3],
     /// Screen positions of the corners, in texels, before snapping.
     pub s: [DVec2; 3],
-    /// Screen positions after snapping (1/256 texel).
+    /// Screen positions after snapping (1/256 texel); the GPU backend
+    /// draws the owner pass from them.
+    #[cfg_attr(not(feature = "gpu"), allow(dead_code))]
     pub(crate) snapped: [Fixed; 3],
     /// The snapped triangle, set up for the rasterizer.
     pub(crate) setup: Setup,

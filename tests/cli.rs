@@ -7,18 +7,6 @@ use std::process::Command;
 
 use common::*;
 
-fn run(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_dispbake"))
-        .args(args)
-        .output()
-        .expect("the binary runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
 fn files_in(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
         .map(|r| {
@@ -29,9 +17,6 @@ fn files_in(dir: &Path) -> Vec<String> {
     v.sort();
     v
 }
-
-const LOW_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n";
-const HIGH_OBJ: &str = "v -1 -1 0.1\nv 2 -1 0.1\nv 2 2 0.1\nv -1 2 0.1\nf 1 2 3\nf 1 3 4\n";
 
 #[test]
 fn bake_writes_the_maps_and_the_report() {
@@ -197,88 +182,6 @@ fn an_unwritable_output_folder_is_an_error() {
         stderr.contains("cannot write") && stderr.contains("file/out"),
         "{stderr}"
     );
-}
-
-/// Whether GPU tests may be skipped on purpose here.
-fn no_gpu() -> bool {
-    std::env::var_os("DISPBAKE_NO_GPU").is_some()
-}
-
-#[test]
-fn compare_writes_figures_and_pictures_and_passes_within_bounds() {
-    if no_gpu() {
-        eprintln!("SKIPPED: DISPBAKE_NO_GPU is set");
-        return;
-    }
-    let dir = temp_dir("cli-compare");
-    std::fs::write(dir.join("low.obj"), LOW_OBJ).unwrap();
-    std::fs::write(
-        dir.join("high.obj"),
-        HIGH_OBJ.replace("v 2 2 0.1", "v 2 2 0.3"),
-    )
-    .unwrap();
-    let out = dir.join("out");
-    let (code, stdout, stderr) = run(&[
-        "compare",
-        "--high",
-        dir.join("high.obj").to_str().unwrap(),
-        "--low",
-        dir.join("low.obj").to_str().unwrap(),
-        "--size",
-        "64",
-        "--max-dist",
-        "0.5",
-        "--backends",
-        "cpu,cpu-notree,gpu,gpu-exact",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{stdout}\n{stderr}");
-    assert_eq!(stdout.matches("within bounds").count(), 6, "{stdout}");
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
-    assert_eq!(r["within_bounds"], true);
-    assert_eq!(r["pairs"].as_array().unwrap().len(), 6);
-    let first = &r["pairs"][0]["comparison"];
-    for k in [
-        "owner_agree",
-        "winner_agree",
-        "hit_agree",
-        "max_diff",
-        "p999_diff",
-        "within_bounds",
-    ] {
-        assert!(!first[k].is_null(), "{k}");
-    }
-    assert!(out.join("diff-cpu-gpu-exact.png").exists());
-    let gpu = r["backends"][2]["gpu"].clone();
-    for k in ["upload_ms", "culling_ms", "gpu_ms", "readback_ms"] {
-        assert!(gpu["timings_ms"][k].is_number(), "{k}: {gpu}");
-    }
-}
-
-#[test]
-fn bake_on_the_gpu_reports_its_stages() {
-    if no_gpu() {
-        eprintln!("SKIPPED: DISPBAKE_NO_GPU is set");
-        return;
-    }
-    let dir = temp_dir("cli-gpu");
-    let (code, _, stderr) = run(&[
-        "bake",
-        "--size",
-        "64",
-        "--backend",
-        "gpu-exact",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{stderr}");
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
-    assert_eq!(r["backend"], "gpu-exact");
-    assert!(r["gpu"]["adapter"].is_string());
-    assert!(r["gpu"]["timings_ms"]["gpu_ms"].as_f64().unwrap() >= 0.0);
 }
 
 #[test]

@@ -8,43 +8,8 @@
 
 mod common;
 
-use std::path::PathBuf;
-
+use common::replay as check;
 use dispbake::fuzzing::{self, Outcome};
-
-fn inputs(target: &str) -> Vec<(String, Vec<u8>)> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("fuzz/regressions")
-        .join(target);
-    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .map(|e| {
-            let e = e.unwrap();
-            let name = e.file_name().to_string_lossy().into_owned();
-            (name, std::fs::read(e.path()).unwrap())
-        })
-        .filter(|(n, _)| !n.starts_with('.'))
-        .collect();
-    v.sort();
-    v
-}
-
-fn check(target: &str, run: impl Fn(&[u8]) -> Outcome) -> usize {
-    let all = inputs(target);
-    for (name, data) in &all {
-        let got = run(data);
-        let want = name.split('-').next().unwrap_or("");
-        let ok = matches!(
-            (&got, want),
-            (Outcome::Refused(_), "refused")
-                | (Outcome::Mesh { .. }, "mesh")
-                | (Outcome::Baked { .. }, "baked")
-                | (Outcome::TooShort, "short")
-        );
-        assert!(ok, "{target}/{name}: expected {want}, got {got:?}");
-    }
-    all.len()
-}
 
 #[test]
 fn reader_regressions_give_their_outcome() {
@@ -71,19 +36,6 @@ fn uv_layout_regressions_bake_within_every_bound() {
 #[test]
 fn ray_regressions_stay_within_the_ray_bounds() {
     check("ray_vs_cpu", fuzzing::ray_vs_cpu);
-}
-
-#[test]
-fn gpu_regressions_stay_within_the_gpu_bounds() {
-    let gpu = match dispbake::Gpu::acquire() {
-        Ok(g) => std::sync::Arc::new(g),
-        Err(e) if std::env::var_os("DISPBAKE_NO_GPU").is_some() => {
-            eprintln!("SKIPPED: no GPU and DISPBAKE_NO_GPU is set ({e})");
-            return;
-        }
-        Err(e) => panic!("{e} (set DISPBAKE_NO_GPU=1 to skip the GPU tests on purpose)"),
-    };
-    check("gpu_vs_cpu", |d| fuzzing::gpu_vs_cpu(&gpu, d));
 }
 
 #[test]

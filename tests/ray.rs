@@ -111,7 +111,7 @@ fn binned_oracle_equals_the_traversal() {
         }
     }
     // And on the bunny.
-    let Some(dir) = meshes_dir() else { return };
+    let dir = meshes_dir();
     let pair = Pair::load(&dir.join("stanford-bunny.obj"), &dir.join("bunny_low.obj")).unwrap();
     let d = pair.default_max_dist();
     let baker = Baker::new(pair, TreeKind::None);

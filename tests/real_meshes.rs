@@ -1,4 +1,4 @@
-//! The bunny pair from the shared meshes: the bake runs, hits nearly every
+//! The bunny pair from the test meshes: the bake runs, hits nearly every
 //! owned texel, and neither tree changes anything.
 
 mod common;
@@ -6,8 +6,8 @@ mod common;
 use common::*;
 use dispbake::{BakeParams, Baker, Mesh, Pair, TreeKind};
 
-fn bunny(split: bool) -> Option<Pair> {
-    let dir = meshes_dir()?;
+fn bunny(split: bool) -> Pair {
+    let dir = meshes_dir();
     let mut high = Mesh::load(&dir.join("stanford-bunny.obj")).unwrap();
     assert_eq!(high.triangles.len(), 69451);
     if split {
@@ -16,11 +16,11 @@ fn bunny(split: bool) -> Option<Pair> {
     }
     let low = Mesh::load(&dir.join("bunny_low.obj")).unwrap();
     assert_eq!(low.triangles.len(), 1698);
-    Some(Pair::new(&high, &low).unwrap())
+    Pair::new(&high, &low).unwrap()
 }
 
 fn check(split: bool, size: u32) {
-    let Some(pair) = bunny(split) else { return };
+    let pair = bunny(split);
     let d = pair.default_max_dist();
     let bvh = Baker::new(pair.clone(), TreeKind::Bvh);
     let baker = Baker::new(pair, TreeKind::Octree);
@@ -64,6 +64,8 @@ fn check(split: bool, size: u32) {
 
 #[test]
 fn bunny_scan_hits_and_tree_changes_nothing() {
+    // 256 is a size SPEC 9 names.
+    check(false, 256);
     check(false, 512);
 }
 
@@ -74,7 +76,7 @@ fn bunny_split_to_the_papers_count_hits_and_tree_changes_nothing() {
 
 #[test]
 fn split_in_two_keeps_the_surface() {
-    let Some(dir) = meshes_dir() else { return };
+    let dir = meshes_dir();
     let high = Mesh::load(&dir.join("stanford-bunny.obj")).unwrap();
     let split = high.split_in_two();
     let area = |m: &Mesh| -> f64 {

@@ -78,7 +78,7 @@ pub(crate) fn build(high: &HighMesh) -> Tree {
     let index: Vec<u32> = keyed.iter().map(|k| *k as u32).collect();
     let codes: Vec<u32> = keyed.iter().map(|k| (k >> 32) as u32).collect();
     let tris: Vec<[[f32; 3]; 3]> = index.par_iter().map(|&i| high.tris[i as usize]).collect();
-    let boxes: Vec<([f32; 3], [f32; 3])> = tris.par_iter().map(|t| corner_box(t)).collect();
+    let boxes: Vec<([f32; 3], [f32; 3])> = tris.par_iter().map(corner_box).collect();
     let mut b = Builder {
         nodes: Vec::with_capacity(2 * tris.len() / LEAF_SIZE + 1),
         bounds: Vec::new(),

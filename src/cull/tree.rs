@@ -249,9 +249,9 @@ pub(crate) fn corner_box<'a>(
 ) -> ([f32; 3], [f32; 3]) {
     let mut b = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
     for p in corners {
-        for k in 0..3 {
-            b.0[k] = b.0[k].min(p[k]);
-            b.1[k] = b.1[k].max(p[k]);
+        for (k, &c) in p.iter().enumerate() {
+            b.0[k] = b.0[k].min(c);
+            b.1[k] = b.1[k].max(c);
         }
     }
     b

@@ -185,53 +185,8 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         let mut values = vec![0.0f64; el.props.len()];
         let mut face = Vec::new();
         for item in 0..el.count {
-            let eof = |what: &str, line: usize| {
-                let at = if format == Format::Ascii {
-                    format!("line {line}: ")
-                } else {
-                    String::new()
-                };
-                bad(format!(
-                    "{at}{} {} of {}: {what} (truncated file?)",
-                    el.name,
-                    item + 1,
-                    el.count
-                ))
-            };
-            for (k, p) in el.props.iter().enumerate() {
-                match p.list {
-                    None => {
-                        values[k] = body.next(p.ty).ok_or_else(|| {
-                            eof(&format!("missing or malformed '{}'", p.name), body.line)
-                        })?;
-                    }
-                    Some(count_ty) => {
-                        let n = body.next(count_ty).ok_or_else(|| {
-                            eof(&format!("missing list length of '{}'", p.name), body.line)
-                        })?;
-                        if !(0.0..=1e6).contains(&n) || n.fract() != 0.0 {
-                            return Err(bad(format!(
-                                "{} {}: list '{}' has invalid length {n}",
-                                el.name,
-                                item + 1,
-                                p.name
-                            )));
-                        }
-                        let keep = is_face && Some(k) == fi;
-                        if keep {
-                            face.clear();
-                        }
-                        for _ in 0..n as usize {
-                            let v = body.next(p.ty).ok_or_else(|| {
-                                eof(&format!("list '{}' ends early", p.name), body.line)
-                            })?;
-                            if keep {
-                                face.push(v);
-                            }
-                        }
-                    }
-                }
-            }
+            let keep = if is_face { fi } else { None };
+            read_item(&mut body, el, item, keep, &mut values, &mut face, &bad)?;
             if is_vertex {
                 let (x, y, z) = (
                     values[xi.unwrap()],
@@ -283,6 +238,69 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         mesh.uvs = Some(uvs);
     }
     Ok(mesh)
+}
+
+/// Reads item `item` of `el`: its scalars into `values`, and the list
+/// property `keep` (a face's indices) into `face`.
+fn read_item(
+    body: &mut Body<'_>,
+    el: &Element,
+    item: u64,
+    keep: Option<usize>,
+    values: &mut [f64],
+    face: &mut Vec<f64>,
+    bad: &dyn Fn(String) -> Error,
+) -> Result<()> {
+    let ascii = body.format == Format::Ascii;
+    let eof = |what: &str, line: usize| {
+        let at = if ascii {
+            format!("line {line}: ")
+        } else {
+            String::new()
+        };
+        bad(format!(
+            "{at}{} {} of {}: {what} (truncated file?)",
+            el.name,
+            item + 1,
+            el.count
+        ))
+    };
+    for (k, p) in el.props.iter().enumerate() {
+        match p.list {
+            None => {
+                let v = body.next(p.ty);
+                values[k] =
+                    v.ok_or_else(|| eof(&format!("missing or malformed '{}'", p.name), body.line))?;
+            }
+            Some(count_ty) => {
+                let n = body.next(count_ty);
+                let n = n.ok_or_else(|| {
+                    eof(&format!("missing list length of '{}'", p.name), body.line)
+                })?;
+                if !(0.0..=1e6).contains(&n) || n.fract() != 0.0 {
+                    return Err(bad(format!(
+                        "{} {}: list '{}' has invalid length {n}",
+                        el.name,
+                        item + 1,
+                        p.name
+                    )));
+                }
+                let kept = Some(k) == keep;
+                if kept {
+                    face.clear();
+                }
+                for _ in 0..n as usize {
+                    let v = body.next(p.ty);
+                    let v =
+                        v.ok_or_else(|| eof(&format!("list '{}' ends early", p.name), body.line))?;
+                    if kept {
+                        face.push(v);
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 type Header = (Format, Vec<Element>, usize, usize);

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use dispbake::{Mesh, TexelMap};
+use dispbake::{Mesh, Pair, TexelMap};
 
 /// A mesh from positions, UVs and triangles.
 pub fn mesh(
@@ -84,21 +84,18 @@ pub fn assert_same_bits(a: &TexelMap, b: &TexelMap, what: &str) {
     }
 }
 
-/// The folder of real meshes: `$DISPBAKE_MESHES`, else `../shared/meshes`.
-/// `None` (after saying why) when it is absent.
-pub fn meshes_dir() -> Option<PathBuf> {
+/// The folder of the real meshes the tests read: the repository's
+/// `tests/data` (or `$DISPBAKE_MESHES`). A missing mesh is a failure.
+pub fn meshes_dir() -> PathBuf {
     let dir = std::env::var_os("DISPBAKE_MESHES")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data"));
-    if dir.join("stanford-bunny.obj").exists() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "SKIPPED: no real meshes at {} (set DISPBAKE_MESHES to the folder holding stanford-bunny.obj)",
-            dir.display()
-        );
-        None
-    }
+    assert!(
+        dir.join("stanford-bunny.obj").exists(),
+        "no test meshes at {} (the repository keeps them in tests/data)",
+        dir.display()
+    );
+    dir
 }
 
 /// A fresh, empty temporary folder for one test.
@@ -259,3 +256,95 @@ pub fn bake_with(
         .bake_with(backend, &params(size, d, cull))
         .unwrap_or_else(|e| panic!("{} bake: {e}", backend.label()))
 }
+
+/// The saved inputs of a fuzz target, by name.
+pub fn inputs(target: &str) -> Vec<(String, Vec<u8>)> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("fuzz/regressions")
+        .join(target);
+    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
+        .map(|e| {
+            let e = e.unwrap();
+            let name = e.file_name().to_string_lossy().into_owned();
+            (name, std::fs::read(e.path()).unwrap())
+        })
+        .filter(|(n, _)| !n.starts_with('.'))
+        .collect();
+    v.sort();
+    v
+}
+
+/// Replays every saved input of a fuzz target through its check, asserting
+/// the outcome its name states; the number of inputs.
+pub fn replay(target: &str, run: impl Fn(&[u8]) -> dispbake::fuzzing::Outcome) -> usize {
+    use dispbake::fuzzing::Outcome;
+    let all = inputs(target);
+    for (name, data) in &all {
+        let got = run(data);
+        let want = name.split('-').next().unwrap_or("");
+        let ok = matches!(
+            (&got, want),
+            (Outcome::Refused(_), "refused")
+                | (Outcome::Mesh { .. }, "mesh")
+                | (Outcome::Baked { .. }, "baked")
+                | (Outcome::TooShort, "short")
+        );
+        assert!(ok, "{target}/{name}: expected {want}, got {got:?}");
+    }
+    all.len()
+}
+
+/// The bunny pair (the scan as it is, 69451 / 1698).
+pub fn bunny_pair() -> Pair {
+    let dir = meshes_dir();
+    Pair::load(&dir.join("stanford-bunny.obj"), &dir.join("bunny_low.obj")).unwrap()
+}
+
+/// The built-in Sphere pair.
+pub fn sphere_pair() -> Pair {
+    let (h, l) = dispbake::samples::sphere_pair();
+    Pair::new(&h, &l).unwrap()
+}
+
+/// Asserts a map's fingerprint (printing it, and only printing it where
+/// `DISPBAKE_PRINT_PINS` is set, to re-pin after a change of behaviour).
+pub fn check_pin(what: &str, map: &TexelMap, want: u64) {
+    let got = map.fingerprint();
+    eprintln!("PIN {what} {got:#018x}");
+    if std::env::var_os("DISPBAKE_PRINT_PINS").is_none() {
+        assert_eq!(
+            got, want,
+            "{what}: fingerprint {got:#018x}, pinned {want:#018x}"
+        );
+    }
+}
+
+/// Pinned fingerprints. The CPU's map of the bunny (69451 / 1698) at 512 and 2048, the same
+/// with the octree, the BVH and no tree, and from the exact GPU mode.
+pub const BUNNY_512: u64 = 0x6e38_e365_0753_876d;
+pub const BUNNY_2048: u64 = 0x8393_cec8_2eb4_93f2;
+/// The exact GPU mode's map of the Sphere at 256 (the CPU's bits).
+pub const SPHERE_256: u64 = 0x2846_d5b8_dd74_16e2;
+
+/// Runs the `dispbake` binary: exit status, stdout, stderr.
+pub fn run(args: &[&str]) -> (i32, String, String) {
+    // Built only with the `cli` feature, which every test calling this has.
+    let Some(bin) = option_env!("CARGO_BIN_EXE_dispbake") else {
+        panic!("no dispbake binary in this build (cargo feature `cli`)");
+    };
+    let out = std::process::Command::new(bin)
+        .args(args)
+        .output()
+        .expect("the binary runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A low unit square with UVs, as OBJ.
+pub const LOW_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n";
+/// A high square under it at height 0.1, as OBJ.
+pub const HIGH_OBJ: &str = "v -1 -1 0.1\nv 2 -1 0.1\nv 2 2 0.1\nv -1 2 0.1\nf 1 2 3\nf 1 3 4\n";

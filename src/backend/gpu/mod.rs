@@ -30,11 +30,13 @@ mod layout;
 mod passes;
 mod pipelines;
 pub(crate) mod portable;
+mod probe;
 mod readback;
 mod upload;
 
 pub use device::Gpu;
 pub use pipelines::Shader;
+pub use probe::ProjectionCheck;
 
 use std::time::Instant;
 
@@ -167,6 +169,3 @@ fn pair_list(job: &Job<'_>) -> Vec<PairIndex> {
         .collect();
     lists.concat()
 }
-
-#[cfg(test)]
-mod tests;

@@ -10,6 +10,57 @@
 //! then scales with the high mesh's extent, not with how far a low
 //! triangle's `P0` lies from it (a low corner 1360 units away moved 0.5% of
 //! the corners by one snap unit when projected from `P0`).
+//!
+//! # The portable projection
+//!
+//! The portable bounds of SPEC 9 are tight where it matters: on a surface
+//! steep against `D`, a corner snapped one unit (1/256 texel) away from the
+//! CPU's moves the depths of its triangles by more than `1e-4 D`. Projecting in
+//! `f32` does that often: `P - P0` alone loses `2^-24` of the coordinates'
+//! magnitude, a few thousandths of a snap unit at 256, so about 1% of the
+//! corners snapped elsewhere and up to 5% of the texels of a steep heightfield
+//! broke the bound. Error-free `f32` transforms (double-`f32`) would do, but
+//! shader compilers simplify them away (Mesa's NIR reassociates inexact float
+//! algebra; naga emits no `NoContraction`). Integer arithmetic is exact on
+//! every adapter and no compiler may change it, so the portable set-up pass
+//! (`portable_setup.wgsl`) projects in integers:
+//!
+//! - every position is a 64-bit integer times `2^-E`, one `E` per bake such
+//!   that the largest coordinate stays below `2^61`: `P - origin` is exact
+//!   (for any `f32` input whose exponents span under ~38 binades);
+//! - the origin is the centre of the high mesh's box, not the low triangle's
+//!   `P0`: the CPU computes, in `f64`, where the origin projects,
+//!   `S0 + r . (origin - P0)`, and its height `N . (origin - P0)`;
+//! - each row `r` of the projection, in snap units per world unit, is a 31-bit
+//!   integer times `2^-F`, one `F` per row, plus its remainder as a 31-bit
+//!   integer times `2^-(F + 31)` (relative error `2^-62`: a sliver whose narrow
+//!   side spans hundreds of maps has rows of millions of units per world unit,
+//!   and 31 bits of them moved 0.1% of its corners);
+//! - the three products `r . (P - origin)` are summed in 96 bits (u32 limbs,
+//!   16-bit partial products), shifted to 32 fraction bits, the origin's
+//!   screen position added, and rounded to even.
+//!
+//! The result differs from the CPU's `f64` only when the exact value lies
+//! within about `2^-62 |r| |P - origin|` of a half unit, where the CPU's own
+//! rounding decides. The origin matters: with `P - P0`, a low triangle with a
+//! corner 1360 units from the surface and UVs 785 maps wide (a fuzz find) had
+//! a rounding of a sixtieth of a unit, 0.5% of the corners snapped elsewhere
+//! and 0.18% of its texels broke the bound
+//! (`a_low_triangle_far_from_the_high_mesh_snaps_as_the_cpu`). `the_portable_shader_snaps_as_the_cpu` runs the
+//! shader's arithmetic on the adapter and checks it against an `i128`
+//! emulation (equal always) and the CPU (equal but within `1e-6` units of a
+//! tie); the property test covers `D` from 1% of its scene on steep
+//! heightfields. On the bunny at 1024 the 99.9th percentile is `1.9e-7 D` and
+//! the largest difference `3.4e-7 D` (it was `8.2e-5 D` with `f32` snapping).
+//! Depths stay `f32`: what is left is their interpolation. The fragment
+//! shader computes the edge functions at the texel centre exactly, as 64-bit
+//! products of the snapped integer offsets (u32 limbs again), and rounds each
+//! once to `f32`: a high triangle seen edge-on projects thousands of texels
+//! across, and `f32` products of its offsets lost its barycentric weights
+//! (a fuzz find: 6% of a sliver's texels beyond `1e-4 D`, up to `7e-4 D`).
+//! With exact edge functions the weights carry `2^-23` relative error, and the
+//! depth stays within about `1e-7` of the CPU's. The cost is the
+//! set-up pass, about twice the exact mode's on lavapipe.
 
 use glam::DVec3;
 
@@ -112,18 +163,11 @@ impl FixedGrid {
 /// exact integers, shifted, plus the origin's screen position, rounded to
 /// even.
 #[must_use]
-#[cfg_attr(
-    not(test),
-    expect(
-        dead_code,
-        reason = "the port is read beside the shader and run by the tests"
-    )
-)]
 pub(crate) fn snap_row(rec: &PortableLow, corner: [[u32; 2]; 3], row: usize) -> i64 {
     let fixed = |l: [u32; 2]| ((l[1] as u64) << 32 | l[0] as u64) as i64 as i128;
     let (mut acc, mut rest) = (0i128, 0i128);
-    for c in 0..3 {
-        let d = fixed(corner[c]) - fixed(rec.origin[c]);
+    for (c, (&p, &o)) in corner.iter().zip(&rec.origin).enumerate() {
+        let d = fixed(p) - fixed(o);
         acc += rec.rows[row][c] as i128 * d;
         rest += rec.rows_lo[row][c] as i128 * d;
     }
@@ -165,13 +209,13 @@ mod tests {
     use crate::input::{Mesh, Pair};
     use crate::raster::snap;
 
-    #[test]
-    fn the_portable_integer_projection_snaps_as_the_cpu() {
-        let (high, low) = crate::samples::random_pair(7, 40, 200);
-        let pair = Pair::new(&high, &low).unwrap();
-        let setup = LowSetup::new(&pair.low, 64, 64);
+    /// Every high corner of `pair` against every low record: `(corners
+    /// that snap elsewhere than the CPU's, all)`, ties within `1e-6` of a
+    /// unit not counted when `ties_ok`.
+    fn mismatches(pair: &Pair, size: u32, ties_ok: bool) -> (u32, u32) {
+        let setup = LowSetup::new(&pair.low, size, size);
         let grid = FixedGrid::new(&pair.high, &setup);
-        let (mut same, mut all) = (0, 0);
+        let (mut bad, mut all) = (0, 0);
         for lp in setup.projections.iter().flatten() {
             let rec = grid.low_record(lp);
             for p in pair.high.tris.iter().flatten() {
@@ -179,12 +223,20 @@ mod tests {
                 let (x, y, _) = lp.project(*p);
                 for (row, s) in [x, y].into_iter().enumerate() {
                     all += 1;
-                    same += (snap(s).unwrap() == snap_row(&rec, h, row)) as u32;
+                    let tie = ties_ok && ((s * 256.0).fract().abs() - 0.5).abs() < 1e-6;
+                    bad += (snap(s).unwrap() != snap_row(&rec, h, row) && !tie) as u32;
                 }
             }
         }
+        (bad, all)
+    }
+
+    #[test]
+    fn the_portable_integer_projection_snaps_as_the_cpu() {
+        let (high, low) = crate::samples::random_pair(7, 40, 200);
+        let (bad, all) = mismatches(&Pair::new(&high, &low).unwrap(), 64, false);
         assert!(all > 1000);
-        assert_eq!(same, all);
+        assert_eq!(bad, 0, "{bad} of {all} corners snap elsewhere");
     }
 
     /// Low triangles with a corner a thousand units from the high mesh and
@@ -214,22 +266,7 @@ mod tests {
             uv.extend([[far, far], [0.0, side], [0.0, 0.0]]);
             low.triangles.push([3 * t, 3 * t + 1, 3 * t + 2]);
         }
-        let pair = Pair::new(&high, &low).unwrap();
-        let setup = LowSetup::new(&pair.low, 91, 91);
-        let grid = FixedGrid::new(&pair.high, &setup);
-        let (mut bad, mut all) = (0, 0);
-        for lp in setup.projections.iter().flatten() {
-            let rec = grid.low_record(lp);
-            for p in pair.high.tris.iter().flatten() {
-                let h = grid.corner_limbs(*p);
-                let (x, y, _) = lp.project(*p);
-                for (row, s) in [x, y].into_iter().enumerate() {
-                    all += 1;
-                    let tie = ((s * 256.0).fract().abs() - 0.5).abs() < 1e-6;
-                    bad += (snap(s).unwrap() != snap_row(&rec, h, row) && !tie) as u32;
-                }
-            }
-        }
+        let (bad, all) = mismatches(&Pair::new(&high, &low).unwrap(), 91, true);
         assert!(all > 40_000, "{all} corners");
         assert_eq!(bad, 0, "{bad} of {all} corners snap elsewhere");
     }

@@ -1,37 +1,18 @@
-//! The GPU backend against the CPU reference (SPEC 9), on one shared device.
+//! The GPU backend against the CPU reference (SPEC 9).
 
-mod common;
+use std::sync::Arc;
 
-use std::sync::{Arc, OnceLock};
-
-use common::*;
 use dispbake::{compare, Backend, Baker, Bounds, Gpu, GpuMode, Mesh, Pair, TreeKind};
 use proptest::prelude::*;
 
-/// The device every test shares; `None` (the test then says it was skipped)
-/// only when `DISPBAKE_NO_GPU` says on purpose that there is none.
-fn device() -> Option<&'static Arc<Gpu>> {
-    static GPU: OnceLock<Option<Arc<Gpu>>> = OnceLock::new();
-    GPU.get_or_init(|| match Gpu::acquire() {
-        Ok(g) => {
-            eprintln!("GPU: {}", g.describe());
-            Some(Arc::new(g))
-        }
-        Err(e) if std::env::var_os("DISPBAKE_NO_GPU").is_some() => {
-            eprintln!("SKIPPED: no GPU and DISPBAKE_NO_GPU is set ({e})");
-            None
-        }
-        Err(e) => panic!("{e} (set DISPBAKE_NO_GPU=1 to skip the GPU tests on purpose)"),
-    })
-    .as_ref()
-}
+use crate::common::*;
+use crate::run_cases;
 
 /// A baker of `pair` with `kind` on the shared device.
-fn baker(pair: Pair, kind: TreeKind) -> Option<Baker> {
-    let gpu = device()?;
+fn baker(g: &Arc<Gpu>, pair: Pair, kind: TreeKind) -> Baker {
     let b = Baker::new(pair, kind);
-    b.use_gpu(Arc::clone(gpu));
-    Some(b)
+    b.use_gpu(Arc::clone(g));
+    b
 }
 
 /// The backend of a GPU mode.
@@ -39,13 +20,10 @@ fn gpu(mode: GpuMode) -> Backend {
     Backend::Gpu(mode)
 }
 
-#[test]
-fn exact_mode_matches_the_cpu_on_random_pairs() {
+pub fn exact_mode_matches_the_cpu_on_random_pairs(g: &Arc<Gpu>) {
     for seed in 0..20 {
         let (high, low) = adversarial_pair(seed, 150);
-        let Some(b) = baker(Pair::new(&high, &low).unwrap(), TreeKind::Octree) else {
-            return;
-        };
+        let b = baker(g, Pair::new(&high, &low).unwrap(), TreeKind::Octree);
         for (size, cull) in [(32, false), (64, true)] {
             let c = bake_with(&b, Backend::Cpu, size, 0.3, cull);
             let g = bake_with(&b, Backend::GPU_EXACT, size, 0.3, cull);
@@ -55,16 +33,22 @@ fn exact_mode_matches_the_cpu_on_random_pairs() {
     }
 }
 
-fn cpu_and_gpu(seed: u64, n_high: usize, size: u32, d: f64, cull: bool, mode: GpuMode) {
+fn cpu_and_gpu(
+    g: &Arc<Gpu>,
+    seed: u64,
+    n_high: usize,
+    size: u32,
+    d: f64,
+    cull: bool,
+    mode: GpuMode,
+) {
     // The portable bounds hold for surfaces whose triangles meet at edges;
     // a soup of intersecting triangles has depth ties anywhere.
     let (high, low) = match mode {
         GpuMode::Exact => adversarial_pair(seed, n_high),
         GpuMode::Portable => heightfield_pair(seed, 2 + n_high as u32 / 8),
     };
-    let Some(b) = baker(Pair::new(&high, &low).unwrap(), TreeKind::Octree) else {
-        return;
-    };
+    let b = baker(g, Pair::new(&high, &low).unwrap(), TreeKind::Octree);
     let c = bake_with(&b, Backend::Cpu, size, d, cull);
     let g = bake_with(&b, gpu(mode), size, d, cull);
     let bounds = Bounds::between(Backend::Cpu, gpu(mode));
@@ -81,48 +65,54 @@ fn cpu_and_gpu(seed: u64, n_high: usize, size: u32, d: f64, cull: bool, mode: Gp
     }
 }
 
-#[test]
-fn portable_owner_of_low_triangles_far_outside_the_map() {
+pub fn portable_owner_of_low_triangles_far_outside_the_map(g: &Arc<Gpu>) {
     // Found by the property test below: low triangles with UVs at 1e7 were
     // clipped by the viewport in the portable owner pass.
-    cpu_and_gpu(138905698708200699, 1, 53, 0.2, false, GpuMode::Portable);
-    cpu_and_gpu(138939619513779620, 1, 53, 0.2, false, GpuMode::Portable);
+    cpu_and_gpu(g, 138905698708200699, 1, 53, 0.2, false, GpuMode::Portable);
+    cpu_and_gpu(g, 138939619513779620, 1, 53, 0.2, false, GpuMode::Portable);
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(40))]
-    #[test]
-    fn gpu_exact_is_bit_for_bit(seed in any::<u64>(), n_high in 1usize..250, size in prop_oneof![1u32..16, 16u32..96], d in 0.02f64..0.5, cull in any::<bool>()) {
-        cpu_and_gpu(seed, n_high, size, d, cull, GpuMode::Exact);
-    }
+pub fn gpu_exact_is_bit_for_bit(g: &Arc<Gpu>) {
+    let strategy = (
+        any::<u64>(),
+        1usize..250,
+        prop_oneof![1u32..16, 16u32..96],
+        0.02f64..0.5,
+        any::<bool>(),
+    );
+    run_cases(40, strategy, |(seed, n_high, size, d, cull)| {
+        cpu_and_gpu(g, seed, n_high, size, d, cull, GpuMode::Exact)
+    });
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
-    // D down to 1% of the unit-square scene: surfaces steep against D, where
-    // one corner snapped a unit away from the CPU's breaks the bound.
-    #[test]
-    fn gpu_portable_is_within_the_portable_bounds(seed in any::<u64>(), n_high in 1usize..250, size in prop_oneof![Just(256u32), 16u32..128], d in 0.01f64..0.5, cull in any::<bool>()) {
-        cpu_and_gpu(seed, n_high, size, d, cull, GpuMode::Portable);
-    }
+/// D down to 1% of the unit-square scene: surfaces steep against D, where
+/// one corner snapped a unit away from the CPU's breaks the bound.
+pub fn gpu_portable_is_within_the_portable_bounds(g: &Arc<Gpu>) {
+    let strategy = (
+        any::<u64>(),
+        1usize..250,
+        prop_oneof![Just(256u32), 16u32..128],
+        0.01f64..0.5,
+        any::<bool>(),
+    );
+    run_cases(64, strategy, |(seed, n_high, size, d, cull)| {
+        cpu_and_gpu(g, seed, n_high, size, d, cull, GpuMode::Portable)
+    });
 }
 
-fn bunny() -> Option<Pair> {
-    let dir = meshes_dir()?;
+fn bunny() -> Pair {
+    let dir = meshes_dir();
     let high = Mesh::load(&dir.join("stanford-bunny.obj"))
         .unwrap()
         .split_in_two();
     let low = Mesh::load(&dir.join("bunny_low.obj")).unwrap();
-    Some(Pair::new(&high, &low).unwrap())
+    Pair::new(&high, &low).unwrap()
 }
 
-#[test]
-fn bunny_on_the_gpu_within_the_bounds_of_each_mode() {
-    let Some(pair) = bunny() else { return };
+pub fn bunny_on_the_gpu_within_the_bounds_of_each_mode(g: &Arc<Gpu>) {
+    let pair = bunny();
     let d = pair.default_max_dist();
-    let Some(b) = baker(pair, TreeKind::Octree) else {
-        return;
-    };
+    let b = baker(g, pair, TreeKind::Octree);
     for size in [256, 1024] {
         let c = bake_with(&b, Backend::Cpu, size, d, false);
         for mode in [GpuMode::Exact, GpuMode::Portable] {
@@ -147,13 +137,10 @@ fn bunny_on_the_gpu_within_the_bounds_of_each_mode() {
     }
 }
 
-#[test]
-fn bunny_gpu_with_tree_equals_gpu_without() {
-    let Some(pair) = bunny() else { return };
+pub fn bunny_gpu_with_tree_equals_gpu_without(g: &Arc<Gpu>) {
+    let pair = bunny();
     let d = pair.default_max_dist();
-    let Some(b) = baker(pair, TreeKind::Octree) else {
-        return;
-    };
+    let b = baker(g, pair, TreeKind::Octree);
     for (size, mode) in [
         (256, GpuMode::Exact),
         (1024, GpuMode::Exact),
@@ -179,16 +166,13 @@ fn bunny_gpu_with_tree_equals_gpu_without() {
     }
 }
 
-#[test]
-fn gpu_with_either_tree_equals_gpu_without_on_random_pairs() {
+pub fn gpu_with_either_tree_equals_gpu_without_on_random_pairs(g: &Arc<Gpu>) {
     for seed in 0..8 {
         for mode in [GpuMode::Exact, GpuMode::Portable] {
             let (high, low) = heightfield_pair(seed, 12);
             let pair = Pair::new(&high, &low).unwrap();
-            let Some(octree) = baker(pair.clone(), TreeKind::Octree) else {
-                return;
-            };
-            let bvh = baker(pair, TreeKind::Bvh).unwrap();
+            let octree = baker(g, pair.clone(), TreeKind::Octree);
+            let bvh = baker(g, pair, TreeKind::Bvh);
             let cull = seed % 2 == 0;
             let t = bake_with(&octree, gpu(mode), 96, 0.2, cull);
             let mut p = params(96, 0.2, cull);
