@@ -101,14 +101,15 @@ impl Bounds {
         edge_dist: 0.0,
         snap_allowance: false,
     };
-    /// The rasterizer against the ray-cast oracle: winners on 99.5% of the
-    /// texels hit by both, displacements within `1e-4 D` plus the snapping
-    /// allowance wherever they agree.
+    /// The rasterizer against the ray-cast oracle: hit/miss on 99% of the
+    /// owned texels, winners on 99.5% of the texels hit by both,
+    /// displacements within `1e-4 D` plus the snapping allowance wherever
+    /// they agree.
     pub const RAY: Bounds = Bounds {
         exact: false,
         owner_agree: 1.0,
         winner_agree: 0.995,
-        hit_agree: 0.0,
+        hit_agree: 0.99,
         disp_tol: 1e-4,
         disp_share: 1.0,
         edge_dist: f64::INFINITY,
@@ -243,6 +244,22 @@ pub fn compare(
     setup: &LowSetup,
     bounds: Bounds,
 ) -> Comparison {
+    compare_where(a, b, pair, setup, bounds, &|_| true)
+}
+
+/// Compares `a` with `b` on the texels whose owners (in either map) `keep`
+/// accepts: a scope rule that leaves some low triangles out of a check
+/// (where the reference itself is not accurate enough for the bounds)
+/// while the rest stays in it. The texels left out are not counted, and
+/// are black in the picture.
+pub fn compare_where(
+    a: &TexelMap,
+    b: &TexelMap,
+    pair: &Pair,
+    setup: &LowSetup,
+    bounds: Bounds,
+    keep: &dyn Fn(u32) -> bool,
+) -> Comparison {
     assert_eq!(
         (a.width, a.height),
         (b.width, b.height),
@@ -271,6 +288,10 @@ pub fn compare(
     let maps = Maps { a, b, pair, setup };
     let mut diffs = Vec::new();
     for t in 0..n {
+        let (oa, ob) = (a.owner[t], b.owner[t]);
+        if (oa != NONE && !keep(oa)) || (ob != NONE && !keep(ob)) {
+            continue;
+        }
         let colour = maps.texel(&mut c, t, &mut diffs);
         c.picture[3 * t..3 * t + 3].copy_from_slice(&colour);
     }
@@ -372,9 +393,11 @@ impl Comparison {
     /// `within_bounds`.
     fn judge(&mut self) {
         let bounds = self.bounds;
+        // A share whose denominator is zero is not a pass (SPEC 9): there
+        // was nothing to compare; it counts as 0 and its check fails.
         let share = |num: u64, den: u64| {
             if den == 0 {
-                1.0
+                0.0
             } else {
                 num as f64 / den as f64
             }
@@ -387,6 +410,13 @@ impl Comparison {
             " and the snapping allowance"
         } else {
             ""
+        };
+        let nothing = |den: u64, what: &str| {
+            if den == 0 {
+                format!(" (nothing to compare: no texel {what})")
+            } else {
+                String::new()
+            }
         };
         let mut checks = vec![
             (
@@ -413,9 +443,10 @@ impl Comparison {
             (
                 disp_share >= bounds.disp_share,
                 format!(
-                    "{:.4}% of displacements within {} D{allowance}",
+                    "{:.4}% of displacements within {} D{allowance}{}",
                     100.0 * disp_share,
-                    bounds.disp_tol
+                    bounds.disp_tol,
+                    nothing(self.winner_agree, "where the winners agree")
                 ),
             ),
         ];
@@ -459,10 +490,18 @@ impl Comparison {
 /// `z_i + a . delta_i` at the snapped corner `i`, so at a covered centre
 /// (barycentric weights in `[0, 1]`, summing to 1) the two planes differ by
 /// at most `max_i |a . delta_i| <= (|a_x| + |a_y|) / 512`; as a displacement,
-/// times `2 D`. It grows without bound on surfaces seen edge-on, where the
-/// rasterized depth is ill-conditioned. A term for the `f64` rounding of
-/// the projection itself is added to the 1/512 (negligible but for screen
-/// positions that cancel from huge magnitudes).
+/// times `2 D`. A term for the `f64` rounding of the projection itself is
+/// added to the 1/512 (negligible but for screen positions that cancel from
+/// huge magnitudes).
+///
+/// The gradient grows without bound on a surface seen edge-on, so the
+/// allowance is capped by what the two depths can differ by at all: the
+/// rasterizer's sample lies in the snapped triangle and the oracle's hit in
+/// the exact one, so each depth is a convex combination of the same three
+/// corner depths, and both were accepted within `[0, 1]`. The cap is
+/// therefore `2 D (min(z_max, 1) - max(z_min, 0))`: the triangle's own
+/// displacement range within the map's, never more than `2 D`, and 0 for a
+/// triangle parallel to the low one (its depth is the same everywhere).
 #[must_use]
 pub fn snap_allowance(tri: &[[f32; 3]; 3], owner: u32, setup: &LowSetup, max_dist: f64) -> f64 {
     let Some(Ok(lp)) = setup.projections.get(owner as usize) else {
@@ -472,10 +511,15 @@ pub fn snap_allowance(tri: &[[f32; 3]; 3], owner: u32, setup: &LowSetup, max_dis
         let (x, y, c) = lp.project(p);
         glam::DVec3::new(x, y, crate::projection::depth(c, max_dist))
     });
+    let (z_min, z_max) = (
+        q.map(|p| p.z).into_iter().fold(f64::INFINITY, f64::min),
+        q.map(|p| p.z).into_iter().fold(f64::NEG_INFINITY, f64::max),
+    );
+    let cap = 2.0 * max_dist * (z_max.min(1.0) - z_min.max(0.0)).max(0.0);
     let (e1, e2) = (q[1] - q[0], q[2] - q[0]);
     let n = e1.cross(e2);
     if n.z == 0.0 {
-        return f64::INFINITY;
+        return cap;
     }
     // The plane z = z0 + a . (s - s0): a = -(n_x, n_y) / n_z.
     let gradient = (n.x.abs() + n.y.abs()) / n.z.abs();
@@ -492,7 +536,7 @@ pub fn snap_allowance(tri: &[[f32; 3]; 3], owner: u32, setup: &LowSetup, max_dis
             .map(|s| s.abs().max_element())
             .fold(0.0, f64::max)
             + (lp.rx.abs() + lp.ry.abs()).dot(reach);
-    2.0 * max_dist * gradient * (1.0 / 512.0 + 4e-15 * magnitude)
+    (2.0 * max_dist * gradient * (1.0 / 512.0 + 4e-15 * magnitude)).min(cap)
 }
 
 /// Whether the two winners share an edge whose projection onto the low

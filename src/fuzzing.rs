@@ -10,7 +10,7 @@ use std::sync::Arc;
 #[cfg(feature = "gpu")]
 use crate::backend::gpu::Gpu;
 use crate::backend::{Backend, RayWalk};
-use crate::compare::{compare, Bounds};
+use crate::compare::{compare_where, Bounds};
 use crate::{samples, BakeParams, Baker, LowSetup, Mesh, Pair, TreeKind, NONE};
 
 /// What one input led to.
@@ -27,11 +27,42 @@ pub enum Outcome {
     Refused(String),
     /// Too short to make a case.
     TooShort,
-    /// A bake ran and every invariant held; texels hit.
+    /// A bake ran and every check that applied held.
     Baked {
         /// Texels hit.
         hit: u64,
+        /// The checks that ran (and passed), by name.
+        ran: Vec<&'static str>,
+        /// The checks that did not run, with the scope rule that left them
+        /// out.
+        skipped: Vec<(&'static str, String)>,
     },
+}
+
+/// What a check function records while it runs: which checks ran, and
+/// which a scope rule left out and why.
+#[derive(Debug, Default)]
+struct Record {
+    ran: Vec<&'static str>,
+    skipped: Vec<(&'static str, String)>,
+}
+
+impl Record {
+    fn ran(&mut self, check: &'static str) {
+        self.ran.push(check);
+    }
+
+    fn skip(&mut self, check: &'static str, why: impl Into<String>) {
+        self.skipped.push((check, why.into()));
+    }
+
+    fn outcome(self, hit: u64) -> Outcome {
+        Outcome::Baked {
+            hit,
+            ran: self.ran,
+            skipped: self.skipped,
+        }
+    }
 }
 
 /// Arbitrary bytes as a mesh file of `format` (`obj`, `ply`, `gltf`,
@@ -98,7 +129,20 @@ fn case(data: &[u8], max_size: u32) -> Option<Case> {
 }
 
 fn same_bits(a: &crate::TexelMap, b: &crate::TexelMap, what: &str) {
+    same_bits_where(a, b, what, &|_| true);
+}
+
+/// [`same_bits`] on the texels whose owner `keep` accepts.
+fn same_bits_where(
+    a: &crate::TexelMap,
+    b: &crate::TexelMap,
+    what: &str,
+    keep: &dyn Fn(u32) -> bool,
+) {
     for t in 0..a.owner.len() {
+        if a.owner[t] != NONE && !keep(a.owner[t]) {
+            continue;
+        }
         assert!(
             a.owner[t] == b.owner[t]
                 && a.winner[t] == b.winner[t]
@@ -139,18 +183,27 @@ pub fn uv_layout(data: &[u8]) -> Outcome {
     let by_bvh = bvh.bake(&p).expect("valid parameters");
     p.use_tree = false;
     let brute = baker.bake(&p).expect("valid parameters");
+    let mut record = Record::default();
     same_bits(&tree.map, &brute.map, "octree vs no tree");
+    record.ran("octree=none");
     same_bits(&tree.map, &by_bvh.map, "octree vs BVH");
-    let counts = tree.counts;
-    assert_eq!(counts.hit + counts.miss, counts.owned);
+    record.ran("octree=bvh");
+    // The owner map's invariants, counted independently of `counts()`.
+    let (mut owned, mut missed) = (0u64, 0u64);
     for t in 0..tree.map.owner.len() {
         let o = tree.map.owner[t];
         assert!(o == NONE || (o as usize) < n_low, "owner {o} out of range");
         if o == NONE {
             assert_eq!(tree.map.winner[t], NONE, "a winner in an empty texel");
+        } else {
+            owned += 1;
+            missed += (tree.map.winner[t] == NONE) as u64;
         }
     }
-    Outcome::Baked { hit: counts.hit }
+    let counts = tree.counts;
+    assert_eq!((counts.owned, counts.miss), (owned, missed), "the counts");
+    record.ran("owners");
+    record.outcome(counts.hit)
 }
 
 /// The high surface the raster-against-raster and raster-against-ray
@@ -168,42 +221,114 @@ fn surface_case(data: &[u8], max_size: u32, kind: TreeKind) -> Result<(Case, Bak
     Ok((c, Baker::new(pair, kind)))
 }
 
-/// Whether every low triangle's `f64` projection is accurate to far below a
-/// snap unit: its screen positions do not cancel from magnitudes beyond
-/// 1e12 texels. Where they do (a corner at 4e11 beside others at 1e-14,
-/// UVs at -2.5e10: found by fuzzing), the CPU's answer, and the oracle's
-/// barycentric point, are off by more than the bounds allow, and only the
-/// exact GPU mode can follow the CPU's rounding. Nor do its corners lie
-/// beyond 1e9 times the high mesh's coordinates, where the oracle's ray
-/// origins round by more than the surface's size.
-fn well_conditioned(pair: &Pair, setup: &LowSetup) -> bool {
-    let bound = pair.high.coordinate_bound();
-    setup.projections.iter().flatten().all(|lp| {
-        let reach = bound + lp.p0.abs().max_element();
-        let magnitude =
-            lp.s.iter()
-                .map(|s| s.abs().max_element())
-                .fold(0.0, f64::max)
-                + (lp.rx.abs() + lp.ry.abs()).max_element() * reach;
-        // The oracle's ray origins are points of the low triangle: their
-        // rounding follows its corners' magnitudes (a corner at -1.7e38).
-        let corners = lp
-            .corners
-            .iter()
-            .fold(0f64, |m, c| m.max(c.abs().max_element()));
-        magnitude < 1e12 && corners < 1e9 * bound.max(1e-30)
-    })
+/// The scope rules of the raster-against-reference checks, per low
+/// triangle: `None` where the triangle is in scope, else why not. A
+/// triangle out of scope leaves its own texels out of a check; the rest
+/// stays in it.
+struct Scope {
+    /// The CPU's `f64` projection is accurate to far below a snap unit: the
+    /// screen positions do not cancel from magnitudes beyond 1e12 texels.
+    /// Where they do (a corner at 4e11 beside others at 1e-14, UVs at
+    /// -2.5e10: found by fuzzing), the CPU's answer and the oracle's
+    /// barycentric point are off by more than the bounds allow, and only
+    /// the exact GPU mode can follow the CPU's rounding. The portable and
+    /// the ray bounds need it.
+    projection: Vec<Option<String>>,
+    /// The corners lie within 1e9 times the high mesh's coordinates: beyond,
+    /// the oracle's ray origins round by more than the surface's size, and
+    /// the per-ray walk's `f32` ray loses hits (a corner at -1.7e38). The
+    /// ray checks need it; the GPU does not cast rays.
+    origins: Vec<Option<String>>,
 }
 
-/// Arbitrary low meshes over a heightfield, baked on the CPU and on the GPU:
-/// bit for bit in the exact mode (where the adapter has it), and within the
-/// portable bounds of SPEC 9 in the portable mode when the map has enough
-/// hit texels for its shares to mean something (1000), the CPU's own
-/// projection is accurate to far below a snap unit (screen magnitudes
-/// below 1e12 texels).
+impl Scope {
+    fn new(pair: &Pair, setup: &LowSetup) -> Scope {
+        let bound = pair.high.coordinate_bound();
+        let (mut projection, mut origins) = (Vec::new(), Vec::new());
+        for i in 0..pair.low.len() {
+            let Some(lp) = setup.projection(i) else {
+                projection.push(None);
+                origins.push(None);
+                continue;
+            };
+            let reach = bound + lp.p0.abs().max_element();
+            let magnitude =
+                lp.s.iter()
+                    .map(|s| s.abs().max_element())
+                    .fold(0.0, f64::max)
+                    + (lp.rx.abs() + lp.ry.abs()).max_element() * reach;
+            let corners = lp
+                .corners
+                .iter()
+                .fold(0f64, |m, c| m.max(c.abs().max_element()));
+            projection.push((magnitude >= 1e12).then(|| {
+                format!("low triangle {i}: screen positions from magnitudes of {magnitude:.1e} texels, beyond 1e12")
+            }));
+            origins.push((corners >= 1e9 * bound.max(1e-30)).then(|| {
+                format!("low triangle {i}: a corner at {corners:.1e}, beyond 1e9 times the high mesh's {bound:.1e}")
+            }));
+        }
+        Scope {
+            projection,
+            origins,
+        }
+    }
+
+    /// Why no owned texel is left in a check, for its record.
+    fn nothing_left(rules: &[&[Option<String>]]) -> String {
+        let why = rules.iter().flat_map(|r| r.iter().flatten()).next();
+        match why {
+            Some(w) => format!("no owned texel in scope ({w})"),
+            None => "no owned texel".into(),
+        }
+    }
+}
+
+/// Hit texels in scope from which a share bound means something: at 1000,
+/// the portable 99.9% allows one difference.
+pub const PORTABLE_SHARE_TEXELS: u64 = 1000;
+
+/// Hit texels in scope from which the ray shares mean something.
+pub const RAY_SHARE_TEXELS: u64 = 4000;
+
+/// The least share of a GPU bake that the GPU itself must have computed
+/// (owner texels and pairs, the rest from the CPU fallback) for a check to
+/// count as a check of the GPU.
+pub const GPU_SHARE: f64 = 0.5;
+
+/// How much of a GPU bake the GPU computed: `(owner texels, pairs)` as
+/// shares.
+#[cfg(feature = "gpu")]
+fn gpu_shares(bake: &crate::Bake) -> (f64, f64) {
+    let t = bake.gpu.as_ref().expect("a GPU bake").timings_ms;
+    let owned = bake.counts.owned.max(1) as f64;
+    let owner = 1.0 - (t.fallback_owner_texels as f64 / owned).min(1.0);
+    let pairs = 1.0 - (t.fallback_pairs as f64 / t.pairs.max(1) as f64).min(1.0);
+    (owner, pairs)
+}
+
+/// Whether the environment says on purpose that the adapter has no 64-bit
+/// shader floats, so that the exact check may not run.
+#[cfg(feature = "gpu")]
+fn no_f64_allowed() -> bool {
+    std::env::var("DISPBAKE_ALLOW_NO_F64").is_ok_and(|v| v == "1")
+}
+
+/// Arbitrary low meshes over a heightfield, baked on the CPU and on the GPU.
+/// The checks: `exact`, bit for bit in the exact mode; `exact-owners`, the
+/// same where the GPU's own owner pass made most of the owner map;
+/// `portable-locality`, every owner and winner difference of the portable
+/// mode on an edge; `portable-depths`, the displacement share at any size
+/// (below 1000 texels, every displacement); `portable-shares`, every share
+/// of the portable bounds where at least [`PORTABLE_SHARE_TEXELS`] texels in
+/// scope are hit. The portable checks leave out the low triangles whose
+/// projection is out of scope ([`Scope`]). A check counts as run only
+/// where the GPU itself computed at least [`GPU_SHARE`] of what it checks
+/// (the pairs; the owner texels for `exact-owners`), not the CPU fallback.
 ///
 /// # Panics
-/// When a bound breaks, or the GPU fails.
+/// When a bound breaks, when the GPU fails, or when the adapter lacks the
+/// exact mode and `DISPBAKE_ALLOW_NO_F64=1` does not say so on purpose.
 #[cfg(feature = "gpu")]
 #[must_use]
 pub fn gpu_vs_cpu(gpu: &Arc<Gpu>, data: &[u8]) -> Outcome {
@@ -214,32 +339,84 @@ pub fn gpu_vs_cpu(gpu: &Arc<Gpu>, data: &[u8]) -> Outcome {
     baker.use_gpu(Arc::clone(gpu));
     let p = c.params();
     let cpu = baker.bake(&p).expect("valid parameters").map;
+    let mut record = Record::default();
+    // Credit a check to the GPU where it computed most of what it checks.
+    let by_gpu = |record: &mut Record, check: &'static str, share: f64, what: &str| {
+        if share >= GPU_SHARE {
+            record.ran(check);
+        } else {
+            let why = format!(
+                "the GPU computed {:.0}% of the {what}; the rest came from the CPU fallback",
+                100.0 * share
+            );
+            record.skip(check, why);
+        }
+    };
     if gpu.supports_exact() {
         let g = baker
             .bake_with(Backend::GPU_EXACT, &p)
             .expect("the exact GPU bake runs");
         same_bits(&cpu, &g.map, "CPU vs GPU exact");
+        let (owners, pairs) = gpu_shares(&g);
+        by_gpu(&mut record, "exact", pairs, "pairs");
+        by_gpu(&mut record, "exact-owners", owners, "owner texels");
+    } else {
+        assert!(
+            no_f64_allowed(),
+            "the exact check cannot run: {} has no 64-bit shader floats (set DISPBAKE_ALLOW_NO_F64=1 to accept that)",
+            gpu.describe()
+        );
+        record.skip("exact", "no 64-bit shader floats (DISPBAKE_ALLOW_NO_F64=1)");
     }
     let g = baker
         .bake_with(Backend::GPU, &p)
         .expect("the portable GPU bake runs");
+    let (_, pairs) = gpu_shares(&g);
     let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
-    let cmp = compare(&cpu, &g.map, pair, &setup, Bounds::PORTABLE);
-    // The portable bounds compare with the CPU's f64 projection, which is
-    // only as good as its rounding (see `well_conditioned`).
-    let well_conditioned = well_conditioned(pair, &setup);
-    if cmp.hit_both >= 1000 && well_conditioned {
-        assert!(cmp.within_bounds, "CPU vs GPU portable: {:?}", cmp.failures);
+    let scope = Scope::new(pair, &setup);
+    let rules: [&[Option<String>]; 1] = [&scope.projection];
+    let keep = |o: u32| scope.projection[o as usize].is_none();
+    let cmp = compare_where(&cpu, &g.map, pair, &setup, Bounds::PORTABLE, &keep);
+    if cmp.owned == 0 {
+        record.skip("portable-locality", Scope::nothing_left(&rules));
+    } else {
+        let far = (cmp.owner_far, cmp.winner_far);
+        assert_eq!(far, (0, 0), "CPU vs GPU portable: {:?}", cmp.failures);
+        by_gpu(&mut record, "portable-locality", pairs, "pairs");
     }
-    Outcome::Baked { hit: cmp.hit_both }
+    // The displacement share at any size: below 1000 texels, 99.9% means
+    // every one.
+    if cmp.winner_agree == 0 {
+        record.skip("portable-depths", Scope::nothing_left(&rules));
+    } else {
+        let share = cmp.disp_within as f64 / cmp.winner_agree as f64;
+        assert!(
+            share >= Bounds::PORTABLE.disp_share,
+            "CPU vs GPU portable: {:?}",
+            cmp.failures
+        );
+        by_gpu(&mut record, "portable-depths", pairs, "pairs");
+    }
+    if cmp.hit_both >= PORTABLE_SHARE_TEXELS {
+        assert!(cmp.within_bounds, "CPU vs GPU portable: {:?}", cmp.failures);
+        by_gpu(&mut record, "portable-shares", pairs, "pairs");
+    } else {
+        let why = format!(
+            "{} texels hit in scope, fewer than {PORTABLE_SHARE_TEXELS}",
+            cmp.hit_both
+        );
+        record.skip("portable-shares", why);
+    }
+    record.outcome(cmp.hit_both)
 }
 
-/// Arbitrary low meshes over a heightfield, rasterized and ray-cast: the
-/// owners agree; where every low triangle is well conditioned, the
-/// oracle's two ways of finding candidates give the same bits, every
-/// displacement where winners agree is within `1e-4 D` plus the snapping
-/// allowance, and the winners agree on 99.5% of the texels hit by both when
-/// there are enough of them (4000) for the share to mean something.
+/// Arbitrary low meshes over a heightfield, rasterized and ray-cast. The
+/// checks: `binned=per-ray`, the oracle's two ways of finding candidates
+/// give the same bits (where the ray origins are in scope, [`Scope`]);
+/// `ray-allowance`, every displacement where winners agree is within
+/// `1e-4 D` plus the snapping allowance, and `ray-shares`, the CPU/ray
+/// bounds' shares where at least [`RAY_SHARE_TEXELS`] texels are hit (both
+/// where the projection and the origins are in scope).
 ///
 /// # Panics
 /// When a bound breaks.
@@ -259,35 +436,99 @@ pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
     };
     let ray = bake(RayWalk::Binned);
     let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
-    let cmp = compare(&cpu, &ray, pair, &setup, Bounds::RAY);
-    assert_eq!(cmp.owner_agree, cmp.owned, "the owner map is shared");
-    if !well_conditioned(pair, &setup) {
-        return Outcome::Baked { hit: cmp.hit_both };
-    }
-    // The traversal walks obvhs's f32 boxes with an f32 ray, which lose
-    // hits where the projection is ill conditioned (a low corner at -1.7e38).
-    let walked = bake(RayWalk::PerRay);
-    same_bits(&ray, &walked, "ray oracle binned vs traversal");
-    if cmp.disp_within != cmp.winner_agree {
-        // Name the first texel beyond, with its figures.
-        let d = c.max_dist;
-        let worst = (0..cpu.winner.len()).find_map(|t| {
-            let (a, b) = (cpu.displacement(t)?, ray.displacement(t)?);
-            if cpu.winner[t] != ray.winner[t] {
-                return None;
-            }
-            let k = pair.high.ids.binary_search(&cpu.winner[t]).ok()?;
-            let allow = crate::compare::snap_allowance(&pair.high.tris[k], cpu.owner[t], &setup, d);
-            ((a - b).abs() > 1e-4 * d + allow)
-                .then(|| format!("texel {t}: cpu {a}, ray {b}, allowance {allow}"))
-        });
-        panic!(
-            "displacements beyond the allowance ({worst:?}): {:?}",
-            cmp.failures
+    let scope = Scope::new(pair, &setup);
+    let mut record = Record::default();
+    let origins = |o: u32| scope.origins[o as usize].is_none();
+    let owned = |keep: &dyn Fn(u32) -> bool| cpu.owner.iter().any(|&o| o != NONE && keep(o));
+    if owned(&origins) {
+        same_bits_where(
+            &ray,
+            &bake(RayWalk::PerRay),
+            "ray oracle binned vs per ray",
+            &origins,
         );
+        record.ran("binned=per-ray");
+    } else {
+        record.skip("binned=per-ray", Scope::nothing_left(&[&scope.origins]));
     }
-    if cmp.hit_both >= 4000 {
+    let both = |o: u32| origins(o) && scope.projection[o as usize].is_none();
+    let cmp = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &both);
+    let rules: [&[Option<String>]; 2] = [&scope.projection, &scope.origins];
+    if cmp.owned == 0 {
+        record.skip("ray-allowance", Scope::nothing_left(&rules));
+    } else {
+        if cmp.disp_within != cmp.winner_agree {
+            panic!(
+                "displacements beyond the allowance ({:?}): {:?}",
+                first_beyond(&cpu, &ray, pair, &setup),
+                cmp.failures
+            );
+        }
+        record.ran("ray-allowance");
+    }
+    if cmp.hit_both >= RAY_SHARE_TEXELS {
         assert!(cmp.within_bounds, "CPU vs ray: {:?}", cmp.failures);
+        record.ran("ray-shares");
+    } else {
+        let why = format!(
+            "{} texels hit in scope, fewer than {RAY_SHARE_TEXELS}",
+            cmp.hit_both
+        );
+        record.skip("ray-shares", why);
     }
-    Outcome::Baked { hit: cmp.hit_both }
+    record.outcome(cmp.hit_both)
+}
+
+/// The first texel whose displacement is beyond `1e-4 D` plus the snapping
+/// allowance, with its figures.
+fn first_beyond(
+    cpu: &crate::TexelMap,
+    ray: &crate::TexelMap,
+    pair: &Pair,
+    setup: &LowSetup,
+) -> Option<String> {
+    let d = cpu.max_dist;
+    (0..cpu.winner.len()).find_map(|t| {
+        let (a, b) = (cpu.displacement(t)?, ray.displacement(t)?);
+        if cpu.winner[t] != ray.winner[t] {
+            return None;
+        }
+        let k = pair.high.ids.binary_search(&cpu.winner[t]).ok()?;
+        let allow = crate::compare::snap_allowance(&pair.high.tris[k], cpu.owner[t], setup, d);
+        ((a - b).abs() > 1e-4 * d + allow)
+            .then(|| format!("texel {t}: cpu {a}, ray {b}, allowance {allow}"))
+    })
+}
+
+/// Counts, over a fuzzing run, how often each outcome came and how often
+/// each check ran, and prints the figures as one `tally:` line from time
+/// to time (at powers of two and every 10,000 runs), so that a campaign's
+/// log says in what share of its inputs each check was active.
+pub fn tally(outcome: &Outcome) {
+    use std::collections::BTreeMap;
+    use std::sync::Mutex;
+    static COUNTS: Mutex<BTreeMap<String, u64>> = Mutex::new(BTreeMap::new());
+    let mut counts = COUNTS.lock().unwrap_or_else(|e| e.into_inner());
+    let mut add = |k: &str| *counts.entry(k.to_string()).or_default() += 1;
+    add("runs");
+    match outcome {
+        Outcome::Mesh { .. } => add("mesh"),
+        Outcome::Refused(_) => add("refused"),
+        Outcome::TooShort => add("short"),
+        Outcome::Baked { ran, .. } => {
+            add("baked");
+            for c in ran {
+                add(c);
+            }
+        }
+    }
+    let runs = counts["runs"];
+    if runs.is_power_of_two() || runs % 10_000 == 0 {
+        let line: Vec<String> = counts
+            .iter()
+            .filter(|(k, _)| *k != "runs")
+            .map(|(k, v)| format!("{k} {v} ({:.1}%)", 100.0 * *v as f64 / runs as f64))
+            .collect();
+        eprintln!("tally: {runs} runs: {}", line.join(", "));
+    }
 }

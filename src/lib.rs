@@ -54,7 +54,7 @@ pub mod table;
 pub use backend::gpu::{Gpu, ProjectionCheck, Shader};
 pub use backend::{Backend, GpuMode, GpuReport, GpuTimings, RayReport, RayWalk};
 pub use bake::{Bake, BakeParams, BakeTimings, Baker};
-pub use compare::{compare, snap_allowance, Bounds, Comparison};
+pub use compare::{compare, compare_where, snap_allowance, Bounds, Comparison};
 pub use cull::{Prism, Tree, TreeKind, TreeStats};
 pub use error::{Error, Result};
 pub use input::{area_vector, HighMesh, LowTri, Mesh, Pair, DEFAULT_MAX_DIST_FRACTION};

@@ -140,3 +140,89 @@ fn one_depth_beyond_the_snapping_allowance_fails_the_ray_bounds() {
         assert_eq!(c.disp_within_plain + 1, c.winner_agree);
     }
 }
+
+#[test]
+fn an_oracle_that_misses_everything_fails_the_ray_bounds() {
+    let (baker, map) = baked();
+    let mut none = map.clone();
+    none.winner.iter_mut().for_each(|w| *w = NONE);
+    none.depth.iter_mut().for_each(|d| *d = f64::NAN);
+    let c = check(&baker, &map, &none, Bounds::RAY);
+    assert!(!c.within_bounds);
+    assert_eq!(c.hit_both, 0);
+    let text = c.failures.join("; ");
+    assert!(text.contains("hit/miss agrees on 0.0000%"), "{text}");
+    assert!(text.contains("nothing to compare"), "{text}");
+    // Two maps that both hit nothing have nothing to compare either.
+    let c = check(&baker, &none, &none, Bounds::EXACT);
+    assert!(!c.within_bounds, "{:?}", c.failures);
+}
+
+/// A steep heightfield under the unit square, optionally moved by `dx`.
+fn steep_pair(dx: f32) -> Pair {
+    let mut rng = dispbake::samples::Rng::new(3);
+    let mut high = dispbake::samples::heightfield(&mut rng, 10, 0.0);
+    for p in &mut high.positions {
+        p[0] += dx;
+    }
+    Pair::new(&high, &unit_square_low()).unwrap()
+}
+
+#[test]
+fn a_map_shifted_by_half_a_texel_fails_the_ray_bounds() {
+    let size = 64;
+    let d = 0.3;
+    let exact = Baker::new(steep_pair(0.0), TreeKind::Octree);
+    let ray = bake_with(&exact, dispbake::Backend::RAY, size, d, false).map;
+    let raster = bake_with(&exact, dispbake::Backend::Cpu, size, d, false).map;
+    let c = check(&exact, &raster, &ray, Bounds::RAY);
+    assert!(c.within_bounds, "unshifted: {:?}", c.failures);
+    let shifted = Baker::new(steep_pair(0.5 / size as f32), TreeKind::Octree);
+    let moved = bake_with(&shifted, dispbake::Backend::Cpu, size, d, false).map;
+    let c = check(&exact, &moved, &ray, Bounds::RAY);
+    assert!(!c.within_bounds);
+    assert!(c.disp_within < c.winner_agree, "{:?}", c.failures);
+}
+
+#[test]
+fn differences_on_an_edge_pass_where_the_bounds_exempt_them() {
+    // The low square's diagonal and the high plane's shared edge both run
+    // through texel centres (x, size - 1 - x): there the two sides of an
+    // edge are equally right.
+    let size = 128u32;
+    let pair = Pair::new(&big_plane(|_, _| 0.1, false), &unit_square_low()).unwrap();
+    let baker = Baker::new(pair, TreeKind::Octree);
+    let map = bake_with(&baker, dispbake::Backend::Cpu, size, 0.3, false).map;
+    let on_edge = |x: usize| (size as usize - 1 - x) * size as usize + x;
+    let t = on_edge(40);
+    let mut owner = (*map.owner).clone();
+    owner[t] = 1 - owner[t];
+    let mut moved = map.clone();
+    moved.owner = std::sync::Arc::new(owner);
+    let c = check(&baker, &map, &moved, Bounds::PORTABLE);
+    assert_eq!((c.owner_agree + 1, c.owner_far), (c.owned, 0));
+    assert!(c.within_bounds, "owner on the edge: {:?}", c.failures);
+    // The same texel's winner swapped to the other high triangle: on
+    // their shared edge.
+    let mut swapped = map.clone();
+    let ids = &baker.pair().high.ids;
+    swapped.winner[t] = if map.winner[t] == ids[0] {
+        ids[1]
+    } else {
+        ids[0]
+    };
+    let c = check(&baker, &map, &swapped, Bounds::PORTABLE);
+    assert_eq!((c.winner_agree + 1, c.winner_far), (c.hit_both, 0));
+    assert!(c.within_bounds, "winner on the edge: {:?}", c.failures);
+    // Off the edge, the same changes fail.
+    let t = on_edge(40) - 5;
+    let mut far = map.clone();
+    far.winner[t] = if map.winner[t] == ids[0] {
+        ids[1]
+    } else {
+        ids[0]
+    };
+    let c = check(&baker, &map, &far, Bounds::PORTABLE);
+    assert_eq!(c.winner_far, 1, "{:?}", c.failures);
+    assert!(!c.within_bounds);
+}

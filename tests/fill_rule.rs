@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::mesh;
+use common::{big_plane, mesh, unit_square_low};
 use dispbake::samples::Rng;
 use dispbake::{LowSetup, Pair, NONE};
 use proptest::prelude::*;
@@ -132,4 +132,45 @@ proptest! {
     fn random_tilings_cover_every_texel_once(seed in any::<u64>(), n in 1u32..24, size in 1u32..96, on_centres in any::<bool>()) {
         check_tiles(seed, n, size, on_centres);
     }
+}
+
+#[test]
+fn the_lowest_index_owns_a_texel_several_cover() {
+    // SPEC 4 with a known answer: the square's first triangle listed twice,
+    // then a triangle over the whole square. Every texel of the first
+    // triangle belongs to index 0, the rest of the square to index 2, and
+    // index 1 owns nothing.
+    let low = unit_square_low();
+    let first = low.triangles[0];
+    let mut twice = low.clone();
+    twice.triangles = vec![first, first];
+    let big = [[-1.0f32, -1.0, 0.0], [3.0, -1.0, 0.0], [-1.0, 3.0, 0.0]];
+    let base = twice.positions.len() as u32;
+    twice.positions.extend(big);
+    twice
+        .uvs
+        .as_mut()
+        .unwrap()
+        .extend(big.map(|p| [p[0], p[1]]));
+    twice.triangles.push([base, base + 1, base + 2]);
+    let alone = dispbake::LowSetup::new(
+        &Pair::new(&big_plane(|_, _| 0.0, false), &{
+            let mut m = low.clone();
+            m.triangles = vec![first];
+            m
+        })
+        .unwrap()
+        .low,
+        32,
+        32,
+    );
+    let pair = Pair::new(&big_plane(|_, _| 0.0, false), &twice).unwrap();
+    let setup = dispbake::LowSetup::new(&pair.low, 32, 32);
+    let count = |s: &dispbake::LowSetup, i: u32| s.owner.iter().filter(|&&o| o == i).count();
+    assert!(count(&alone, 0) > 400);
+    assert_eq!(count(&setup, 0), count(&alone, 0));
+    assert_eq!(count(&setup, 1), 0);
+    assert_eq!(count(&setup, 2), 32 * 32 - count(&alone, 0));
+    // Every texel of the first triangle is covered three times.
+    assert_eq!(setup.overlap, count(&alone, 0) as u64);
 }

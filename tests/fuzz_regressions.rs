@@ -47,3 +47,30 @@ fn the_checks_themselves_fail_on_broken_input_handling() {
     }
     assert_eq!(fuzzing::uv_layout(b"ab"), Outcome::TooShort);
 }
+
+#[test]
+fn a_regression_whose_check_did_not_run_fails_its_replay() {
+    // The oracle's checks disabled: every manifest that names one fails.
+    let disabled = |d: &[u8]| match fuzzing::ray_vs_cpu(d) {
+        Outcome::Baked { hit, skipped, .. } => Outcome::Baked {
+            hit,
+            ran: Vec::new(),
+            skipped,
+        },
+        o => o,
+    };
+    let r = std::panic::catch_unwind(|| check("ray_vs_cpu", disabled));
+    assert!(r.is_err(), "the replay passed without its checks");
+    // And a check reported as run where the manifest says a scope rule
+    // must leave it out, for its reason.
+    let scoped = |d: &[u8]| match fuzzing::ray_vs_cpu(d) {
+        Outcome::Baked { hit, ran, .. } => Outcome::Baked {
+            hit,
+            ran,
+            skipped: Vec::new(),
+        },
+        o => o,
+    };
+    let r = std::panic::catch_unwind(|| check("ray_vs_cpu", scoped));
+    assert!(r.is_err(), "the replay ignored the scope rule's reason");
+}

@@ -17,5 +17,5 @@ fn gpu() -> &'static Arc<Gpu> {
 }
 
 fuzz_target!(|data: &[u8]| {
-    let _ = dispbake::fuzzing::gpu_vs_cpu(gpu(), data);
+    dispbake::fuzzing::tally(&dispbake::fuzzing::gpu_vs_cpu(gpu(), data));
 });

@@ -5,5 +5,5 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = dispbake::fuzzing::ray_vs_cpu(data);
+    dispbake::fuzzing::tally(&dispbake::fuzzing::ray_vs_cpu(data));
 });

@@ -10,5 +10,5 @@ fuzz_target!(|data: &[u8]| {
     } else {
         "glb"
     };
-    let _ = dispbake::fuzzing::read(format, data);
+    dispbake::fuzzing::tally(&dispbake::fuzzing::read(format, data));
 });

@@ -4,5 +4,5 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = dispbake::fuzzing::read("obj", data);
+    dispbake::fuzzing::tally(&dispbake::fuzzing::read("obj", data));
 });

@@ -5,5 +5,5 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = dispbake::fuzzing::read("ply", data);
+    dispbake::fuzzing::tally(&dispbake::fuzzing::read("ply", data));
 });

@@ -6,5 +6,5 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = dispbake::fuzzing::uv_layout(data);
+    dispbake::fuzzing::tally(&dispbake::fuzzing::uv_layout(data));
 });

@@ -269,17 +269,55 @@ pub fn inputs(target: &str) -> Vec<(String, Vec<u8>)> {
             let name = e.file_name().to_string_lossy().into_owned();
             (name, std::fs::read(e.path()).unwrap())
         })
-        .filter(|(n, _)| !n.starts_with('.'))
+        .filter(|(n, _)| !n.starts_with('.') && n != "checks")
         .collect();
     v.sort();
     v
 }
 
-/// Replays every saved input of a fuzz target through its check, asserting
-/// the outcome its name states; the number of inputs.
+/// What a regression input exists for, from its target's manifest
+/// (`fuzz/regressions/<target>/checks`): `file: check check !check(words)`
+/// names the checks that must run and pass, and the checks a scope rule
+/// must leave out, with words of the stated reason.
+fn manifest(target: &str) -> std::collections::BTreeMap<String, Vec<String>> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("fuzz/regressions")
+        .join(target)
+        .join("checks");
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Default::default();
+    };
+    text.lines()
+        .filter(|l| !l.trim().is_empty() && !l.starts_with('#'))
+        .map(|l| {
+            let (file, checks) = l
+                .split_once(':')
+                .unwrap_or_else(|| panic!("{}: {l}", path.display()));
+            let mut out = Vec::new();
+            let mut rest = checks.trim();
+            while !rest.is_empty() {
+                let end = if rest.starts_with('!') {
+                    rest.find(')').map_or(rest.len(), |i| i + 1)
+                } else {
+                    rest.find(' ').unwrap_or(rest.len())
+                };
+                out.push(rest[..end].to_string());
+                rest = rest[end..].trim_start();
+            }
+            (file.trim().to_string(), out)
+        })
+        .collect()
+}
+
+/// Replays every saved input of a fuzz target through its check: the
+/// outcome its name states (`refused-`, `mesh-`, `baked-`), and for a bake
+/// the checks its manifest names ran, and the ones it names as out of
+/// scope did not, for the stated reason. Prints which checks ran; returns
+/// the number of inputs.
 pub fn replay(target: &str, run: impl Fn(&[u8]) -> dispbake::fuzzing::Outcome) -> usize {
     use dispbake::fuzzing::Outcome;
     let all = inputs(target);
+    let manifest = manifest(target);
     for (name, data) in &all {
         let got = run(data);
         let want = name.split('-').next().unwrap_or("");
@@ -291,6 +329,29 @@ pub fn replay(target: &str, run: impl Fn(&[u8]) -> dispbake::fuzzing::Outcome) -
                 | (Outcome::TooShort, "short")
         );
         assert!(ok, "{target}/{name}: expected {want}, got {got:?}");
+        let Outcome::Baked { ran, skipped, .. } = &got else {
+            continue;
+        };
+        eprintln!("{target}/{name}: ran {ran:?}, left out {skipped:?}");
+        let checks = manifest.get(name).unwrap_or_else(|| {
+            panic!("{target}/{name}: not in the manifest (fuzz/regressions/{target}/checks)")
+        });
+        for c in checks {
+            if let Some(out) = c.strip_prefix('!') {
+                let (check, words) = out.split_once('(').unwrap_or((out, ")"));
+                let words = words.trim_end_matches(')');
+                let why = skipped.iter().find(|(s, _)| *s == check);
+                assert!(
+                    why.is_some_and(|(_, w)| w.contains(words)),
+                    "{target}/{name}: {check} should be left out ({words}), got ran {ran:?}, left out {skipped:?}"
+                );
+            } else {
+                assert!(
+                    ran.contains(&c.as_str()),
+                    "{target}/{name}: the check {c} did not run (left out: {skipped:?})"
+                );
+            }
+        }
     }
     all.len()
 }

@@ -15,6 +15,11 @@ fn baker(g: &Arc<Gpu>, pair: Pair, kind: TreeKind) -> Baker {
     b
 }
 
+/// The least share of the owner texels and of the pairs that the GPU
+/// itself must compute over a property run (the rest is the CPU fallback
+/// for low triangles and pairs beyond the viewport).
+const GPU_LEAST: f64 = 0.5;
+
 /// The backend of a GPU mode.
 fn gpu(mode: GpuMode) -> Backend {
     Backend::Gpu(mode)
@@ -33,6 +38,10 @@ pub fn exact_mode_matches_the_cpu_on_random_pairs(g: &Arc<Gpu>) {
     }
 }
 
+/// Bakes one random pair on the CPU and the GPU and checks the bounds of
+/// `mode`; returns `(owned texels, owner texels from the CPU fallback,
+/// pairs, pairs from the CPU fallback)`, so that a run can say how much of
+/// its comparisons the GPU itself computed.
 fn cpu_and_gpu(
     g: &Arc<Gpu>,
     seed: u64,
@@ -41,7 +50,7 @@ fn cpu_and_gpu(
     d: f64,
     cull: bool,
     mode: GpuMode,
-) {
+) -> [u64; 4] {
     // The portable bounds hold for surfaces whose triangles meet at edges;
     // a soup of intersecting triangles has depth ties anywhere.
     let (high, low) = match mode {
@@ -63,13 +72,56 @@ fn cpu_and_gpu(
         assert_same_bits(&c.map, &g.map, "exact");
         assert_eq!(g.counts.overlap, setup.overlap);
     }
+    let t = g.gpu.as_ref().unwrap().timings_ms;
+    [
+        g.counts.owned,
+        t.fallback_owner_texels,
+        t.pairs,
+        t.fallback_pairs,
+    ]
+}
+
+/// Sums of [`cpu_and_gpu`]'s counts over a run.
+#[derive(Default)]
+struct Shares(std::sync::Mutex<[u64; 4]>);
+
+impl Shares {
+    fn add(&self, c: [u64; 4]) {
+        let mut s = self.0.lock().unwrap();
+        for (sum, v) in s.iter_mut().zip(c) {
+            *sum += v;
+        }
+    }
+
+    /// Fails unless the GPU computed at least `least` of the owner texels
+    /// and of the pairs over the run.
+    fn check(&self, what: &str, least: f64) {
+        let [owned, fb_owned, pairs, fb_pairs] = *self.0.lock().unwrap();
+        let owners = 1.0 - fb_owned as f64 / owned.max(1) as f64;
+        let pair_share = 1.0 - fb_pairs as f64 / pairs.max(1) as f64;
+        eprintln!(
+            "{what}: the GPU computed {:.2}% of {owned} owner texels and {:.2}% of {pairs} pairs",
+            100.0 * owners,
+            100.0 * pair_share
+        );
+        assert!(owned > 0 && pairs > 0, "{what}: nothing compared");
+        assert!(
+            owners >= least && pair_share >= least,
+            "{what}: the GPU computed too little of the comparison itself"
+        );
+    }
 }
 
 pub fn portable_owner_of_low_triangles_far_outside_the_map(g: &Arc<Gpu>) {
     // Found by the property test below: low triangles with UVs at 1e7 were
     // clipped by the viewport in the portable owner pass.
-    cpu_and_gpu(g, 138905698708200699, 1, 53, 0.2, false, GpuMode::Portable);
-    cpu_and_gpu(g, 138939619513779620, 1, 53, 0.2, false, GpuMode::Portable);
+    // Their owner texels come from the CPU; the depths from the GPU.
+    for seed in [138905698708200699, 138939619513779620] {
+        let [owned, fb_owned, pairs, fb_pairs] =
+            cpu_and_gpu(g, seed, 1, 53, 0.2, false, GpuMode::Portable);
+        assert!(fb_owned > 0 && fb_owned < owned, "{fb_owned} of {owned}");
+        assert!(fb_pairs < pairs);
+    }
 }
 
 pub fn gpu_exact_is_bit_for_bit(g: &Arc<Gpu>) {
@@ -80,9 +132,11 @@ pub fn gpu_exact_is_bit_for_bit(g: &Arc<Gpu>) {
         0.02f64..0.5,
         any::<bool>(),
     );
+    let shares = Shares::default();
     run_cases(40, strategy, |(seed, n_high, size, d, cull)| {
-        cpu_and_gpu(g, seed, n_high, size, d, cull, GpuMode::Exact)
+        shares.add(cpu_and_gpu(g, seed, n_high, size, d, cull, GpuMode::Exact))
     });
+    shares.check("exact", GPU_LEAST);
 }
 
 /// D down to 1% of the unit-square scene: surfaces steep against D, where
@@ -95,9 +149,19 @@ pub fn gpu_portable_is_within_the_portable_bounds(g: &Arc<Gpu>) {
         0.01f64..0.5,
         any::<bool>(),
     );
+    let shares = Shares::default();
     run_cases(64, strategy, |(seed, n_high, size, d, cull)| {
-        cpu_and_gpu(g, seed, n_high, size, d, cull, GpuMode::Portable)
+        shares.add(cpu_and_gpu(
+            g,
+            seed,
+            n_high,
+            size,
+            d,
+            cull,
+            GpuMode::Portable,
+        ))
     });
+    shares.check("portable", GPU_LEAST);
 }
 
 fn bunny() -> Pair {
@@ -117,6 +181,7 @@ pub fn bunny_on_the_gpu_within_the_bounds_of_each_mode(g: &Arc<Gpu>) {
         let c = bake_with(&b, Backend::Cpu, size, d, false);
         for mode in [GpuMode::Exact, GpuMode::Portable] {
             let g = bake_with(&b, gpu(mode), size, d, false);
+            assert_all_by_gpu(&g, &format!("bunny {size} {mode:?}"));
             let bounds = Bounds::between(Backend::Cpu, gpu(mode));
             let cmp = compare(&c.map, &g.map, b.pair(), &b.low_setup(size, size), bounds);
             eprintln!(
@@ -190,6 +255,30 @@ pub fn gpu_with_either_tree_equals_gpu_without_on_random_pairs(g: &Arc<Gpu>) {
                 &b.map,
                 &format!("seed {seed} {mode:?}: octree vs BVH"),
             );
+        }
+    }
+}
+
+/// Asserts that the GPU computed all of a bake: no pair and no owner
+/// texel from the CPU fallback.
+fn assert_all_by_gpu(b: &dispbake::Bake, what: &str) {
+    let t = b.gpu.as_ref().expect("a GPU bake").timings_ms;
+    assert_eq!(
+        (t.fallback_pairs, t.fallback_owner_texels),
+        (0, 0),
+        "{what}"
+    );
+    assert!(t.pairs > 0, "{what}: no pair drawn");
+}
+
+pub fn the_sphere_is_baked_by_the_gpu_alone(g: &Arc<Gpu>) {
+    let pair = sphere_pair();
+    let d = pair.default_max_dist();
+    let b = baker(g, pair, TreeKind::Octree);
+    for size in [256, 1024] {
+        for mode in [GpuMode::Exact, GpuMode::Portable] {
+            let bake = bake_with(&b, gpu(mode), size, d, false);
+            assert_all_by_gpu(&bake, &format!("sphere {size} {mode:?}"));
         }
     }
 }

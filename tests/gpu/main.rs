@@ -47,6 +47,10 @@ const TESTS: &[(&str, GpuTest)] = &[
         "gpu_with_either_tree_equals_gpu_without_on_random_pairs",
         bakes::gpu_with_either_tree_equals_gpu_without_on_random_pairs,
     ),
+    (
+        "the_sphere_is_baked_by_the_gpu_alone",
+        bakes::the_sphere_is_baked_by_the_gpu_alone,
+    ),
     ("gpu_maps_are_pinned", pins::gpu_maps_are_pinned),
     (
         "gpu_fuzz_regressions_stay_within_the_gpu_bounds",
