@@ -30,6 +30,10 @@ pub struct BakeParams {
     pub use_tree: bool,
     /// Worker threads; `None` for rayon's default (one per core).
     pub threads: Option<usize>,
+    /// Bake even when no low triangle owns a texel (one tile of a
+    /// multi-tile layout, on purpose); otherwise that is
+    /// [`Error::EmptyBake`].
+    pub allow_empty: bool,
 }
 
 impl BakeParams {
@@ -44,6 +48,7 @@ impl BakeParams {
             cull_backfaces: false,
             use_tree: true,
             threads: None,
+            allow_empty: false,
         }
     }
 
@@ -135,7 +140,16 @@ pub struct Bake {
     pub gpu: Option<GpuReport>,
     /// The oracle's own report, when it baked.
     pub ray: Option<RayReport>,
+    /// What a person should know: many low triangles owning no texel, few
+    /// owned texels hit.
+    pub warnings: Vec<String>,
 }
+
+/// Above this share of low triangles owning no texel, a bake warns.
+pub const WARN_SKIPPED_SHARE: f64 = 0.05;
+
+/// Below this share of owned texels hit, a bake warns.
+pub const WARN_HIT_SHARE: f64 = 0.05;
 
 /// Bakes one pair again and again: the culling tree is built once, and the
 /// low set-up is kept for re-bakes at the same size (the paper's point about
@@ -293,6 +307,16 @@ impl Baker {
         let start = Instant::now();
         let setup = self.low_setup(params.width, params.height);
         let setup_ms = ms(start);
+        let skips = setup.skips();
+        if setup.owned_texels() == 0 && !params.allow_empty {
+            return Err(Error::EmptyBake {
+                path: self.pair.low_source.clone(),
+                triangles: self.pair.low.len(),
+                width: params.width,
+                height: params.height,
+                reasons: skips.describe(),
+            });
+        }
         let used_tree = params.use_tree && self.tree.is_some() && backend.uses_tree();
         let job = Job {
             high: &self.pair.high,
@@ -316,18 +340,20 @@ impl Baker {
         };
         let mut counts = map.counts();
         counts.overlap = overlap;
+        let warnings = warnings(&skips, self.pair.low.len(), &counts);
         Ok(Bake {
             backend,
             used_tree,
             map,
             counts,
-            low_skips: setup.skips(),
+            low_skips: skips,
             timings: BakeTimings {
                 setup_ms,
                 raster_ms: ms(start),
             },
             gpu,
             ray,
+            warnings,
         })
     }
 
@@ -371,6 +397,29 @@ impl Baker {
         };
         (map, report)
     }
+}
+
+/// The warnings of a bake: many low triangles owning no texel, or few owned
+/// texels hit.
+fn warnings(skips: &LowSkips, low: usize, counts: &TexelCounts) -> Vec<String> {
+    let mut out = Vec::new();
+    let skipped = skips.total();
+    if skipped as f64 > WARN_SKIPPED_SHARE * low as f64 {
+        out.push(format!(
+            "{skipped} of the {low} low triangles ({:.1}%) own no texel: {}",
+            100.0 * skipped as f64 / low.max(1) as f64,
+            skips.describe()
+        ));
+    }
+    if counts.owned > 0 && (counts.hit as f64) < WARN_HIT_SHARE * counts.owned as f64 {
+        out.push(format!(
+            "only {} of the {} owned texels ({:.2}%) hit the high mesh: is D too small, or is it the wrong mesh?",
+            counts.hit,
+            counts.owned,
+            100.0 * counts.hit as f64 / counts.owned as f64
+        ));
+    }
+    out
 }
 
 /// Milliseconds since `start`.

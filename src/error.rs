@@ -39,6 +39,22 @@ pub enum Error {
     /// No GPU adapter could be had, or it lacks what the mode needs.
     #[error("GPU: {0}")]
     Gpu(String),
+    /// No low triangle owns a texel of the map: there is nothing to bake
+    /// (a wrong UV channel, a layout on another UV tile, degenerate
+    /// triangles). `BakeParams::allow_empty` bakes the empty map anyway.
+    #[error("{}: nothing to bake: none of the {triangles} low triangles owns a texel of the {width}x{height} map ({reasons}); --allow-empty bakes an empty map on purpose", path.display())]
+    EmptyBake {
+        /// The low mesh.
+        path: PathBuf,
+        /// Its triangles.
+        triangles: usize,
+        /// Map width.
+        width: u32,
+        /// Map height.
+        height: u32,
+        /// Why they own nothing, counted by reason.
+        reasons: String,
+    },
     /// An output file could not be written; nothing half-written is left.
     #[error("cannot write {}: {message}", path.display())]
     Output {

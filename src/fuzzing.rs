@@ -94,6 +94,8 @@ impl Case {
     fn params(&self) -> BakeParams {
         let mut p = BakeParams::new(self.size, self.size, self.max_dist);
         p.cull_backfaces = self.cull;
+        // Arbitrary layouts own nothing often; the checks still hold.
+        p.allow_empty = true;
         p
     }
 }

@@ -79,6 +79,7 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
     params.threads = args.threads;
     params.cull_backfaces = args.pair.cull_backfaces;
     params.use_tree = !args.no_tree;
+    params.allow_empty = args.allow_empty;
     params.validate()?;
     let limit = args
         .max_memory
@@ -117,6 +118,9 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
     };
     let baked = baker.bake_with_progress(backend, &params, &|n| bar.set_position(n))?;
     bar.finish_and_clear();
+    for w in &baked.warnings {
+        eprintln!("warning: {w}");
+    }
 
     let start = Instant::now();
     let padded = baked.map.padded(args.padding);

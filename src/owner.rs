@@ -17,14 +17,26 @@ const BAND_ROWS: u32 = 16;
 const TWICE: u32 = 1 << 31;
 const _: () = assert!(MAX_LOW_TRIANGLES < TWICE as usize);
 
-/// The owner of every texel (row-major, [`NONE`] when empty) and the
-/// count of texels covered more than once.
+/// The owner map and what it says about each low triangle.
+pub(crate) struct OwnerMap {
+    /// The owner of every texel, row-major, [`NONE`] when empty.
+    pub(crate) owner: Vec<u32>,
+    /// Texels covered more than once.
+    pub(crate) overlap: u64,
+    /// Per low triangle: the texel centres it covers.
+    pub(crate) covered: Vec<u32>,
+    /// Per low triangle: the texels it owns.
+    pub(crate) owned: Vec<u32>,
+}
+
+/// The owner of every texel, and the texels each low triangle covers and
+/// owns.
 pub(crate) fn owner_map(
     projections: &[Result<LowProjection, Skip>],
     rects: &[Option<Rect>],
     width: u32,
     height: u32,
-) -> (Vec<u32>, u64) {
+) -> OwnerMap {
     let bands = height.div_ceil(BAND_ROWS) as usize;
     let mut binned: Vec<Vec<u32>> = vec![Vec::new(); bands];
     for (i, r) in rects.iter().enumerate() {
@@ -38,7 +50,9 @@ pub(crate) fn owner_map(
     let mut owner = Vec::with_capacity(n);
     owner.par_extend(rayon::iter::repeat_n(NONE, n));
     let band_len = (BAND_ROWS * width) as usize;
-    let overlap: u64 = owner
+    // Per band: the texels covered more than once, and (low triangle,
+    // texels covered, texels owned) for each triangle that covers any.
+    let per_band: Vec<(u64, Vec<[u32; 3]>)> = owner
         .par_chunks_mut(band_len.max(1))
         .zip(binned.par_iter())
         .enumerate()
@@ -50,6 +64,7 @@ pub(crate) fn owner_map(
                 x1: width,
                 y1: (y0 + BAND_ROWS).min(height),
             };
+            let mut counts = Vec::new();
             for &i in tris {
                 let (Ok(p), Some(r)) = (&projections[i as usize], rects[i as usize]) else {
                     continue;
@@ -57,14 +72,20 @@ pub(crate) fn owner_map(
                 let Some(r) = r.intersect(&clip) else {
                     continue;
                 };
+                let (mut covered, mut owned) = (0u32, 0u32);
                 p.setup.scan(&r, |x, y, _| {
                     let t = ((y - y0) * width + x) as usize;
+                    covered += 1;
                     if band[t] == NONE {
                         band[t] = i;
+                        owned += 1;
                     } else {
                         band[t] |= TWICE;
                     }
                 });
+                if covered > 0 {
+                    counts.push([i, covered, owned]);
+                }
             }
             // Count and clear the marks.
             let mut twice = 0;
@@ -74,8 +95,21 @@ pub(crate) fn owner_map(
                     *o &= !TWICE;
                 }
             }
-            twice
+            (twice, counts)
         })
-        .sum();
-    (owner, overlap)
+        .collect();
+    let mut map = OwnerMap {
+        owner,
+        overlap: 0,
+        covered: vec![0; projections.len()],
+        owned: vec![0; projections.len()],
+    };
+    for (twice, counts) in per_band {
+        map.overlap += twice;
+        for [i, covered, owned] in counts {
+            map.covered[i as usize] += covered;
+            map.owned[i as usize] += owned;
+        }
+    }
+    map
 }

@@ -112,6 +112,8 @@ pub struct Report {
     pub quality: Option<QualityReport>,
     /// Files written, relative to the output folder.
     pub outputs: Vec<String>,
+    /// What a person should know about the bake (printed as warnings too).
+    pub warnings: Vec<String>,
 }
 
 /// The quality figures of a bake (SPEC 10).
@@ -239,6 +241,7 @@ impl Report {
             gpu: bake.gpu.clone(),
             quality: run.quality,
             outputs: run.outputs,
+            warnings: bake.warnings.clone(),
         }
     }
 }

@@ -27,24 +27,78 @@ pub struct LowSetup {
     pub owner: Arc<Vec<u32>>,
     /// Texels covered by more than one low triangle.
     pub overlap: u64,
+    /// Per low triangle: the texel centres it covers.
+    pub(crate) covered: Vec<u32>,
+    /// Per low triangle: the texels it owns.
+    pub(crate) owned: Vec<u32>,
 }
 
-/// How many low triangles were skipped, and why.
+/// How many low triangles own no texel of the map, and why.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct LowSkips {
     /// Zero area in 3D.
     pub degenerate_3d: usize,
     /// Zero area on screen after snapping.
     pub degenerate_uv: usize,
-    /// UVs too far outside the map.
+    /// UVs so far outside the map that they cannot be rasterized exactly.
     pub out_of_range: usize,
+    /// Wholly outside the map's UV square (a UV tile other than this one).
+    pub outside_map: usize,
+    /// Inside the map, but covering no texel centre (smaller than a texel,
+    /// or a sliver between centres).
+    pub between_texel_centres: usize,
+    /// Covering texel centres that lower-indexed triangles own (SPEC 4:
+    /// overlapping or stacked UV islands).
+    pub covered_by_lower: usize,
 }
 
 impl LowSkips {
-    /// All skipped triangles.
+    /// All low triangles that own no texel.
     #[must_use]
     pub fn total(&self) -> usize {
+        self.degenerate_3d
+            + self.degenerate_uv
+            + self.out_of_range
+            + self.outside_map
+            + self.between_texel_centres
+            + self.covered_by_lower
+    }
+
+    /// The triangles skipped before rasterizing: degenerate, or beyond
+    /// exact arithmetic.
+    #[must_use]
+    pub fn unusable(&self) -> usize {
         self.degenerate_3d + self.degenerate_uv + self.out_of_range
+    }
+
+    /// The counts as words, the largest first: `3 degenerate in 3D, 2
+    /// outside the map`.
+    #[must_use]
+    pub fn describe(&self) -> String {
+        let mut parts = [
+            (
+                self.degenerate_3d,
+                "degenerate in 3D (all corners on a line)",
+            ),
+            (
+                self.degenerate_uv,
+                "degenerate in UV (zero area on the map)",
+            ),
+            (self.out_of_range, "with UVs too far outside the map"),
+            (self.outside_map, "outside the map's UV square"),
+            (self.between_texel_centres, "covering no texel centre"),
+            (
+                self.covered_by_lower,
+                "covered by lower-indexed triangles (overlapping UVs)",
+            ),
+        ];
+        parts.sort_by_key(|p| std::cmp::Reverse(p.0));
+        let words: Vec<String> = parts
+            .iter()
+            .filter(|(n, _)| *n > 0)
+            .map(|(n, what)| format!("{n} {what}"))
+            .collect();
+        words.join(", ")
     }
 }
 
@@ -60,14 +114,16 @@ impl LowSetup {
             .iter()
             .map(|p| p.as_ref().ok().and_then(|p| p.texel_rect(width, height)))
             .collect();
-        let (owner, overlap) = owner_map(&projections, &rects, width, height);
+        let map = owner_map(&projections, &rects, width, height);
         LowSetup {
             width,
             height,
             projections,
             rects,
-            owner: Arc::new(owner),
-            overlap,
+            owner: Arc::new(map.owner),
+            overlap: map.overlap,
+            covered: map.covered,
+            owned: map.owned,
         }
     }
 
@@ -77,18 +133,40 @@ impl LowSetup {
         self.projections.get(i)?.as_ref().ok()
     }
 
-    /// Counts of skipped low triangles.
+    /// Why each low triangle that owns no texel owns none, counted.
     #[must_use]
     pub fn skips(&self) -> LowSkips {
         let mut s = LowSkips::default();
-        for p in &self.projections {
+        for (i, p) in self.projections.iter().enumerate() {
             match p {
                 Err(Skip::Degenerate3d) => s.degenerate_3d += 1,
                 Err(Skip::DegenerateUv) => s.degenerate_uv += 1,
                 Err(Skip::OutOfRange) => s.out_of_range += 1,
+                Ok(lp) if self.rects[i].is_none() && !self.overlaps_map(lp) => s.outside_map += 1,
+                Ok(_) if self.rects[i].is_none() => s.between_texel_centres += 1,
+                Ok(_) if self.covered[i] == 0 => s.between_texel_centres += 1,
+                Ok(_) if self.owned[i] == 0 => s.covered_by_lower += 1,
                 Ok(_) => {}
             }
         }
         s
+    }
+
+    /// Whether the triangle's screen bounding box meets the map.
+    fn overlaps_map(&self, lp: &LowProjection) -> bool {
+        let (lo, hi) = lp.s.iter().fold(
+            (
+                glam::DVec2::splat(f64::INFINITY),
+                glam::DVec2::splat(f64::NEG_INFINITY),
+            ),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        lo.x < self.width as f64 && lo.y < self.height as f64 && hi.x > 0.0 && hi.y > 0.0
+    }
+
+    /// Texels owned by a low triangle.
+    #[must_use]
+    pub fn owned_texels(&self) -> u64 {
+        self.owned.iter().map(|&n| n as u64).sum()
     }
 }

@@ -311,6 +311,10 @@ fn bake_with_quality_then_reconstruct() {
 
 /// Every row of the README's table of bad input: the message, exit status
 /// 1, the earlier outputs intact, and no partial or temporary file left.
+fn stderr_of(args: &[&str]) -> String {
+    run(args).2
+}
+
 #[test]
 fn every_row_of_the_bad_input_table() {
     let dir = temp_dir("cli-bad-input");
@@ -334,28 +338,133 @@ fn every_row_of_the_bad_input_table() {
     std::fs::create_dir_all(&unreadable).unwrap();
     let unreadable = unreadable.to_str().unwrap().to_string();
     let blocked = w("blocked", b"a file where a folder should be");
+    let cut_obj = w("cut.obj", b"v 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nf 1/1 2");
+    let cut_ply = w("cut.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n");
+    let glb =
+        std::fs::read(meshes_dir().join("../../fuzz/regressions/read_gltf/mesh-triangle.glb"))
+            .unwrap();
+    let cut_glb = w("cut.glb", &glb[..glb.len() * 2 / 3]);
+    let nan_uv = w(
+        "nanuv.obj",
+        LOW_OBJ.replace("vt 1 1", "vt nan 1").as_bytes(),
+    );
+    let inf_uv = w(
+        "infuv.obj",
+        LOW_OBJ.replace("vt 1 1", "vt 1 -inf").as_bytes(),
+    );
+    let zero = w(
+        "zero.obj",
+        LOW_OBJ.replace("f 1/1 3/3 4/4", "f 1/1 3/3 0/4").as_bytes(),
+    );
+    let before = w(
+        "before.obj",
+        LOW_OBJ
+            .replace("f 1/1 3/3 4/4", "f -1/-1 -3/-3 -9/-4")
+            .as_bytes(),
+    );
+    let elsewhere = w(
+        "elsewhere.obj",
+        LOW_OBJ
+            .replace(
+                "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1",
+                "vt 2 0\nvt 3 0\nvt 3 1\nvt 2 1",
+            )
+            .as_bytes(),
+    );
     let out = dir.join("out");
     let o = out.to_str().unwrap().to_string();
     let rows: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
         (
-            "unreadable file",
+            "a folder given as a mesh",
             vec!["--high", &unreadable, "--low", &low],
-            vec!["folder.obj"],
+            vec!["folder.obj", "is a folder, not a mesh file"],
         ),
         (
             "missing file",
             vec!["--high", "absent.obj", "--low", &low],
-            vec!["absent.obj"],
+            vec!["absent.obj", "No such file"],
         ),
         (
-            "truncated file",
+            "truncated file (binary PLY)",
             vec!["--high", &truncated, "--low", &low],
-            vec!["truncated.ply", "truncated"],
+            vec!["truncated.ply", "vertex 1 of 3", "(truncated file?)"],
+        ),
+        (
+            "truncated file (ASCII PLY)",
+            vec!["--high", &cut_ply, "--low", &low],
+            vec!["cut.ply", "vertex 3 of 3", "(truncated file?)"],
+        ),
+        (
+            "truncated file (OBJ)",
+            vec!["--high", &cut_obj, "--low", &low],
+            vec![
+                "cut.obj",
+                "line 5",
+                "fewer than three vertices (truncated file?)",
+            ],
+        ),
+        (
+            "truncated file (GLB)",
+            vec!["--high", &cut_glb, "--low", &low],
+            vec!["cut.glb", "truncated"],
         ),
         (
             "wrong format",
             vec!["--high", &wrong, "--low", &low],
-            vec!["wrong.obj"],
+            vec!["wrong.obj", "line 1: not UTF-8 text"],
+        ),
+        (
+            "a bad parameter with a bad mesh: the parameter first",
+            vec!["--size", "0", "--high", "absent.obj", "--low", &low],
+            vec!["width 0 is outside"],
+        ),
+        (
+            "NaN UV",
+            vec!["--high", &high, "--low", &nan_uv],
+            vec!["nanuv.obj", "line 7", "non-finite texture coordinate"],
+        ),
+        (
+            "infinite UV",
+            vec!["--high", &high, "--low", &inf_uv],
+            vec!["infuv.obj", "line 7", "non-finite texture coordinate"],
+        ),
+        (
+            "OBJ index 0",
+            vec!["--high", &high, "--low", &zero],
+            vec![
+                "zero.obj",
+                "line 10",
+                "0, which is not an index: OBJ indices start at 1",
+            ],
+        ),
+        (
+            "OBJ negative index before the first",
+            vec!["--high", &high, "--low", &before],
+            vec![
+                "before.obj",
+                "line 10",
+                "vertex -9, counting back past the first",
+            ],
+        ),
+        (
+            "no low triangle on the map",
+            vec!["--high", &high, "--low", &elsewhere],
+            vec![
+                "elsewhere.obj",
+                "nothing to bake",
+                "2 outside the map's UV square",
+                "--allow-empty",
+            ],
+        ),
+        (
+            "D not finite",
+            vec!["--max-dist", "inf"],
+            vec!["D = inf must be a positive finite number"],
+        ),
+        (
+            "D not a number",
+            vec!["--max-dist", "NaN"],
+            vec!["D = NaN must be a positive finite number"],
         ),
         (
             "unknown extension",
@@ -432,6 +541,25 @@ fn every_row_of_the_bad_input_table() {
             "{what}: partial files"
         );
     }
+    assert!(!stderr_of(&[
+        "bake",
+        "--out",
+        &o,
+        "--size",
+        "0",
+        "--high",
+        "absent.obj",
+        "--low",
+        &low
+    ])
+    .contains("absent"));
+    // --out naming a file, not a folder.
+    let (code, _, stderr) = run(&["bake", "--size", "16", "--out", &blocked]);
+    assert_eq!(code, 1);
+    assert!(
+        stderr.contains("cannot write") && stderr.contains("blocked"),
+        "{stderr}"
+    );
     // An output folder that cannot be written: nothing baked, nothing left.
     let bad_out = format!("{blocked}/out");
     let (code, _, stderr) = run(&["bake", "--size", "16", "--out", &bad_out]);
@@ -444,4 +572,88 @@ fn every_row_of_the_bad_input_table() {
         std::fs::read(&blocked).unwrap(),
         b"a file where a folder should be"
     );
+}
+
+#[test]
+fn the_outputs_are_one_set() {
+    let dir = temp_dir("cli-one-set");
+    std::fs::write(dir.join("low.obj"), LOW_OBJ).unwrap();
+    std::fs::write(dir.join("high.obj"), HIGH_OBJ).unwrap();
+    let out = dir.join("out");
+    let (h, l, o) = (
+        dir.join("high.obj").to_str().unwrap().to_string(),
+        dir.join("low.obj").to_str().unwrap().to_string(),
+        out.to_str().unwrap().to_string(),
+    );
+    let bake = |d: &str| {
+        let args = [
+            "bake",
+            "--high",
+            &h,
+            "--low",
+            &l,
+            "--size",
+            "32",
+            "--maps",
+            "--max-dist",
+            d,
+            "--out",
+            &o,
+        ];
+        run(&args)
+    };
+    let (code, _, stderr) = bake("0.3");
+    assert_eq!(code, 0, "{stderr}");
+    let names = files_in(&out);
+    assert_eq!(names.len(), 6, "{names:?}");
+    let before: Vec<Vec<u8>> = names
+        .iter()
+        .map(|n| std::fs::read(out.join(n)).unwrap())
+        .collect();
+    for (k, name) in names.iter().enumerate() {
+        // This output cannot be replaced: a folder stands at its name.
+        std::fs::remove_file(out.join(name)).unwrap();
+        std::fs::create_dir(out.join(name)).unwrap();
+        let (code, _, stderr) = bake("0.4");
+        assert_eq!(code, 1, "{name}: {stderr}");
+        assert!(
+            stderr.contains(name.as_str()) && stderr.contains("folder"),
+            "{name}: {stderr}"
+        );
+        assert_eq!(files_in(&out), names, "{name}: files added or removed");
+        for (j, other) in names.iter().enumerate() {
+            if j != k {
+                let now = std::fs::read(out.join(other)).unwrap();
+                assert!(now == before[j], "{name}: {other} was replaced");
+            }
+        }
+        std::fs::remove_dir(out.join(name)).unwrap();
+        std::fs::write(out.join(name), &before[k]).unwrap();
+    }
+    // With nothing in the way, the whole set is replaced.
+    let (code, _, stderr) = bake("0.4");
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(files_in(&out), names);
+    let report = std::fs::read(out.join("report.json")).unwrap();
+    assert!(report != before[names.iter().position(|n| n == "report.json").unwrap()]);
+}
+
+#[test]
+fn an_obj_with_a_byte_order_mark_and_continued_lines_reads() {
+    let dir = temp_dir("cli-obj-forms");
+    let low = format!(
+        "\u{feff}{}",
+        LOW_OBJ.replace("f 1/1 2/2 3/3", "f 1/1 \\\n2/2 \\\n3/3")
+    );
+    std::fs::write(dir.join("low.obj"), low).unwrap();
+    let m = dispbake::Mesh::load(&dir.join("low.obj")).unwrap();
+    assert_eq!(m.positions.len(), 4, "the first vertex is kept");
+    assert_eq!(m.triangles.len(), 2);
+    // Errors after a continuation still name the file's line.
+    let bad = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 \\\n2 \\\n3\nv 1 nan 0\n";
+    std::fs::write(dir.join("bad.obj"), bad).unwrap();
+    let e = dispbake::Mesh::load(&dir.join("bad.obj"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("line 7"), "{e}");
 }

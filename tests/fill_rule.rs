@@ -68,7 +68,7 @@ fn check_tiles(seed: u64, n: u32, size: u32, on_centres: bool) {
     let low = tiling(seed, n, size, on_centres);
     let pair = Pair::new(&low, &low).unwrap();
     let setup = LowSetup::new(&pair.low, size, size);
-    assert_eq!(setup.skips().total(), 0);
+    assert_eq!(setup.skips().unusable(), 0);
     if let Some(t) = setup.owner.iter().position(|&o| o == NONE) {
         panic!(
             "texel ({}, {}) owned by no triangle",
@@ -132,6 +132,13 @@ proptest! {
     fn random_tilings_cover_every_texel_once(seed in any::<u64>(), n in 1u32..24, size in 1u32..96, on_centres in any::<bool>()) {
         check_tiles(seed, n, size, on_centres);
     }
+}
+
+/// Cases the property test once shrank a failure to (saved explicitly, so
+/// that a change of the strategy cannot lose them).
+#[test]
+fn saved_property_cases_still_hold() {
+    check_tiles(422035899320295429, 9, 1, true);
 }
 
 #[test]

@@ -21,6 +21,8 @@ fn check(seed: u64, n_high: usize, size: u32, d: f64, cull: bool) -> dispbake::B
     t.validate(&baker.pair().high).unwrap();
     let mut p = BakeParams::new(size, size, d);
     p.cull_backfaces = cull;
+    // A random layout may own nothing; the identity holds all the same.
+    p.allow_empty = true;
     p.threads = Some(1);
     let tree_one = baker.bake(&p).unwrap();
     p.threads = Some(3);
@@ -47,6 +49,13 @@ proptest! {
     ) {
         check(seed, n_high, size, d, cull);
     }
+}
+
+/// A case the property test once shrank a failure to (saved explicitly, so
+/// that a change of the strategy cannot lose it).
+#[test]
+fn saved_property_cases_still_hold() {
+    check(11325042497487374486, 8, 1, 0.3, false);
 }
 
 #[test]

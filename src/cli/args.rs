@@ -98,6 +98,10 @@ pub(crate) struct BakeArgs {
     /// the coverage loss, with a picture of it (coverage.png).
     #[arg(long)]
     pub(crate) quality: bool,
+    /// Bake even when no low triangle owns a texel of the map (one tile of
+    /// a multi-tile UV layout, on purpose); otherwise that is an error.
+    #[arg(long)]
+    pub(crate) allow_empty: bool,
     /// Output folder; created if missing.
     #[arg(long, default_value = "out")]
     pub(crate) out: PathBuf,

@@ -15,6 +15,35 @@ use crate::error::{Error, Result};
 /// on (it panics, 1.4.1: a primitive's `POSITION` naming a missing
 /// accessor; found by fuzzing).
 fn precheck(path: &Path, bytes: &[u8]) -> Result<()> {
+    // The GLB header's length (bytes 8..12) says how long the file is: a
+    // shorter file was cut, which the gltf crate reports only as "could
+    // not completely read the object".
+    if bytes.starts_with(b"glTF") {
+        let declared = bytes
+            .get(8..12)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+        match declared {
+            Some(n) if n > bytes.len() => {
+                return Err(Error::invalid(
+                    path,
+                    format!(
+                        "the GLB header declares {n} bytes, but the file has {} (truncated file?)",
+                        bytes.len()
+                    ),
+                ))
+            }
+            None => {
+                return Err(Error::invalid(
+                    path,
+                    format!(
+                        "a GLB header needs 12 bytes, the file has {} (truncated file?)",
+                        bytes.len()
+                    ),
+                ))
+            }
+            _ => {}
+        }
+    }
     let json = if bytes.starts_with(b"glTF") {
         match gltf::Glb::from_slice(bytes) {
             Ok(glb) => glb.json.into_owned(),

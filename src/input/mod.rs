@@ -43,6 +43,12 @@ impl Mesh {
     /// [`Error::Io`] when the file cannot be read, [`Error::Unsupported`] for
     /// an unknown extension, [`Error::InvalidInput`] for malformed content.
     pub fn load(path: &Path) -> Result<Mesh> {
+        if path.is_dir() {
+            return Err(Error::invalid(
+                path,
+                "is a folder, not a mesh file (.obj, .gltf, .glb or .ply)",
+            ));
+        }
         let ext = path
             .extension()
             .and_then(|e| e.to_str())

@@ -4,6 +4,12 @@
 //! as numbers; a line scan before it names the line of a malformed or
 //! non-finite vertex, and of a face with fewer than three corners (what a
 //! file cut in the middle of a line usually ends with).
+//!
+//! Before either, the text is normalized to what the format allows and
+//! exporters write: a UTF-8 byte-order mark (some Windows tools) is
+//! dropped, and a line ending in a backslash continues on the next
+//! (the OBJ specification's line continuation); errors still name the
+//! line in the file.
 
 use std::path::Path;
 
@@ -19,7 +25,8 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
             + 1;
         Error::invalid(path, format!("line {line}: not UTF-8 text"))
     })?;
-    scan_lines(path, text)?;
+    let (text, first_line) = normalize(text);
+    scan_lines(path, &text, &first_line)?;
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,
@@ -67,9 +74,11 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
 
 /// Checks each `v`, `vt` and `f` line for what `tobj` lets through or
 /// reports without a place.
-fn scan_lines(path: &Path, text: &str) -> Result<()> {
+fn scan_lines(path: &Path, text: &str, first_line: &[usize]) -> Result<()> {
     let (mut nv, mut nvt) = (0i64, 0i64);
-    for (n, line) in text.lines().enumerate() {
+    for (k, line) in text.lines().enumerate() {
+        // The line of the file this (possibly joined) line starts on.
+        let n = first_line[k];
         let mut words = line.split_whitespace();
         let (want, what) = match words.next() {
             Some("v") => {
@@ -83,7 +92,7 @@ fn scan_lines(path: &Path, text: &str) -> Result<()> {
             Some("f") => {
                 let corners: Vec<&str> = words.collect();
                 let fail = |why: String| {
-                    Error::invalid(path, format!("line {}: {why}: '{}'", n + 1, line.trim()))
+                    Error::invalid(path, format!("line {n}: {why}: '{}'", line.trim()))
                 };
                 if corners.len() < 3 {
                     return Err(fail(
@@ -105,9 +114,19 @@ fn scan_lines(path: &Path, text: &str) -> Result<()> {
                         } else {
                             "texture coordinate"
                         };
-                        if i == 0 || i > count || i < -count {
+                        if i == 0 {
+                            return Err(fail(format!(
+                                "face refers to {what} 0, which is not an index: OBJ indices start at 1 (and -1 is the last one defined)"
+                            )));
+                        }
+                        if i > count {
                             return Err(fail(format!(
                                 "face refers to {what} {i}, but only {count} are defined above it"
+                            )));
+                        }
+                        if i < -count {
+                            return Err(fail(format!(
+                                "face refers to {what} {i}, counting back past the first: only {count} are defined above it"
                             )));
                         }
                     }
@@ -117,12 +136,8 @@ fn scan_lines(path: &Path, text: &str) -> Result<()> {
             _ => continue,
         };
         let values: Vec<&str> = words.take(want).collect();
-        let bad = |why: &str| {
-            Error::invalid(
-                path,
-                format!("line {}: {why} {what}: '{}'", n + 1, line.trim()),
-            )
-        };
+        let bad =
+            |why: &str| Error::invalid(path, format!("line {n}: {why} {what}: '{}'", line.trim()));
         if values.len() < want {
             return Err(bad("incomplete"));
         }
@@ -135,4 +150,37 @@ fn scan_lines(path: &Path, text: &str) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The text without a byte-order mark and with continued lines joined,
+/// and for each of its lines the number of the file's line it starts on.
+fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Vec<usize>) {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let joined = text.lines().any(|l| l.ends_with('\\'));
+    if !joined {
+        return (text.into(), (1..=text.lines().count() + 1).collect());
+    }
+    let (mut out, mut first) = (String::with_capacity(text.len()), Vec::new());
+    let mut open = false;
+    for (n, line) in text.lines().enumerate() {
+        if !open {
+            first.push(n + 1);
+        }
+        match line.strip_suffix('\\') {
+            Some(head) => {
+                out.push_str(head);
+                out.push(' ');
+                open = true;
+            }
+            None => {
+                out.push_str(line);
+                out.push('\n');
+                open = false;
+            }
+        }
+    }
+    if open {
+        out.push('\n');
+    }
+    (out.into(), first)
 }

@@ -241,6 +241,10 @@ pub fn heightfield_pair(seed: u64, n: u32) -> (Mesh, Mesh) {
 pub fn params(size: u32, d: f64, cull: bool) -> dispbake::BakeParams {
     let mut p = dispbake::BakeParams::new(size, size, d);
     p.cull_backfaces = cull;
+    // The random layouts the property tests draw may own nothing: what
+    // they check holds all the same (the empty bake's own error is tested
+    // in tests/cli.rs).
+    p.allow_empty = true;
     p
 }
 

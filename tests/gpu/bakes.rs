@@ -124,6 +124,21 @@ pub fn portable_owner_of_low_triangles_far_outside_the_map(g: &Arc<Gpu>) {
     }
 }
 
+/// Cases the property tests once shrank failures to (saved explicitly, so
+/// that a change of their strategies cannot lose them), in both modes.
+pub fn saved_property_cases_still_hold(g: &Arc<Gpu>) {
+    for (seed, n_high, size, d) in [
+        (10508131126335442824, 17, 256, 0.02),
+        (489011401068213324, 192, 256, 0.02),
+        (692878330152131817, 1, 256, 0.1),
+        (4034249686673285753, 1, 256, 0.3836168701538596),
+    ] {
+        for mode in [GpuMode::Exact, GpuMode::Portable] {
+            cpu_and_gpu(g, seed, n_high, size, d, false, mode);
+        }
+    }
+}
+
 pub fn gpu_exact_is_bit_for_bit(g: &Arc<Gpu>) {
     let strategy = (
         any::<u64>(),

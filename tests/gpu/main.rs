@@ -30,6 +30,10 @@ const TESTS: &[(&str, GpuTest)] = &[
         "portable_owner_of_low_triangles_far_outside_the_map",
         bakes::portable_owner_of_low_triangles_far_outside_the_map,
     ),
+    (
+        "saved_property_cases_still_hold",
+        bakes::saved_property_cases_still_hold,
+    ),
     ("gpu_exact_is_bit_for_bit", bakes::gpu_exact_is_bit_for_bit),
     (
         "gpu_portable_is_within_the_portable_bounds",
