@@ -534,3 +534,118 @@ pub fn tally(outcome: &Outcome) {
         eprintln!("tally: {runs} runs: {}", line.join(", "));
     }
 }
+
+/// The command line's whole bake (`dispbake bake`, the binary at `bin`) on
+/// fuzzed files and options, in a folder of its own under `work`: the high
+/// and low meshes are the input's bytes (split at the first `0xff`, the
+/// formats chosen by its first byte), the options by its second and third,
+/// and the output folder holds an earlier set of outputs. The checks:
+/// `status`, the exit status is 0 or 1 (never a crash); `message`, a
+/// failure says `error:` and why on one line; `set-intact`, after a
+/// failure the earlier set is byte for byte as it was; `complete`, after a
+/// success the set is whole and new; `no-temp`, no temporary file is left.
+///
+/// # Panics
+/// When one of these promises breaks.
+#[must_use]
+pub fn bake_cli(bin: &std::path::Path, work: &std::path::Path, data: &[u8]) -> Outcome {
+    let [formats, options, sizes, rest @ ..] = data else {
+        return Outcome::TooShort;
+    };
+    let cut = rest.iter().position(|&b| b == 0xff).unwrap_or(rest.len());
+    let (high, low) = (&rest[..cut], rest.get(cut + 1..).unwrap_or(&[]));
+    let ext = |k: u8| ["obj", "ply", "gltf", "glb"][(k & 3) as usize];
+    let dir = work.join(format!("case-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.join("out");
+    std::fs::create_dir_all(&out).expect("a work folder");
+    let (h, l) = (
+        dir.join(format!("high.{}", ext(*formats))),
+        dir.join(format!("low.{}", ext(formats >> 2))),
+    );
+    std::fs::write(&h, high).expect("write the high mesh");
+    std::fs::write(&l, low).expect("write the low mesh");
+    let earlier = ["displacement.exr", "displacement.png", "report.json"];
+    for name in earlier {
+        std::fs::write(out.join(name), format!("earlier {name}")).expect("an earlier set");
+    }
+    let size = (1 + (sizes & 63) as u32).to_string();
+    let dist = ["0.05", "0.5", "0", "-1", "inf", "1e-30", "3"][(options & 7) as usize % 7];
+    let mut args: Vec<String> = [
+        "bake",
+        "--high",
+        h.to_str().unwrap(),
+        "--low",
+        l.to_str().unwrap(),
+        "--size",
+        &size,
+        "--max-dist",
+        dist,
+        "--out",
+        out.to_str().unwrap(),
+        "--padding",
+        "2",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    for (bit, flag) in [
+        (3, "--no-tree"),
+        (4, "--maps"),
+        (5, "--allow-empty"),
+        (6, "--cull-backfaces"),
+    ] {
+        if options >> bit & 1 == 1 {
+            args.push(flag.into());
+        }
+    }
+    if options >> 7 == 1 {
+        args.extend(["--tree".into(), "bvh".into()]);
+        args.retain(|a| a != "--no-tree");
+    }
+    let run = std::process::Command::new(bin)
+        .args(&args)
+        .output()
+        .expect("the binary runs");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    let mut record = Record::default();
+    let code = run.status.code();
+    assert!(
+        matches!(code, Some(0 | 1)),
+        "{args:?}: exit status {code:?}: {stderr}"
+    );
+    record.ran("status");
+    let names = crate::output::folder_names(&out);
+    assert!(
+        !names.iter().any(|n| n.starts_with('.')),
+        "{args:?}: temporary files left: {names:?}"
+    );
+    record.ran("no-temp");
+    if code == Some(1) {
+        let last = stderr.lines().last().unwrap_or("");
+        assert!(
+            last.starts_with("error: ") && last.len() > 10,
+            "{args:?}: {stderr}"
+        );
+        record.ran("message");
+        for name in earlier {
+            let now = std::fs::read(out.join(name)).unwrap_or_default();
+            assert!(
+                now == format!("earlier {name}").as_bytes(),
+                "{args:?}: {name} was touched: {stderr}"
+            );
+        }
+        record.ran("set-intact");
+    } else {
+        for name in earlier {
+            let now = std::fs::read(out.join(name)).unwrap_or_default();
+            assert!(
+                now != format!("earlier {name}").as_bytes(),
+                "{args:?}: {name} is the earlier one"
+            );
+        }
+        record.ran("complete");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    record.outcome(0)
+}

@@ -16,52 +16,132 @@ impl TexelMap {
     /// gives every empty (unowned) texel next to a filled one the mean of
     /// its filled 8-neighbours. Owned texels are never changed; misses keep
     /// 0 and are not spread.
+    ///
+    /// Each pass visits only its frontier: the empty texels next to a
+    /// filled one. They are exactly the texels the pass fills, and the next
+    /// frontier is the empty neighbours of what it filled, so the work is
+    /// the rings' area, not the map's. Each mean sums the neighbours filled
+    /// before the pass in a fixed order, so the values do not depend on the
+    /// order texels are visited in.
     #[must_use]
     pub fn padded(&self, passes: u32) -> Vec<f32> {
         let (w, h) = (self.width as usize, self.height as usize);
         let mut img = self.displacement_f32();
-        let mut filled: Vec<bool> = self.winner.iter().map(|&x| x != NONE).collect();
-        for _ in 0..passes {
-            let (prev, prev_filled) = (img.clone(), filled.clone());
-            let changed: usize = img
-                .par_chunks_mut(w)
-                .zip(filled.par_chunks_mut(w))
-                .enumerate()
-                .map(|(y, (row, frow))| {
-                    let mut changed = 0;
-                    for x in 0..w {
-                        let t = y * w + x;
-                        if prev_filled[t] || self.owner[t] != NONE {
-                            continue;
-                        }
-                        let (mut sum, mut n) = (0.0f64, 0u32);
-                        for dy in [-1i64, 0, 1] {
-                            for dx in [-1i64, 0, 1] {
-                                let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                                if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
-                                    continue;
-                                }
-                                let u = ny as usize * w + nx as usize;
-                                if prev_filled[u] {
-                                    sum += prev[u] as f64;
-                                    n += 1;
-                                }
-                            }
-                        }
-                        if n > 0 {
-                            row[x] = (sum / n as f64) as f32;
-                            frow[x] = true;
-                            changed += 1;
+        if passes == 0 || w == 0 || h == 0 {
+            return img;
+        }
+        let mut filled: Vec<bool> = self.winner.par_iter().map(|&x| x != NONE).collect();
+        let owner = &self.owner;
+        let neighbours = |t: usize| {
+            let (x, y) = ((t % w) as i64, (t / w) as i64);
+            (-1i64..=1)
+                .flat_map(move |dy| (-1i64..=1).map(move |dx| (x + dx, y + dy)))
+                .filter(move |&(nx, ny)| nx >= 0 && ny >= 0 && nx < w as i64 && ny < h as i64)
+                .map(move |(nx, ny)| ny as usize * w + nx as usize)
+        };
+        let mut frontier: Vec<usize> = {
+            let filled = &filled;
+            (0..w * h)
+                .into_par_iter()
+                .filter(|&t| !filled[t] && owner[t] == NONE && neighbours(t).any(|u| filled[u]))
+                .collect()
+        };
+        // The pass (1-based) that queued a texel, so that each is queued once.
+        let mut queued = vec![0u32; w * h];
+        for pass in 1..=passes {
+            if frontier.is_empty() {
+                break;
+            }
+            let values: Vec<f32> = frontier
+                .par_iter()
+                .map(|&t| {
+                    let (mut sum, mut n) = (0.0f64, 0u32);
+                    for u in neighbours(t) {
+                        if filled[u] {
+                            sum += img[u] as f64;
+                            n += 1;
                         }
                     }
-                    changed
+                    (sum / n as f64) as f32
                 })
-                .sum();
+                .collect();
+            for (&t, &v) in frontier.iter().zip(&values) {
+                img[t] = v;
+                filled[t] = true;
+            }
+            let mut next = Vec::new();
+            for &t in &frontier {
+                for u in neighbours(t) {
+                    if !filled[u] && owner[u] == NONE && queued[u] != pass {
+                        queued[u] = pass;
+                        next.push(u);
+                    }
+                }
+            }
+            next.sort_unstable();
+            frontier = next;
+        }
+        img
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The definition, pass by pass over the whole map.
+    fn padded_by_definition(m: &TexelMap, passes: u32) -> Vec<f32> {
+        let (w, h) = (m.width as usize, m.height as usize);
+        let mut img = m.displacement_f32();
+        let mut filled: Vec<bool> = m.winner.iter().map(|&x| x != NONE).collect();
+        for _ in 0..passes {
+            let (prev, prev_filled) = (img.clone(), filled.clone());
+            let mut changed = 0;
+            for t in 0..w * h {
+                let (x, y) = ((t % w) as i64, (t / w) as i64);
+                if prev_filled[t] || m.owner[t] != NONE {
+                    continue;
+                }
+                let (mut sum, mut n) = (0.0f64, 0u32);
+                for dy in [-1i64, 0, 1] {
+                    for dx in [-1i64, 0, 1] {
+                        let (nx, ny) = (x + dx, y + dy);
+                        if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                            continue;
+                        }
+                        let u = ny as usize * w + nx as usize;
+                        if prev_filled[u] {
+                            sum += prev[u] as f64;
+                            n += 1;
+                        }
+                    }
+                }
+                if n > 0 {
+                    img[t] = (sum / n as f64) as f32;
+                    filled[t] = true;
+                    changed += 1;
+                }
+            }
             if changed == 0 {
                 break;
             }
         }
         img
+    }
+
+    #[test]
+    fn padding_by_frontier_is_the_definition() {
+        let (high, low) = crate::samples::random_pair(9, 12, 300);
+        let pair = crate::Pair::new(&high, &low).unwrap();
+        let baker = crate::Baker::new(pair, crate::TreeKind::Octree);
+        for (w, h, passes) in [(64, 48, 16), (33, 70, 3), (8, 8, 40), (1, 5, 2)] {
+            let mut p = crate::BakeParams::new(w, h, 0.3);
+            p.allow_empty = true;
+            let m = baker.bake(&p).unwrap().map;
+            let (a, b) = (m.padded(passes), padded_by_definition(&m, passes));
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a), bits(&b), "{w}x{h}, {passes} passes");
+        }
     }
 }
 
@@ -373,4 +453,18 @@ pub fn bake_outputs(
         set.encode(dir, "hit.png", encode_png_rgb(w, h, &hit))?;
     }
     Ok(())
+}
+
+/// The names in a folder, sorted (empty where it cannot be read).
+#[must_use]
+pub fn folder_names(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .map(|r| {
+            r.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
 }

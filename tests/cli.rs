@@ -657,3 +657,15 @@ fn an_obj_with_a_byte_order_mark_and_continued_lines_reads() {
         .to_string();
     assert!(e.contains("line 7"), "{e}");
 }
+
+#[test]
+fn bake_cli_regressions_keep_their_promises() {
+    let Some(bin) = option_env!("CARGO_BIN_EXE_dispbake") else {
+        panic!("no dispbake binary in this build (cargo feature `cli`)");
+    };
+    let work = temp_dir("cli-fuzz-replay");
+    let n = replay("bake_cli", |d| {
+        dispbake::fuzzing::bake_cli(Path::new(bin), &work, d)
+    });
+    assert!(n >= 5, "{n} inputs");
+}
