@@ -61,8 +61,8 @@ pub use input::{area_vector, HighMesh, LowTri, Mesh, Pair, DEFAULT_MAX_DIST_FRAC
 pub use limits::{BYTES_PER_TEXEL, MAX_LOW_TRIANGLES, MAX_SIZE, NONE};
 pub use map::{Fnv1a, TexelCounts, TexelMap};
 pub use output::{
-    bake_outputs, encode_exr, encode_exr_u32, encode_png16, encode_png_rgb, folder_names,
-    json_bytes, png16_value, temp_name, write_atomic, OutputSet,
+    bake_outputs, encode_exr, encode_exr_u32, encode_exr_with, encode_png16, encode_png_rgb,
+    folder_names, json_bytes, png16_value, temp_name, write_atomic, ExrCompression, OutputSet,
 };
 pub use projection::{LowProjection, Skip};
 pub use quality::{

@@ -124,8 +124,19 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
 
     let start = Instant::now();
     let padded = baked.map.padded(args.padding);
+    let padding_ms = ms(start);
+    let encode = Instant::now();
     let mut files = OutputSet::new();
-    dispbake::bake_outputs(&baked.map, &padded, args.maps, &args.out, &mut files)?;
+    let compression = args.exr_compression.into();
+    dispbake::bake_outputs(
+        &baked.map,
+        &padded,
+        args.maps,
+        compression,
+        &args.out,
+        &mut files,
+    )?;
+    let encode_ms = ms(encode);
     let quality = if args.quality {
         let (q, picture) = dispbake::QualityReport::measure(baker.pair(), &baked.map, &padded)?;
         files.encode(&args.out, "coverage.png", picture)?;
@@ -143,6 +154,8 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         padding: args.padding,
         load_ms,
         output_ms: ms(start),
+        padding_ms,
+        encode_ms,
         quality,
         outputs,
     };

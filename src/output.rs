@@ -39,13 +39,7 @@ impl TexelMap {
                 .filter(move |&(nx, ny)| nx >= 0 && ny >= 0 && nx < w as i64 && ny < h as i64)
                 .map(move |(nx, ny)| ny as usize * w + nx as usize)
         };
-        let mut frontier: Vec<usize> = {
-            let filled = &filled;
-            (0..w * h)
-                .into_par_iter()
-                .filter(|&t| !filled[t] && owner[t] == NONE && neighbours(t).any(|u| filled[u]))
-                .collect()
-        };
+        let mut frontier = first_frontier(&filled, owner, w, h);
         // The pass (1-based) that queued a texel, so that each is queued once.
         let mut queued = vec![0u32; w * h];
         for pass in 1..=passes {
@@ -83,6 +77,37 @@ impl TexelMap {
         }
         img
     }
+}
+
+/// The empty (unowned, unfilled) texels with a filled 8-neighbour, in
+/// row-major order: a texel's 3x3 neighbourhood holds a filled texel when
+/// the row above, its own row or the row below, each dilated by one texel
+/// sideways, does.
+fn first_frontier(filled: &[bool], owner: &[u32], w: usize, h: usize) -> Vec<usize> {
+    let mut wide = vec![false; w * h];
+    wide.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        let f = &filled[y * w..(y + 1) * w];
+        for x in 0..w {
+            row[x] = f[x] || (x > 0 && f[x - 1]) || (x + 1 < w && f[x + 1]);
+        }
+    });
+    let wide = &wide;
+    (0..h)
+        .into_par_iter()
+        .flat_map_iter(|y| {
+            let near = move |x: usize| {
+                wide[y * w + x]
+                    || (y > 0 && wide[(y - 1) * w + x])
+                    || (y + 1 < h && wide[(y + 1) * w + x])
+            };
+            (0..w)
+                .filter(move |&x| {
+                    let t = y * w + x;
+                    !filled[t] && owner[t] == NONE && near(x)
+                })
+                .map(move |x| y * w + x)
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -154,17 +179,64 @@ pub fn png16_value(d: f32, max_dist: f64) -> u16 {
         .clamp(0.0, 65535.0) as u16
 }
 
-/// Encodes a single-channel `f32` image as OpenEXR (channel `Y`).
+/// How the displacement EXR is compressed. All are lossless.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ExrCompression {
+    /// None: the largest file, the fastest to write and read.
+    None,
+    /// ZIP over blocks of 16 scanlines: the usual choice for float maps,
+    /// compressed in parallel by block.
+    #[default]
+    Zip,
+    /// PIZ (wavelet): smaller than ZIP on noisy float data, slower.
+    Piz,
+    /// Run lengths: fast, good on maps that are mostly empty.
+    Rle,
+}
+
+impl ExrCompression {
+    fn encoding(self) -> exr::prelude::Encoding {
+        use exr::prelude::*;
+        let compression = match self {
+            ExrCompression::None => Compression::Uncompressed,
+            ExrCompression::Zip => Compression::ZIP16,
+            ExrCompression::Piz => Compression::PIZ,
+            ExrCompression::Rle => Compression::RLE,
+        };
+        Encoding {
+            compression,
+            blocks: Blocks::ScanLines,
+            line_order: LineOrder::Increasing,
+        }
+    }
+}
+
+/// Encodes a single-channel `f32` image as OpenEXR (channel `Y`), ZIP
+/// compressed.
 ///
 /// # Errors
 /// When the encoder fails.
 pub fn encode_exr(width: u32, height: u32, data: &[f32]) -> Result<Vec<u8>, String> {
+    encode_exr_with(width, height, data, ExrCompression::Zip)
+}
+
+/// Encodes a single-channel `f32` image as OpenEXR (channel `Y`) with the
+/// given compression.
+///
+/// # Errors
+/// When the encoder fails.
+pub fn encode_exr_with(
+    width: u32,
+    height: u32,
+    data: &[f32],
+    compression: ExrCompression,
+) -> Result<Vec<u8>, String> {
     use exr::prelude::*;
     let channel = AnyChannel::new("Y", FlatSamples::F32(data.to_vec()));
     let layer = Layer::new(
         (width as usize, height as usize),
         LayerAttributes::named("displacement"),
-        Encoding::SMALL_LOSSLESS,
+        compression.encoding(),
         AnyChannels::sort(SmallVec::from_vec(vec![channel])),
     );
     let image = Image::from_layer(layer);
@@ -208,12 +280,23 @@ pub fn encode_exr_u32(
 /// # Errors
 /// When the encoder fails.
 pub fn encode_png16(width: u32, height: u32, data: &[u16]) -> Result<Vec<u8>, String> {
-    let img = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(width, height, data.to_vec())
-        .ok_or("buffer size does not match the image")?;
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut bytes, image::ImageFormat::Png)
-        .map_err(|e| e.to_string())?;
-    Ok(bytes.into_inner())
+    use image::ImageEncoder;
+    if data.len() != width as usize * height as usize {
+        return Err("buffer size does not match the image".into());
+    }
+    // The encoder takes native-endian samples and writes them big-endian.
+    let ne: Vec<u8> = data.iter().flat_map(|v| v.to_ne_bytes()).collect();
+    let mut bytes = Vec::new();
+    // Fast deflate: the samples are the same, the file somewhat larger,
+    // the encoding several times faster than the default level.
+    image::codecs::png::PngEncoder::new_with_quality(
+        &mut bytes,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Adaptive,
+    )
+    .write_image(&ne, width, height, image::ExtendedColorType::L16)
+    .map_err(|e| e.to_string())?;
+    Ok(bytes)
 }
 
 /// Encodes an 8-bit RGB PNG.
@@ -412,8 +495,9 @@ fn backup_name(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.{}.old", std::process::id()))
 }
 
-/// The outputs of one bake: the padded displacement as EXR and PNG16, and
-/// with `maps` the owner, winner and hit maps.
+/// The outputs of one bake: the padded displacement as EXR (with
+/// `compression`) and PNG16, and with `maps` the owner, winner and hit
+/// maps; encoded in parallel with each other.
 ///
 /// # Errors
 /// [`Error::Output`] when an encoder fails.
@@ -421,38 +505,66 @@ pub fn bake_outputs(
     map: &TexelMap,
     padded: &[f32],
     maps: bool,
+    compression: ExrCompression,
     dir: &Path,
     set: &mut OutputSet,
 ) -> Result<()> {
     let (w, h) = (map.width, map.height);
-    let png: Vec<u16> = padded
-        .par_iter()
-        .map(|&d| png16_value(d, map.max_dist))
-        .collect();
-    set.encode(dir, "displacement.exr", encode_exr(w, h, padded))?;
-    set.encode(dir, "displacement.png", encode_png16(w, h, &png))?;
+    type Encode<'a> = Box<dyn FnOnce() -> std::result::Result<Vec<u8>, String> + Send + 'a>;
+    let mut jobs: Vec<(&str, Encode<'_>)> = vec![
+        (
+            "displacement.exr",
+            Box::new(move || encode_exr_with(w, h, padded, compression)),
+        ),
+        (
+            "displacement.png",
+            Box::new(move || {
+                let png: Vec<u16> = padded
+                    .par_iter()
+                    .map(|&d| png16_value(d, map.max_dist))
+                    .collect();
+                encode_png16(w, h, &png)
+            }),
+        ),
+    ];
     if maps {
-        set.encode(dir, "owner.exr", encode_exr_u32(w, h, "owner", &map.owner))?;
-        set.encode(
-            dir,
+        jobs.push((
+            "owner.exr",
+            Box::new(move || encode_exr_u32(w, h, "owner", &map.owner)),
+        ));
+        jobs.push((
             "winner.exr",
-            encode_exr_u32(w, h, "winner", &map.winner),
-        )?;
-        let hit: Vec<u8> = (0..map.owner.len())
-            .flat_map(|t| {
-                let v = if map.winner[t] != NONE {
-                    255
-                } else if map.owner[t] != NONE {
-                    128
-                } else {
-                    0
-                };
-                [v, v, v]
-            })
-            .collect();
-        set.encode(dir, "hit.png", encode_png_rgb(w, h, &hit))?;
+            Box::new(move || encode_exr_u32(w, h, "winner", &map.winner)),
+        ));
+        jobs.push((
+            "hit.png",
+            Box::new(move || encode_png_rgb(w, h, &hit_picture(map))),
+        ));
+    }
+    let encoded: Vec<(&str, std::result::Result<Vec<u8>, String>)> = jobs
+        .into_par_iter()
+        .map(|(name, job)| (name, job()))
+        .collect();
+    for (name, bytes) in encoded {
+        set.encode(dir, name, bytes)?;
     }
     Ok(())
+}
+
+/// The hit map as RGB: black empty, grey a miss, white a hit.
+fn hit_picture(map: &TexelMap) -> Vec<u8> {
+    (0..map.owner.len())
+        .flat_map(|t| {
+            let v = if map.winner[t] != NONE {
+                255
+            } else if map.owner[t] != NONE {
+                128
+            } else {
+                0
+            };
+            [v, v, v]
+        })
+        .collect()
 }
 
 /// The names in a folder, sorted (empty where it cannot be read).

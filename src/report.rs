@@ -60,8 +60,13 @@ pub struct Timings {
     pub setup: f64,
     /// Of the bake: rasterizing the high mesh.
     pub raster: f64,
-    /// Padding, encoding and writing the outputs.
+    /// Padding and encoding the outputs (and measuring the quality, when
+    /// asked); the files are written after the report is made.
     pub output: f64,
+    /// Of the output: padding.
+    pub padding: f64,
+    /// Of the output: encoding the images.
+    pub encode: f64,
 }
 
 /// Everything `report.json` holds.
@@ -185,8 +190,12 @@ pub struct RunInfo {
     pub padding: u32,
     /// Reading and validating both meshes, ms.
     pub load_ms: f64,
-    /// Padding, encoding and writing the outputs, ms.
+    /// Padding, encoding (and quality), ms.
     pub output_ms: f64,
+    /// Of the output: padding, ms.
+    pub padding_ms: f64,
+    /// Of the output: encoding the images, ms.
+    pub encode_ms: f64,
     /// The quality figures, when measured.
     pub quality: Option<QualityReport>,
     /// Files written, relative to the output folder.
@@ -237,6 +246,8 @@ impl Report {
                 setup: bake.timings.setup_ms,
                 raster: bake.timings.raster_ms,
                 output: run.output_ms,
+                padding: run.padding_ms,
+                encode: run.encode_ms,
             },
             gpu: bake.gpu.clone(),
             quality: run.quality,

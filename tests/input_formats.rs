@@ -396,3 +396,14 @@ fn the_generated_sword_has_the_papers_counts_and_faces_outwards() {
         );
     }
 }
+
+#[test]
+fn obj_texture_coordinates_may_have_one_or_three_components() {
+    // The OBJ specification: `vt u [v] [w]`, v and w default to 0.
+    let dir = std::env::temp_dir().join(format!("dispbake-vt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0.25\nvt 0.5 0.5 0\nvt 1 1\nf 1/1 2/2 3/3\n";
+    std::fs::write(dir.join("vt.obj"), text).unwrap();
+    let m = Mesh::load(&dir.join("vt.obj")).unwrap();
+    assert_eq!(m.uvs.unwrap(), vec![[0.25, 0.0], [0.5, 0.5], [1.0, 1.0]]);
+}

@@ -98,6 +98,11 @@ pub(crate) struct BakeArgs {
     /// the coverage loss, with a picture of it (coverage.png).
     #[arg(long)]
     pub(crate) quality: bool,
+    /// How displacement.exr is compressed (all lossless): zip (the usual,
+    /// compressed in parallel by block), none (fastest, largest), piz
+    /// (smaller on noisy maps, slower) or rle (fast on mostly empty maps).
+    #[arg(long, value_enum, default_value_t = ExrCompressionName::Zip)]
+    pub(crate) exr_compression: ExrCompressionName,
     /// Bake even when no low triangle owns a texel of the map (one tile of
     /// a multi-tile UV layout, on purpose); otherwise that is an error.
     #[arg(long)]
@@ -105,6 +110,30 @@ pub(crate) struct BakeArgs {
     /// Output folder; created if missing.
     #[arg(long, default_value = "out")]
     pub(crate) out: PathBuf,
+}
+
+/// An EXR compression as the command line names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub(crate) enum ExrCompressionName {
+    /// ZIP, 16 scanlines a block.
+    Zip,
+    /// None.
+    None,
+    /// PIZ wavelet.
+    Piz,
+    /// Run lengths.
+    Rle,
+}
+
+impl From<ExrCompressionName> for dispbake::ExrCompression {
+    fn from(n: ExrCompressionName) -> Self {
+        match n {
+            ExrCompressionName::Zip => dispbake::ExrCompression::Zip,
+            ExrCompressionName::None => dispbake::ExrCompression::None,
+            ExrCompressionName::Piz => dispbake::ExrCompression::Piz,
+            ExrCompressionName::Rle => dispbake::ExrCompression::Rle,
+        }
+    }
 }
 
 /// A culling tree as the command line names it.

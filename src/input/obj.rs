@@ -80,14 +80,17 @@ fn scan_lines(path: &Path, text: &str, first_line: &[usize]) -> Result<()> {
         // The line of the file this (possibly joined) line starts on.
         let n = first_line[k];
         let mut words = line.split_whitespace();
-        let (want, what) = match words.next() {
+        // The numbers a line must have, and may have.
+        let (want, most, what) = match words.next() {
             Some("v") => {
                 nv += 1;
-                (3, "vertex position")
+                // `v x y z [w]`; some exporters add `r g b` (read, unused).
+                (3, 7, "vertex position")
             }
             Some("vt") => {
                 nvt += 1;
-                (2, "texture coordinate")
+                // `vt u [v] [w]`: v and w are optional.
+                (1, 3, "texture coordinate")
             }
             Some("f") => {
                 let corners: Vec<&str> = words.collect();
@@ -135,7 +138,7 @@ fn scan_lines(path: &Path, text: &str, first_line: &[usize]) -> Result<()> {
             }
             _ => continue,
         };
-        let values: Vec<&str> = words.take(want).collect();
+        let values: Vec<&str> = words.take(most).collect();
         let bad =
             |why: &str| Error::invalid(path, format!("line {n}: {why} {what}: '{}'", line.trim()));
         if values.len() < want {
@@ -152,12 +155,20 @@ fn scan_lines(path: &Path, text: &str, first_line: &[usize]) -> Result<()> {
     Ok(())
 }
 
-/// The text without a byte-order mark and with continued lines joined,
-/// and for each of its lines the number of the file's line it starts on.
+/// Whether `line` is a texture coordinate with its `u` alone, which the
+/// specification allows (`vt u [v] [w]`) and `tobj` refuses.
+fn lone_u(line: &str) -> bool {
+    let mut words = line.split_whitespace();
+    words.next() == Some("vt") && words.next().is_some() && words.next().is_none()
+}
+
+/// The text without a byte-order mark, with continued lines joined and
+/// `vt u` completed to `vt u 0`, and for each of its lines the number of
+/// the file's line it starts on.
 fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Vec<usize>) {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let joined = text.lines().any(|l| l.ends_with('\\'));
-    if !joined {
+    let rewrite = text.lines().any(|l| l.ends_with('\\') || lone_u(l));
+    if !rewrite {
         return (text.into(), (1..=text.lines().count() + 1).collect());
     }
     let (mut out, mut first) = (String::with_capacity(text.len()), Vec::new());
@@ -174,8 +185,13 @@ fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Vec<usize>) {
             }
             None => {
                 out.push_str(line);
-                out.push('\n');
                 open = false;
+                // Only a whole line: a continued one is judged once joined.
+                let start = out.rfind('\n').map_or(0, |i| i + 1);
+                if lone_u(&out[start..]) {
+                    out.push_str(" 0");
+                }
+                out.push('\n');
             }
         }
     }
