@@ -67,7 +67,6 @@ use glam::DVec3;
 use super::layout::PortableLow;
 use crate::input::HighMesh;
 use crate::projection::LowProjection;
-use crate::setup::LowSetup;
 
 /// The fixed-point grid of one bake.
 pub(crate) struct FixedGrid {
@@ -77,15 +76,18 @@ pub(crate) struct FixedGrid {
 }
 
 impl FixedGrid {
-    pub(crate) fn new(high: &HighMesh, setup: &LowSetup) -> FixedGrid {
+    /// The grid of `high`: only the high corners and the origin (the centre
+    /// of their box) are put on it, so its exponent follows their
+    /// magnitude alone. (A low triangle's corner far from the surface,
+    /// `P0` at 1.5e14 beside a mesh of size 1, once coarsened the grid for
+    /// every pair to 2^-13 world units, two snap units at that map: a fuzz
+    /// find.)
+    pub(crate) fn new(high: &HighMesh) -> FixedGrid {
         let (lo, hi) = high.bounds;
-        let mut big = lo
+        let big = lo
             .iter()
             .chain(&hi)
             .fold(0f64, |m, &c| m.max((c as f64).abs()));
-        for lp in setup.projections.iter().flatten() {
-            big = big.max(lp.p0.abs().max_element());
-        }
         // |c| < 2^(e + 1) <= 2^61 after scaling by 2^(60 - e).
         let exp = if big > 0.0 { 60 - exponent(big) } else { 0 };
         let centre = (DVec3::from(lo.map(f64::from)) + DVec3::from(hi.map(f64::from))) * 0.5;
@@ -208,13 +210,14 @@ mod tests {
     use super::*;
     use crate::input::{Mesh, Pair};
     use crate::raster::snap;
+    use crate::setup::LowSetup;
 
     /// Every high corner of `pair` against every low record: `(corners
     /// that snap elsewhere than the CPU's, all)`, ties within `1e-6` of a
     /// unit not counted when `ties_ok`.
     fn mismatches(pair: &Pair, size: u32, ties_ok: bool) -> (u32, u32) {
         let setup = LowSetup::new(&pair.low, size, size);
-        let grid = FixedGrid::new(&pair.high, &setup);
+        let grid = FixedGrid::new(&pair.high);
         let (mut bad, mut all) = (0, 0);
         for lp in setup.projections.iter().flatten() {
             let rec = grid.low_record(lp);

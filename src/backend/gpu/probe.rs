@@ -119,7 +119,7 @@ impl Gpu {
         let (high, low) = crate::samples::random_pair(11, 30, 300);
         let pair = Pair::new(&high, &low)?;
         let setup = LowSetup::new(&pair.low, 256, 256);
-        let grid = FixedGrid::new(&pair.high, &setup);
+        let grid = FixedGrid::new(&pair.high);
         let highs: Vec<[u32; 18]> = pair
             .high
             .tris

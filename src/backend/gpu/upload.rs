@@ -293,7 +293,7 @@ impl Upload {
         let (width, height) = (setup.width, setup.height);
         let (n_low, n_high) = (setup.projections.len(), job.high.tris.len());
         let view = Viewport::new(view_size, width, height);
-        let grid = FixedGrid::new(job.high, setup);
+        let grid = FixedGrid::new(job.high);
         let (extra_owner, drawn) = fallback::owner_fragments(setup, view.guard);
         let batches = batches(gpu, mode, pair_list.as_deref(), n_low, n_high)?;
         let batch_pairs = batches.iter().map(|b| b.1).max().unwrap_or(1).max(1) as u64;
