@@ -41,6 +41,7 @@ mod limits;
 mod map;
 mod output;
 mod owner;
+mod page;
 mod projection;
 mod quality;
 mod raster;
@@ -49,6 +50,7 @@ pub mod samples;
 mod setup;
 #[cfg(feature = "table")]
 pub mod table;
+mod verify;
 
 #[cfg(feature = "gpu")]
 pub use backend::gpu::{Gpu, ProjectionCheck, Shader};
@@ -62,8 +64,10 @@ pub use limits::{BYTES_PER_TEXEL, MAX_LOW_TRIANGLES, MAX_SIZE, NONE};
 pub use map::{Fnv1a, TexelCounts, TexelMap};
 pub use output::{
     bake_outputs, encode_exr, encode_exr_u32, encode_exr_with, encode_png16, encode_png_rgb,
-    folder_names, json_bytes, png16_value, temp_name, write_atomic, ExrCompression, OutputSet,
+    folder_names, json_bytes, png16_value, prepare_folder, temp_name, write_atomic, ExrCompression,
+    OutputSet,
 };
+pub use page::verify_page;
 pub use projection::{LowProjection, Skip};
 pub use quality::{
     coverage, quality, reconstruct, to_obj, Coverage, DisplacementImage, Distances, Quality,
@@ -73,6 +77,10 @@ pub use report::{
     TexelReport, Timings, PICTURE_LEGEND,
 };
 pub use setup::{LowSetup, LowSkips};
+pub use verify::{
+    Coverage as VerifyCoverage, Encoding, Island, MapFile, Profile, Reading, Verdict,
+    VerifyOptions, Worst, ISLAND_TEXELS,
+};
 
 /// Bytes in MiB or GiB, for messages.
 #[must_use]

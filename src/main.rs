@@ -1,7 +1,7 @@
 //! The `dispbake` command line: parse, call the library, print.
 #![warn(clippy::too_many_lines)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Instant;
@@ -23,6 +23,7 @@ fn main() -> ExitCode {
         Command::Compare(args) => compare(&args),
         Command::Reconstruct(args) => reconstruct(&args).map(|()| true),
         Command::Table(args) => table(&args).map(|()| true),
+        Command::Verify(args) => verify(&args),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,
@@ -87,7 +88,7 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
             (gib * (1u64 << 30) as f64) as u64
         });
     params.check_memory(limit)?;
-    prepare_out_dir(&args.out)?;
+    dispbake::prepare_folder(&args.out)?;
 
     let start = Instant::now();
     let (pair, high, low, max_dist, source) = load_pair(&args.pair)?;
@@ -189,7 +190,7 @@ fn compare(args: &CompareArgs) -> Result<bool, Error> {
     let mut params = BakeParams::new(args.size, args.size, args.pair.max_dist.unwrap_or(1.0));
     params.cull_backfaces = args.pair.cull_backfaces;
     params.validate()?;
-    prepare_out_dir(&args.out)?;
+    dispbake::prepare_folder(&args.out)?;
     let (pair, high, low, max_dist, _) = load_pair(&args.pair)?;
     params.max_dist = max_dist;
     eprintln!(
@@ -283,7 +284,7 @@ fn reconstruct(args: &ReconstructArgs) -> Result<(), Error> {
         ms(start)
     );
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        prepare_out_dir(parent)?;
+        dispbake::prepare_folder(parent)?;
     }
     dispbake::write_atomic(&args.out, &dispbake::to_obj(&recon))?;
     if let Some(high) = &args.high {
@@ -304,7 +305,7 @@ fn reconstruct(args: &ReconstructArgs) -> Result<(), Error> {
 }
 
 fn table(args: &TableArgs) -> Result<(), Error> {
-    prepare_out_dir(&args.out)?;
+    dispbake::prepare_folder(&args.out)?;
     let meshes = args
         .meshes
         .clone()
@@ -356,17 +357,36 @@ fn table(args: &TableArgs) -> Result<(), Error> {
     Ok(())
 }
 
-fn prepare_out_dir(dir: &Path) -> Result<(), Error> {
-    std::fs::create_dir_all(dir).map_err(|e| Error::Output {
-        path: dir.into(),
-        message: e.to_string(),
-    })?;
-    // Fail before the bake, not after it, when the folder is not writable.
-    let probe = dispbake::temp_name(&dir.join("probe"));
-    std::fs::write(&probe, b"").map_err(|e| Error::Output {
-        path: dir.into(),
-        message: format!("folder is not writable: {e}"),
-    })?;
-    let _ = std::fs::remove_file(&probe);
-    Ok(())
+fn verify(args: &VerifyArgs) -> Result<bool, Error> {
+    if let Some(d) = args.max_dist {
+        BakeParams::new(1, 1, d).validate()?;
+    }
+    dispbake::prepare_folder(&args.out)?;
+    let file = dispbake::MapFile::read(
+        &args.map,
+        args.channel.as_deref(),
+        args.mask_channel.as_deref(),
+    )?;
+    let pair = Pair::load(&args.high, &args.low)?;
+    let max_dist = args.max_dist.unwrap_or_else(|| pair.default_max_dist());
+    let opts = dispbake::VerifyOptions {
+        profile: args.profile.into(),
+        tolerance: args.tolerance,
+        min_agree: args.min_agree,
+        max_dist,
+        encoding: args.encoding.map(Into::into),
+        flip_v: args.flip_v,
+        negate: args.negate,
+        cull_backfaces: args.cull_backfaces,
+    };
+    let baker = Baker::new(pair, TreeKind::Octree);
+    let v = baker.verify(&file, &opts)?;
+    let title = format!("{} against the CPU reference", args.map.display());
+    v.files(&args.out, file.width, file.height, &title)?
+        .write(&args.out)?;
+    println!("{}", v.summary(&args.map.display().to_string()));
+    if let Some(h) = &v.hint {
+        eprintln!("hint: {h}");
+    }
+    Ok(v.within_bounds)
 }

@@ -580,3 +580,22 @@ pub fn folder_names(dir: &Path) -> Vec<String> {
     v.sort();
     v
 }
+
+/// Creates an output folder if missing and checks that it can be written,
+/// before any work is done rather than after it.
+///
+/// # Errors
+/// [`Error::Output`] naming the folder.
+pub fn prepare_folder(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::Output {
+        path: dir.into(),
+        message: e.to_string(),
+    })?;
+    let probe = temp_name(&dir.join("probe"));
+    std::fs::write(&probe, b"").map_err(|e| Error::Output {
+        path: dir.into(),
+        message: format!("folder is not writable: {e}"),
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}

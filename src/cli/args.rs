@@ -30,6 +30,12 @@ pub(crate) enum Command {
     /// along the face normal by the bilinearly sampled map. With --high,
     /// also measure it against the detailed mesh (SPEC 10).
     Reconstruct(ReconstructArgs),
+    /// Judge a map made by another baker (or by this one) against the CPU
+    /// reference at the map's size, texel by texel and UV island by UV
+    /// island, with the bounds of a profile (SPEC 9); writes verify.json,
+    /// diff.png and report.html. Exits with status 0 within bounds, 2
+    /// beyond them, 1 for an error.
+    Verify(VerifyArgs),
     /// Reproduce the paper's Table 1 (SPEC 11) on this machine: tree build
     /// and bakes with and without the tree at 512 and 2048, for the Sphere,
     /// the Sword (a generated stand-in) and the bunny, on the CPU with the
@@ -229,6 +235,97 @@ pub(crate) struct ReconstructArgs {
     /// the extension .quality.json].
     #[arg(long, requires = "high")]
     pub(crate) json: Option<PathBuf>,
+}
+
+#[derive(Args)]
+pub(crate) struct VerifyArgs {
+    /// The detailed mesh the map was baked from.
+    #[arg(long)]
+    pub(crate) high: PathBuf,
+    /// The simplified mesh it was baked onto, with UVs.
+    #[arg(long)]
+    pub(crate) low: PathBuf,
+    /// The map to judge: EXR (any float channel) or PNG of 8- or 16-bit grey.
+    #[arg(long)]
+    pub(crate) map: PathBuf,
+    /// The EXR channel holding the displacement [default: Y, else R, else
+    /// the only channel].
+    #[arg(long)]
+    pub(crate) channel: Option<String>,
+    /// An EXR channel that is non-zero where the map has a value; without
+    /// it, texels where the reference misses are counted, not judged.
+    #[arg(long)]
+    pub(crate) mask_channel: Option<String>,
+    /// raw: world units (the EXR default); normalized: [0, 1] maps to
+    /// [-D, D] (the PNG default).
+    #[arg(long, value_enum)]
+    pub(crate) encoding: Option<EncodingName>,
+    /// The D the map was baked with [default: 2% of the high mesh's
+    /// bounding-box diagonal, as bake's].
+    #[arg(long = "max-dist", value_name = "D", allow_negative_numbers = true)]
+    pub(crate) max_dist: Option<f64>,
+    /// The file's first row is v = 0 (bottom row first).
+    #[arg(long)]
+    pub(crate) flip_v: bool,
+    /// The map's positive direction is inward.
+    #[arg(long)]
+    pub(crate) negate: bool,
+    /// The map was baked ignoring back faces.
+    #[arg(long)]
+    pub(crate) cull_backfaces: bool,
+    /// exact: the CPU reference's f32 bits; rasterizer: SPEC 9's portable
+    /// GPU bounds; ray: a ray-casting baker (1e-3 D on 99% of the texels,
+    /// 90% of every island of 64 texels or more).
+    #[arg(long, value_enum, default_value_t = ProfileName::Ray)]
+    pub(crate) profile: ProfileName,
+    /// Override the profile's tolerance, a fraction of D.
+    #[arg(long)]
+    pub(crate) tolerance: Option<f64>,
+    /// Override the profile's least share of texels within it.
+    #[arg(long)]
+    pub(crate) min_agree: Option<f64>,
+    /// Output folder for verify.json, diff.png and report.html.
+    #[arg(long, default_value = "out")]
+    pub(crate) out: PathBuf,
+}
+
+/// A verification profile as the command line names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub(crate) enum ProfileName {
+    /// The CPU reference's bits.
+    Exact,
+    /// A rasterizer with 32-bit floats.
+    Rasterizer,
+    /// A ray-casting baker.
+    Ray,
+}
+
+impl From<ProfileName> for dispbake::Profile {
+    fn from(p: ProfileName) -> Self {
+        match p {
+            ProfileName::Exact => dispbake::Profile::Exact,
+            ProfileName::Rasterizer => dispbake::Profile::Rasterizer,
+            ProfileName::Ray => dispbake::Profile::Ray,
+        }
+    }
+}
+
+impl From<EncodingName> for dispbake::Encoding {
+    fn from(e: EncodingName) -> Self {
+        match e {
+            EncodingName::Raw => dispbake::Encoding::Raw,
+            EncodingName::Normalized => dispbake::Encoding::Normalized,
+        }
+    }
+}
+
+/// A value encoding as the command line names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub(crate) enum EncodingName {
+    /// World units.
+    Raw,
+    /// [0, 1] is [-D, D].
+    Normalized,
 }
 
 #[derive(Args)]

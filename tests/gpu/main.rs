@@ -56,6 +56,7 @@ const TESTS: &[(&str, GpuTest)] = &[
         bakes::the_sphere_is_baked_by_the_gpu_alone,
     ),
     ("gpu_maps_are_pinned", pins::gpu_maps_are_pinned),
+    ("the_gpu_maps_pass_verify", pins::the_gpu_maps_pass_verify),
     (
         "gpu_fuzz_regressions_stay_within_the_gpu_bounds",
         pins::gpu_fuzz_regressions_stay_within_the_gpu_bounds,

@@ -40,3 +40,54 @@ pub fn the_portable_shader_snaps_as_the_cpu(gpu: &Arc<Gpu>) {
     let check = gpu.check_portable_projection().unwrap();
     assert!(check.coordinates > 10_000, "{check:?}");
 }
+
+/// The GPU backends' written maps pass `verify` with their profiles
+/// (`exact` for `gpu-exact`, `rasterizer` for `gpu`), and a mutated copy
+/// does not.
+pub fn the_gpu_maps_pass_verify(gpu: &Arc<Gpu>) {
+    use dispbake::{BakeParams, MapFile, Profile, VerifyOptions};
+    let baker = Baker::new(bunny_pair(), TreeKind::Octree);
+    baker.use_gpu(Arc::clone(gpu));
+    let d = baker.pair().default_max_dist();
+    for (mode, profile) in [
+        (GpuMode::Exact, Profile::Exact),
+        (GpuMode::Portable, Profile::Rasterizer),
+    ] {
+        let dir = temp_dir(&format!("gpu-verify-{mode:?}"));
+        let b = baker
+            .bake_with(Backend::Gpu(mode), &BakeParams::new(256, 256, d))
+            .unwrap();
+        let padded = b.map.padded(16);
+        let mut set = dispbake::OutputSet::new();
+        dispbake::bake_outputs(
+            &b.map,
+            &padded,
+            false,
+            dispbake::ExrCompression::Zip,
+            &dir,
+            &mut set,
+        )
+        .unwrap();
+        set.write(&dir).unwrap();
+        let file = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+        let opts = VerifyOptions {
+            profile,
+            tolerance: None,
+            min_agree: None,
+            max_dist: d,
+            encoding: None,
+            flip_v: false,
+            negate: false,
+            cull_backfaces: false,
+        };
+        let v = baker.verify(&file, &opts).unwrap();
+        assert!(v.within_bounds, "{mode:?}: {:?}", v.failures);
+        let mut wrong = file.clone();
+        wrong
+            .values
+            .iter_mut()
+            .for_each(|x| *x += (2e-4 * d) as f32);
+        let v = baker.verify(&wrong, &opts).unwrap();
+        assert!(!v.within_bounds, "{mode:?}: a map moved by 2e-4 D passed");
+    }
+}

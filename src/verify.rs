@@ -1,0 +1,767 @@
+//! Judging a map made by another baker against the CPU reference (SPEC 9,
+//! the `verify` row): read the map and its conventions, bake the reference
+//! at the map's size, compare texel by texel and UV island by UV island
+//! against a profile's bounds, and say which other reading of the file
+//! would agree far better (the usual first mistake is a convention).
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::bake::{BakeParams, Baker};
+use crate::error::{Error, Result};
+use crate::limits::{MAX_SIZE, NONE};
+use crate::map::TexelMap;
+
+/// Which bounds a map is judged by (SPEC 9).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Profile {
+    /// The same `f32` bits as the CPU reference (`cpu`, `gpu-exact`).
+    Exact,
+    /// SPEC 9's portable GPU row: within `1e-4 D` on 99.9% of the compared
+    /// texels, and on 99.9% of every island's.
+    Rasterizer,
+    /// A ray-casting baker: within `1e-3 D` on 99% of the compared texels,
+    /// and on 90% of every island of 64 texels or more (sample positions a
+    /// fraction of a texel apart differ more at silhouettes and creases).
+    Ray,
+}
+
+impl Profile {
+    /// `(tolerance as a fraction of D, least share overall, least share
+    /// per island)`.
+    #[must_use]
+    pub fn bounds(self) -> (f64, f64, f64) {
+        match self {
+            Profile::Exact => (0.0, 1.0, 1.0),
+            Profile::Rasterizer => (1e-4, 0.999, 0.999),
+            Profile::Ray => (1e-3, 0.99, 0.9),
+        }
+    }
+}
+
+/// Islands smaller than this are judged only in the overall share.
+pub const ISLAND_TEXELS: u64 = 64;
+
+/// How the file's values encode the displacement.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Encoding {
+    /// World units.
+    Raw,
+    /// `[0, 1]` maps to `[-D, D]` (the `displacement.png` convention).
+    Normalized,
+}
+
+/// A map as read from a file: one value per texel, row 0 first as stored,
+/// and where the file says it has a value.
+#[derive(Clone, Debug)]
+pub struct MapFile {
+    /// Width in texels.
+    pub width: u32,
+    /// Height in texels.
+    pub height: u32,
+    /// The stored values (PNG: scaled to `[0, 1]`).
+    pub values: Vec<f32>,
+    /// Where the map has a value, when the file says (an EXR mask channel).
+    pub mask: Option<Vec<bool>>,
+    /// Whether the values came from a PNG (normalized by default).
+    pub from_png: bool,
+}
+
+impl MapFile {
+    /// Reads an EXR (the float channel `channel`, else `Y`, else `R`, else
+    /// the only one; `mask` a channel non-zero where the map has a value)
+    /// or a PNG of 8- or 16-bit grey.
+    ///
+    /// # Errors
+    /// [`Error::InvalidInput`] for an unreadable file, a missing channel, or
+    /// a size outside SPEC 1.
+    pub fn read(path: &Path, channel: Option<&str>, mask: Option<&str>) -> Result<MapFile> {
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+        let map = if ext.eq_ignore_ascii_case("png") {
+            read_png(path)?
+        } else {
+            read_exr(path, channel, mask)?
+        };
+        for (what, v) in [("width", map.width), ("height", map.height)] {
+            if !(1..=MAX_SIZE).contains(&v) {
+                return Err(Error::invalid(
+                    path,
+                    format!("map {what} {v} is outside 1..={MAX_SIZE}"),
+                ));
+            }
+        }
+        Ok(map)
+    }
+}
+
+fn read_png(path: &Path) -> Result<MapFile> {
+    let img =
+        image::open(path).map_err(|e| Error::invalid(path, format!("not a readable PNG: {e}")))?;
+    let (width, height) = (img.width(), img.height());
+    let values: Vec<f32> = match img {
+        image::DynamicImage::ImageLuma16(g) => {
+            g.pixels().map(|p| p.0[0] as f32 / 65535.0).collect()
+        }
+        image::DynamicImage::ImageLuma8(g) => g.pixels().map(|p| p.0[0] as f32 / 255.0).collect(),
+        other => {
+            return Err(Error::invalid(
+                path,
+                format!(
+                    "a {:?} PNG; the map must be 8- or 16-bit grey",
+                    other.color()
+                ),
+            ))
+        }
+    };
+    Ok(MapFile {
+        width,
+        height,
+        values,
+        mask: None,
+        from_png: true,
+    })
+}
+
+fn read_exr(path: &Path, channel: Option<&str>, mask: Option<&str>) -> Result<MapFile> {
+    use exr::prelude::{read, FlatSamples, ReadChannels, ReadLayers};
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| crate::Error::invalid(path, format!("not a readable OpenEXR image: {e}")))?;
+    let layer = image.layer_data;
+    let list = &layer.channel_data.list;
+    let names: Vec<String> = list.iter().map(|c| c.name.to_string()).collect();
+    let find = |name: &str| list.iter().find(|c| c.name.to_string() == name);
+    let chosen = match channel {
+        Some(n) => find(n),
+        None => find("Y")
+            .or_else(|| find("R"))
+            .or_else(|| (list.len() == 1).then(|| &list[0])),
+    }
+    .ok_or_else(|| {
+        Error::invalid(
+            path,
+            format!(
+                "no channel {} (the file has {})",
+                channel.unwrap_or("Y or R"),
+                names.join(", ")
+            ),
+        )
+    })?;
+    let floats = |c: &exr::prelude::AnyChannel<FlatSamples>| -> Vec<f32> {
+        match &c.sample_data {
+            FlatSamples::F32(v) => v.clone(),
+            FlatSamples::F16(v) => v.iter().map(|h| h.to_f32()).collect(),
+            FlatSamples::U32(v) => v.iter().map(|&u| u as f32).collect(),
+        }
+    };
+    let mask = match mask {
+        Some(n) => {
+            let c = find(n).ok_or_else(|| {
+                Error::invalid(
+                    path,
+                    format!("no mask channel {n} (the file has {})", names.join(", ")),
+                )
+            })?;
+            Some(floats(c).iter().map(|&v| v != 0.0).collect())
+        }
+        None => None,
+    };
+    Ok(MapFile {
+        width: layer.size.0 as u32,
+        height: layer.size.1 as u32,
+        values: floats(chosen),
+        mask,
+        from_png: false,
+    })
+}
+
+/// How to read and judge a map.
+#[derive(Clone, Debug)]
+pub struct VerifyOptions {
+    /// The bounds.
+    pub profile: Profile,
+    /// Overrides the profile's tolerance (a fraction of `D`).
+    pub tolerance: Option<f64>,
+    /// Overrides the profile's least overall share.
+    pub min_agree: Option<f64>,
+    /// The `D` the map was baked with.
+    pub max_dist: f64,
+    /// How the values encode the displacement (`None`: PNG normalized, EXR
+    /// raw).
+    pub encoding: Option<Encoding>,
+    /// The file's first row is `v = 0`.
+    pub flip_v: bool,
+    /// The map's positive direction is inward.
+    pub negate: bool,
+    /// The map was baked ignoring back faces.
+    pub cull_backfaces: bool,
+}
+
+/// One reading of the file: its conventions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct Reading {
+    /// The value encoding.
+    pub encoding: Encoding,
+    /// Rows read bottom first.
+    pub flip_v: bool,
+    /// Sign flipped.
+    pub negate: bool,
+}
+
+/// A texel that differs much.
+#[derive(Clone, Debug, Serialize)]
+pub struct Worst {
+    /// Column.
+    pub x: u32,
+    /// Row (0 at the top, `v = 1`).
+    pub y: u32,
+    /// The reference's displacement.
+    pub reference: f64,
+    /// The map's, as read.
+    pub map: f64,
+    /// `|map - reference| / D`.
+    pub diff: f64,
+    /// The owning low triangle.
+    pub low_triangle: u32,
+    /// The reference's winning high triangle.
+    pub high_triangle: u32,
+}
+
+/// One UV island: a connected set of owned texels.
+#[derive(Clone, Debug, Serialize)]
+pub struct Island {
+    /// Its index, by first texel in row order.
+    pub index: usize,
+    /// A low triangle in it.
+    pub low_triangle: u32,
+    /// Its first texel, `(x, y)`.
+    pub first: (u32, u32),
+    /// Owned texels.
+    pub texels: u64,
+    /// Texels compared.
+    pub compared: u64,
+    /// Of those, within the tolerance.
+    pub agree: u64,
+    /// Whether the island meets the per-island share (islands below
+    /// [`ISLAND_TEXELS`] always do).
+    pub within_bounds: bool,
+}
+
+/// Texels by who has a value.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Coverage {
+    /// The reference hits, the map has a value.
+    pub both: u64,
+    /// The reference hits, the map's mask says it has none.
+    pub only_reference: u64,
+    /// The map's mask says it has a value, the reference misses.
+    pub only_map: u64,
+    /// The reference misses and the file has no mask to say: not judged.
+    pub reference_misses_unjudged: u64,
+    /// Not owned by any low triangle (padding lives there): not judged.
+    pub unowned: u64,
+}
+
+/// The verdict on a map (`verify.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct Verdict {
+    /// Within the profile's bounds, overall and on every island.
+    pub within_bounds: bool,
+    /// Share of the compared texels within the tolerance.
+    pub agree: f64,
+    /// Texels compared.
+    pub compared: u64,
+    /// The tolerance, a fraction of `D`.
+    pub tolerance: f64,
+    /// The least overall share.
+    pub min_agree: f64,
+    /// The least share per island of [`ISLAND_TEXELS`] or more.
+    pub min_island_agree: f64,
+    /// The profile.
+    pub profile: Profile,
+    /// `D`.
+    pub max_dist: f64,
+    /// How the file was read.
+    pub reading: Reading,
+    /// Who has a value where.
+    pub coverage: Coverage,
+    /// The 99.9th percentile of `|d| / D` over the compared texels.
+    pub p999: f64,
+    /// The largest `|d| / D`.
+    pub max: f64,
+    /// The texels that differ most (20 at most).
+    pub worst: Vec<Worst>,
+    /// Islands, those holding most of the disagreement first.
+    pub islands: Vec<Island>,
+    /// Islands that fail their share.
+    pub failed_islands: usize,
+    /// Another reading that agrees far better, if one does, naming the
+    /// options: the usual first mistake is a convention.
+    pub hint: Option<String>,
+    /// What fails, in words.
+    pub failures: Vec<String>,
+    /// Per texel, as RGB: grey within, magenta beyond, blue only the
+    /// reference, cyan only the map, black not judged.
+    #[serde(skip)]
+    pub picture: Vec<u8>,
+    /// The map as read, in world units (NaN where it has no value).
+    #[serde(skip)]
+    pub read: Vec<f32>,
+    /// The reference's displacements (NaN where it misses).
+    #[serde(skip)]
+    pub reference: Vec<f32>,
+}
+
+impl Verdict {
+    /// The files of a verdict as one set: `verify.json`, `diff.png` and
+    /// `report.html` (of a `width x height` map).
+    ///
+    /// # Errors
+    /// When one cannot be encoded.
+    pub fn files(
+        &self,
+        dir: &Path,
+        width: u32,
+        height: u32,
+        title: &str,
+    ) -> Result<crate::OutputSet> {
+        let mut files = crate::OutputSet::new();
+        files.add(
+            "verify.json",
+            crate::json_bytes(&dir.join("verify.json"), self)?,
+        );
+        files.encode(
+            dir,
+            "diff.png",
+            crate::encode_png_rgb(width, height, &self.picture),
+        )?;
+        let page = crate::verify_page(self, width, height, title);
+        files.add("report.html", page.into_bytes());
+        Ok(files)
+    }
+
+    /// One line for a person: the share, the differences, the islands and
+    /// the verdict.
+    #[must_use]
+    pub fn summary(&self, name: &str) -> String {
+        let verdict = if self.within_bounds {
+            "within bounds".to_string()
+        } else {
+            format!("OUT OF BOUNDS ({})", self.failures.join("; "))
+        };
+        format!(
+            "{name}: {:.3}% of {} compared texels within {} D ({:?} profile), p99.9 {:.3e} D, max {:.3e} D, {} of {} islands out: {verdict}",
+            100.0 * self.agree,
+            self.compared,
+            self.tolerance,
+            self.profile,
+            self.p999,
+            self.max,
+            self.failed_islands,
+            self.islands.len(),
+        )
+    }
+}
+
+/// The file's values as displacements under `reading`, row 0 at the top.
+fn displacements(file: &MapFile, reading: Reading, d: f64) -> Vec<f32> {
+    let (w, h) = (file.width as usize, file.height as usize);
+    let mut out = vec![f32::NAN; w * h];
+    for y in 0..h {
+        let src = if reading.flip_v { h - 1 - y } else { y };
+        for x in 0..w {
+            let t = src * w + x;
+            if file.mask.as_ref().is_some_and(|m| !m[t]) {
+                continue;
+            }
+            let v = file.values[t] as f64;
+            let mut disp = match reading.encoding {
+                Encoding::Raw => v,
+                Encoding::Normalized => (2.0 * v - 1.0) * d,
+            };
+            if reading.negate {
+                disp = -disp;
+            }
+            out[y * w + x] = disp as f32;
+        }
+    }
+    out
+}
+
+/// The share of texels where the reference hits and the map has a value
+/// that agree within `tol` (a fraction of `D`).
+fn share(reference: &TexelMap, read: &[f32], tol: f64) -> f64 {
+    let d = reference.max_dist;
+    let (mut n, mut ok) = (0u64, 0u64);
+    for (t, &m) in read.iter().enumerate() {
+        if let (Some(r), false) = (reference.displacement(t), m.is_nan()) {
+            n += 1;
+            ok += within(r, m, d, tol) as u64;
+        }
+    }
+    if n == 0 {
+        0.0
+    } else {
+        ok as f64 / n as f64
+    }
+}
+
+/// Whether the map's value agrees with the reference: the same `f32` bits
+/// at tolerance 0 (the exact profile), else within `tol D`.
+fn within(reference: f64, map: f32, d: f64, tol: f64) -> bool {
+    if tol == 0.0 {
+        (reference as f32).to_bits() == map.to_bits() || (reference == 0.0 && map == 0.0)
+    } else {
+        (reference - map as f64).abs() <= tol * d
+    }
+}
+
+/// The UV islands of a map: connected (4-neighbour) sets of owned texels;
+/// per texel its island, `usize::MAX` where unowned.
+fn islands(owner: &[u32], w: usize, h: usize) -> (Vec<usize>, Vec<usize>) {
+    let mut island = vec![usize::MAX; w * h];
+    let mut firsts = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..w * h {
+        if owner[start] == NONE || island[start] != usize::MAX {
+            continue;
+        }
+        let id = firsts.len();
+        firsts.push(start);
+        island[start] = id;
+        stack.push(start);
+        while let Some(t) = stack.pop() {
+            let (x, y) = (t % w, t / w);
+            let near = [
+                (x > 0).then(|| t - 1),
+                (x + 1 < w).then(|| t + 1),
+                (y > 0).then(|| t - w),
+                (y + 1 < h).then(|| t + w),
+            ];
+            for u in near.into_iter().flatten() {
+                if owner[u] != NONE && island[u] == usize::MAX {
+                    island[u] = id;
+                    stack.push(u);
+                }
+            }
+        }
+    }
+    (island, firsts)
+}
+
+impl Baker {
+    /// Judges `file` against the CPU reference at its size (SPEC 9, the
+    /// `verify` row).
+    ///
+    /// # Errors
+    /// As [`Baker::bake`], for the reference.
+    pub fn verify(&self, file: &MapFile, opts: &VerifyOptions) -> Result<Verdict> {
+        let mut params = BakeParams::new(file.width, file.height, opts.max_dist);
+        params.cull_backfaces = opts.cull_backfaces;
+        let reference = self.bake(&params)?.map;
+        let (tol0, agree0, island_agree) = opts.profile.bounds();
+        let tol = opts.tolerance.unwrap_or(tol0);
+        let min_agree = opts.min_agree.unwrap_or(agree0);
+        let reading = Reading {
+            encoding: opts.encoding.unwrap_or(if file.from_png {
+                Encoding::Normalized
+            } else {
+                Encoding::Raw
+            }),
+            flip_v: opts.flip_v,
+            negate: opts.negate,
+        };
+        let read = displacements(file, reading, opts.max_dist);
+        let bounds = JudgeBounds {
+            tol,
+            min_agree,
+            island_agree,
+            profile: opts.profile,
+        };
+        let mut v = judge(&reference, file, read, reading, bounds);
+        v.hint = hint(&reference, file, reading, tol, v.agree, opts.max_dist);
+        if let Some(h) = &v.hint {
+            v.failures.push(h.clone());
+        }
+        Ok(v)
+    }
+}
+
+/// Another reading of the file that agrees far better than `reading`.
+fn hint(
+    reference: &TexelMap,
+    file: &MapFile,
+    reading: Reading,
+    tol: f64,
+    agree: f64,
+    d: f64,
+) -> Option<String> {
+    // Conventions are judged at the ray profile's tolerance at least: the
+    // question is which reading the map was meant in, not its precision.
+    let tol = tol.max(1e-3);
+    let base = share(reference, &displacements(file, reading, d), tol);
+    let mut best: Option<(f64, Reading)> = None;
+    for encoding in [Encoding::Raw, Encoding::Normalized] {
+        for flip_v in [false, true] {
+            for negate in [false, true] {
+                let r = Reading {
+                    encoding,
+                    flip_v,
+                    negate,
+                };
+                if r == reading {
+                    continue;
+                }
+                let s = share(reference, &displacements(file, r, d), tol);
+                if best.is_none_or(|(b, _)| s > b) {
+                    best = Some((s, r));
+                }
+            }
+        }
+    }
+    let (s, r) = best?;
+    if s < base + 0.2 || s < 0.5 {
+        return None;
+    }
+    let mut opts = Vec::new();
+    if r.flip_v != reading.flip_v {
+        opts.push(
+            if r.flip_v {
+                "with --flip-v"
+            } else {
+                "without --flip-v"
+            }
+            .to_string(),
+        );
+    }
+    if r.negate != reading.negate {
+        opts.push(
+            if r.negate {
+                "with --negate"
+            } else {
+                "without --negate"
+            }
+            .to_string(),
+        );
+    }
+    if r.encoding != reading.encoding {
+        let e = match r.encoding {
+            Encoding::Raw => "with --encoding raw",
+            Encoding::Normalized => "with --encoding normalized",
+        };
+        opts.push(e.to_string());
+    }
+    Some(format!(
+        "the map reads better another way: read {}, {:.1}% agree (against {:.1}% as read)",
+        opts.join(" "),
+        100.0 * s,
+        100.0 * agree.max(base)
+    ))
+}
+
+/// The bounds a verdict applies.
+#[derive(Clone, Copy, Debug)]
+struct JudgeBounds {
+    tol: f64,
+    min_agree: f64,
+    island_agree: f64,
+    profile: Profile,
+}
+
+/// What the texel pass counts.
+struct Counts {
+    islands: Vec<Island>,
+    coverage: Coverage,
+    picture: Vec<u8>,
+    diffs: Vec<f64>,
+    worst: Vec<Worst>,
+}
+
+/// Compares the map as read with the reference.
+fn judge(
+    reference: &TexelMap,
+    file: &MapFile,
+    read: Vec<f32>,
+    reading: Reading,
+    b: JudgeBounds,
+) -> Verdict {
+    let JudgeBounds {
+        tol,
+        min_agree,
+        island_agree,
+        profile,
+    } = b;
+    let d = reference.max_dist;
+    let Counts {
+        mut islands,
+        coverage: cov,
+        picture,
+        mut diffs,
+        mut worst,
+    } = count(reference, file, &read, tol);
+    worst.sort_by(|a, b| b.diff.total_cmp(&a.diff));
+    worst.truncate(20);
+    diffs.sort_by(f64::total_cmp);
+    let agreeing: u64 = islands.iter().map(|i| i.agree).sum();
+    let compared = cov.both;
+    let agree = if compared == 0 {
+        0.0
+    } else {
+        agreeing as f64 / compared as f64
+    };
+    let mut failures = Vec::new();
+    if compared == 0 {
+        failures.push("nothing to compare: the map has no value where the reference hits".into());
+    } else if agree < min_agree {
+        failures.push(format!(
+            "{:.3}% of the compared texels within {tol} D, fewer than {:.1}%",
+            100.0 * agree,
+            100.0 * min_agree
+        ));
+    }
+    for isl in &mut islands {
+        let s = isl.agree as f64 / isl.compared.max(1) as f64;
+        isl.within_bounds = isl.texels < ISLAND_TEXELS || isl.compared == 0 || s >= island_agree;
+    }
+    let failed_islands = islands.iter().filter(|i| !i.within_bounds).count();
+    if failed_islands > 0 {
+        let first = islands.iter().find(|i| !i.within_bounds).expect("counted");
+        failures.push(format!(
+            "{failed_islands} UV islands below {:.1}% within the tolerance (the first: island {} at texel {:?}, low triangle {}, {} of {} texels)",
+            100.0 * island_agree,
+            first.index,
+            first.first,
+            first.low_triangle,
+            first.agree,
+            first.compared
+        ));
+    }
+    if file.mask.is_some() && cov.only_reference + cov.only_map > 0 && profile != Profile::Ray {
+        let n = cov.both + cov.only_reference + cov.only_map;
+        let hit_share = cov.both as f64 / n as f64;
+        if hit_share < min_agree {
+            failures.push(format!(
+                "the map and the reference have values on {:.3}% of the same texels",
+                100.0 * hit_share
+            ));
+        }
+    }
+    // Islands holding most of the disagreement first.
+    islands.sort_by_key(|i| std::cmp::Reverse(i.compared - i.agree));
+    let pick = |q: f64| {
+        diffs
+            .get(((diffs.len() as f64 * q).ceil() as usize).saturating_sub(1))
+            .copied()
+            .unwrap_or(0.0)
+    };
+    Verdict {
+        within_bounds: failures.is_empty(),
+        agree,
+        compared,
+        tolerance: tol,
+        min_agree,
+        min_island_agree: island_agree,
+        profile,
+        max_dist: d,
+        reading,
+        coverage: cov,
+        p999: pick(0.999),
+        max: diffs.last().copied().unwrap_or(0.0),
+        worst,
+        islands,
+        failed_islands,
+        hint: None,
+        failures,
+        picture,
+        read,
+        reference: (0..reference.winner.len())
+            .map(|t| reference.displacement(t).map_or(f32::NAN, |d| d as f32))
+            .collect(),
+    }
+}
+
+/// One pass over the texels: islands, coverage, the picture, the
+/// differences and the texels beyond the tolerance.
+fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts {
+    let (w, h) = (reference.width as usize, reference.height as usize);
+    let d = reference.max_dist;
+    let (island_of, firsts) = islands(&reference.owner, w, h);
+    let mut islands: Vec<Island> = firsts
+        .iter()
+        .enumerate()
+        .map(|(index, &t)| Island {
+            index,
+            low_triangle: reference.owner[t],
+            first: ((t % w) as u32, (t / w) as u32),
+            texels: 0,
+            compared: 0,
+            agree: 0,
+            within_bounds: true,
+        })
+        .collect();
+    let mut cov = Coverage::default();
+    let mut picture = vec![0u8; 3 * w * h];
+    let mut diffs = Vec::new();
+    let mut worst: Vec<Worst> = Vec::new();
+    for t in 0..w * h {
+        let colour: [u8; 3];
+        let m = read[t];
+        if reference.owner[t] == NONE {
+            cov.unowned += 1;
+            colour = [0, 0, 0];
+        } else {
+            let isl = &mut islands[island_of[t]];
+            isl.texels += 1;
+            match (reference.displacement(t), m.is_nan()) {
+                (Some(r), false) => {
+                    cov.both += 1;
+                    isl.compared += 1;
+                    let diff = (r - m as f64).abs() / d;
+                    diffs.push(diff);
+                    let ok = within(r, m, d, tol);
+                    isl.agree += ok as u64;
+                    colour = if ok { [96, 96, 96] } else { [255, 0, 255] };
+                    if !ok {
+                        worst.push(Worst {
+                            x: (t % w) as u32,
+                            y: (t / w) as u32,
+                            reference: r,
+                            map: m as f64,
+                            diff,
+                            low_triangle: reference.owner[t],
+                            high_triangle: reference.winner[t],
+                        });
+                    }
+                }
+                (Some(_), true) => {
+                    cov.only_reference += 1;
+                    colour = [0, 96, 255];
+                }
+                (None, false) if file.mask.is_some() => {
+                    cov.only_map += 1;
+                    colour = [0, 255, 255];
+                }
+                (None, _) => {
+                    cov.reference_misses_unjudged += 1;
+                    colour = [40, 40, 40];
+                }
+            }
+        }
+        picture[3 * t..3 * t + 3].copy_from_slice(&colour);
+    }
+    Counts {
+        islands,
+        coverage: cov,
+        picture,
+        diffs,
+        worst,
+    }
+}

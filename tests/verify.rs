@@ -1,0 +1,225 @@
+//! `verify`: the reference's verdict on maps from files, the project's own
+//! (which must pass their profiles) and mutated copies (which must fail).
+
+mod common;
+
+use common::*;
+use dispbake::{Backend, BakeParams, Baker, Encoding, MapFile, Profile, TreeKind, VerifyOptions};
+
+fn bunny_baker() -> Baker {
+    Baker::new(bunny_pair(), TreeKind::Octree)
+}
+
+fn options(baker: &Baker, profile: Profile) -> VerifyOptions {
+    VerifyOptions {
+        profile,
+        tolerance: None,
+        min_agree: None,
+        max_dist: baker.pair().default_max_dist(),
+        encoding: None,
+        flip_v: false,
+        negate: false,
+        cull_backfaces: false,
+    }
+}
+
+/// The outputs of a bake with `backend` at `size`, as the command line
+/// writes them.
+fn written(baker: &Baker, backend: Backend, size: u32, dir: &std::path::Path) {
+    let p = BakeParams::new(size, size, baker.pair().default_max_dist());
+    let b = baker.bake_with(backend, &p).unwrap();
+    let padded = b.map.padded(16);
+    let mut set = dispbake::OutputSet::new();
+    dispbake::bake_outputs(
+        &b.map,
+        &padded,
+        false,
+        dispbake::ExrCompression::Zip,
+        dir,
+        &mut set,
+    )
+    .unwrap();
+    set.write(dir).unwrap();
+}
+
+#[test]
+fn the_projects_own_maps_pass_their_profiles() {
+    let baker = bunny_baker();
+    let dir = temp_dir("verify-own");
+    written(&baker, Backend::Cpu, 256, &dir);
+    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    let v = baker
+        .verify(&exr, &options(&baker, Profile::Exact))
+        .unwrap();
+    assert!(v.within_bounds, "{:?}", v.failures);
+    assert_eq!(v.agree, 1.0);
+    assert!(
+        v.compared > 20_000 && v.islands.len() > 10,
+        "{} {}",
+        v.compared,
+        v.islands.len()
+    );
+    // The PNG is quantized to 16 bits: within the rasterizer's bounds.
+    let png = MapFile::read(&dir.join("displacement.png"), None, None).unwrap();
+    let v = baker
+        .verify(&png, &options(&baker, Profile::Rasterizer))
+        .unwrap();
+    assert!(v.within_bounds, "{:?}", v.failures);
+    assert_eq!(v.reading.encoding, Encoding::Normalized);
+    let v = baker
+        .verify(&png, &options(&baker, Profile::Exact))
+        .unwrap();
+    assert!(!v.within_bounds, "a 16-bit PNG is not the f32 bits");
+}
+
+#[test]
+fn a_mutated_map_fails_and_says_where() {
+    let baker = bunny_baker();
+    let dir = temp_dir("verify-mutated");
+    written(&baker, Backend::Cpu, 256, &dir);
+    let good = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    let d = baker.pair().default_max_dist();
+    // One texel's last bit: the exact profile fails, the ray one does not.
+    let v = baker
+        .verify(&good, &options(&baker, Profile::Exact))
+        .unwrap();
+    let t = v
+        .reference
+        .iter()
+        .position(|r| !r.is_nan() && *r != 0.0)
+        .unwrap();
+    let mut one = good.clone();
+    one.values[t] = f32::from_bits(one.values[t].to_bits() ^ 1);
+    let v = baker
+        .verify(&one, &options(&baker, Profile::Exact))
+        .unwrap();
+    assert!(!v.within_bounds);
+    assert_eq!(
+        (v.worst.len(), v.worst[0].x as usize, v.worst[0].y as usize),
+        (1, t % 256, t / 256)
+    );
+    assert!(
+        baker
+            .verify(&one, &options(&baker, Profile::Ray))
+            .unwrap()
+            .within_bounds
+    );
+    // One island shifted by 0.01 D: the overall share holds, the island fails.
+    let v = baker.verify(&good, &options(&baker, Profile::Ray)).unwrap();
+    let big = v
+        .islands
+        .iter()
+        .filter(|i| (64..300).contains(&i.texels))
+        .max_by_key(|i| i.texels)
+        .unwrap();
+    let owner = big.low_triangle;
+    let setup = baker.low_setup(256, 256);
+    let island_texels: Vec<usize> = {
+        // The island's texels: flood from its first texel over owned ones.
+        let (x0, y0) = big.first;
+        let mut seen = vec![false; 256 * 256];
+        let mut stack = vec![y0 as usize * 256 + x0 as usize];
+        let mut out = Vec::new();
+        while let Some(t) = stack.pop() {
+            if seen[t] || setup.owner[t] == dispbake::NONE {
+                continue;
+            }
+            seen[t] = true;
+            out.push(t);
+            let (x, y) = (t % 256, t / 256);
+            if x > 0 {
+                stack.push(t - 1)
+            }
+            if x < 255 {
+                stack.push(t + 1)
+            }
+            if y > 0 {
+                stack.push(t - 256)
+            }
+            if y < 255 {
+                stack.push(t + 256)
+            }
+        }
+        out
+    };
+    assert!(
+        island_texels.len() >= 64 && island_texels.len() < v.compared as usize / 50,
+        "{}",
+        island_texels.len()
+    );
+    let mut shifted = good.clone();
+    for &t in &island_texels {
+        shifted.values[t] += (0.01 * d) as f32;
+    }
+    let v = baker
+        .verify(&shifted, &options(&baker, Profile::Ray))
+        .unwrap();
+    assert!(v.agree >= 0.98, "{}", v.agree);
+    assert!(!v.within_bounds, "{:?}", v.failures);
+    assert_eq!(v.failed_islands, 1, "{:?}", v.failures);
+    assert!(
+        v.failures.iter().any(|f| f.contains("UV islands")),
+        "{:?}",
+        v.failures
+    );
+    let _ = owner;
+}
+
+#[test]
+fn conventions_read_the_other_way_are_named_in_the_hint() {
+    let baker = bunny_baker();
+    let dir = temp_dir("verify-conventions");
+    written(&baker, Backend::Cpu, 128, &dir);
+    let good = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    let (w, h) = (good.width as usize, good.height as usize);
+    let mut flipped = good.clone();
+    for y in 0..h {
+        flipped.values[y * w..(y + 1) * w]
+            .copy_from_slice(&good.values[(h - 1 - y) * w..(h - y) * w]);
+    }
+    let v = baker
+        .verify(&flipped, &options(&baker, Profile::Ray))
+        .unwrap();
+    assert!(!v.within_bounds);
+    let hint = v.hint.expect("a hint");
+    assert!(
+        hint.contains("with --flip-v") && hint.contains("100.0% agree"),
+        "{hint}"
+    );
+    let mut o = options(&baker, Profile::Ray);
+    o.flip_v = true;
+    assert!(baker.verify(&flipped, &o).unwrap().within_bounds);
+    // Negated.
+    let mut negated = good.clone();
+    negated.values.iter_mut().for_each(|v| *v = -*v);
+    let v = baker
+        .verify(&negated, &options(&baker, Profile::Ray))
+        .unwrap();
+    assert!(v.hint.expect("a hint").contains("with --negate"));
+    // A raw map read as normalized.
+    let mut o = options(&baker, Profile::Ray);
+    o.encoding = Some(Encoding::Normalized);
+    let v = baker.verify(&good, &o).unwrap();
+    assert!(v.hint.expect("a hint").contains("with --encoding raw"));
+    // A good map gets no hint.
+    assert!(baker
+        .verify(&good, &options(&baker, Profile::Ray))
+        .unwrap()
+        .hint
+        .is_none());
+}
+
+#[test]
+fn a_map_with_nothing_where_the_reference_hits_fails() {
+    let baker = bunny_baker();
+    let dir = temp_dir("verify-nothing");
+    written(&baker, Backend::Cpu, 64, &dir);
+    let mut masked = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    masked.mask = Some(vec![false; masked.values.len()]);
+    let v = baker
+        .verify(&masked, &options(&baker, Profile::Ray))
+        .unwrap();
+    assert!(!v.within_bounds);
+    assert_eq!(v.compared, 0);
+    assert!(v.coverage.only_reference > 1000);
+}
