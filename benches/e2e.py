@@ -92,7 +92,7 @@ def main():
         f"- Made by: `python3 benches/e2e.py --runs {a.runs} --size {a.size}{' --blender' if a.blender else ''}`",
         f"- Commit: {commit()}",
         f"- Machine: {machine()}",
-        f"- Pair: the bunny of `tests/data` (69451 / 1698 triangles), {a.size}x{a.size}, default padding (16 rings), default outputs (EXR ZIP, PNG16, JSON).",
+        f"- Pair: the bunny of `tests/data` (69451 / 1698 triangles), {a.size}x{a.size}, default padding (16 rings), default outputs (EXR RLE, PNG16, JSON).",
         f"- Wall time of the process, median of {a.runs} runs after a warm-up: **{med:.0f} ms** (min {min(walls):.0f}, max {max(walls):.0f}).",
         "",
         "| stage (report.json `timings_ms`, medians) | ms |",

@@ -30,19 +30,19 @@ impl TexelMap {
         if passes == 0 || w == 0 || h == 0 {
             return img;
         }
-        let mut filled: Vec<bool> = self.winner.par_iter().map(|&x| x != NONE).collect();
-        let owner = &self.owner;
-        let neighbours = |t: usize| {
-            let (x, y) = ((t % w) as i64, (t / w) as i64);
-            (-1i64..=1)
-                .flat_map(move |dy| (-1i64..=1).map(move |dx| (x + dx, y + dy)))
-                .filter(move |&(nx, ny)| nx >= 0 && ny >= 0 && nx < w as i64 && ny < h as i64)
-                .map(move |(nx, ny)| ny as usize * w + nx as usize)
-        };
-        let mut frontier = first_frontier(&filled, owner, w, h);
-        // The pass (1-based) that queued a texel, so that each is queued once.
-        let mut queued = vec![0u32; w * h];
-        for pass in 1..=passes {
+        // Per texel: FILLED (a hit, or padded), OWNED (a miss: never
+        // filled), EMPTY, or QUEUED (empty, in the next frontier).
+        let mut state: Vec<u8> = (0..w * h)
+            .into_par_iter()
+            .map(|t| match (self.winner[t] != NONE, self.owner[t] != NONE) {
+                (true, _) => FILLED,
+                (false, true) => OWNED,
+                (false, false) => EMPTY,
+            })
+            .collect();
+        let mut frontier = first_frontier(&state, w, h);
+        let mut next = Vec::new();
+        for _ in 0..passes {
             if frontier.is_empty() {
                 break;
             }
@@ -50,62 +50,79 @@ impl TexelMap {
                 .par_iter()
                 .map(|&t| {
                     let (mut sum, mut n) = (0.0f64, 0u32);
-                    for u in neighbours(t) {
-                        if filled[u] {
+                    for_each_neighbour(t, w, h, |u| {
+                        if state[u] == FILLED {
                             sum += img[u] as f64;
                             n += 1;
                         }
-                    }
+                    });
                     (sum / n as f64) as f32
                 })
                 .collect();
             for (&t, &v) in frontier.iter().zip(&values) {
-                img[t] = v;
-                filled[t] = true;
+                img[t as usize] = v;
+                state[t as usize] = FILLED;
             }
-            let mut next = Vec::new();
+            next.clear();
             for &t in &frontier {
-                for u in neighbours(t) {
-                    if !filled[u] && owner[u] == NONE && queued[u] != pass {
-                        queued[u] = pass;
-                        next.push(u);
+                for_each_neighbour(t, w, h, |u| {
+                    if state[u] == EMPTY {
+                        state[u] = QUEUED;
+                        next.push(u as u32);
                     }
-                }
+                });
             }
-            next.sort_unstable();
-            frontier = next;
+            std::mem::swap(&mut frontier, &mut next);
         }
         img
     }
 }
 
-/// The empty (unowned, unfilled) texels with a filled 8-neighbour, in
-/// row-major order: a texel's 3x3 neighbourhood holds a filled texel when
-/// the row above, its own row or the row below, each dilated by one texel
+const EMPTY: u8 = 0;
+const FILLED: u8 = 1;
+const OWNED: u8 = 2;
+const QUEUED: u8 = 3;
+
+/// Calls `f` with each 8-neighbour of texel `t` (and `t` itself) inside
+/// the map, rows above first, left to right: the order the means sum in.
+#[inline(always)]
+fn for_each_neighbour(t: u32, w: usize, h: usize, mut f: impl FnMut(usize)) {
+    let t = t as usize;
+    let (x, y) = (t % w, t / w);
+    let (x0, x1) = (x.saturating_sub(1), (x + 1).min(w - 1));
+    for ny in y.saturating_sub(1)..=(y + 1).min(h - 1) {
+        let row = ny * w;
+        for nx in x0..=x1 {
+            f(row + nx);
+        }
+    }
+}
+
+/// The empty texels with a filled 8-neighbour, in row-major order, marked
+/// QUEUED: a texel's 3x3 neighbourhood holds a filled texel when the row
+/// above, its own row or the row below, each dilated by one texel
 /// sideways, does.
-fn first_frontier(filled: &[bool], owner: &[u32], w: usize, h: usize) -> Vec<usize> {
+fn first_frontier(state: &[u8], w: usize, h: usize) -> Vec<u32> {
     let mut wide = vec![false; w * h];
     wide.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-        let f = &filled[y * w..(y + 1) * w];
-        for x in 0..w {
-            row[x] = f[x] || (x > 0 && f[x - 1]) || (x + 1 < w && f[x + 1]);
+        let s = &state[y * w..(y + 1) * w];
+        for (x, out) in row.iter_mut().enumerate() {
+            *out = s[x] == FILLED
+                || (x > 0 && s[x - 1] == FILLED)
+                || (x + 1 < w && s[x + 1] == FILLED);
         }
     });
     let wide = &wide;
     (0..h)
         .into_par_iter()
         .flat_map_iter(|y| {
-            let near = move |x: usize| {
-                wide[y * w + x]
-                    || (y > 0 && wide[(y - 1) * w + x])
-                    || (y + 1 < h && wide[(y + 1) * w + x])
-            };
-            (0..w)
-                .filter(move |&x| {
-                    let t = y * w + x;
-                    !filled[t] && owner[t] == NONE && near(x)
-                })
-                .map(move |x| y * w + x)
+            (0..w).filter_map(move |x| {
+                let t = y * w + x;
+                let near = wide[t]
+                    || (y > 0 && wide[t - w])
+                    || (y + 1 < h && wide[t + w]);
+                (state[t] == EMPTY && near).then_some(t as u32)
+            })
         })
         .collect()
 }
@@ -179,18 +196,24 @@ pub fn png16_value(d: f32, max_dist: f64) -> u16 {
         .clamp(0.0, 65535.0) as u16
 }
 
-/// How the displacement EXR is compressed. All are lossless.
+/// How the displacement EXR is compressed. All are lossless and in the
+/// base OpenEXR specification, so every reader takes them.
+///
+/// The default is RLE: on the bunny at 2048 (16 rings of padding) it
+/// writes 9.9 MB in about 5 ms beyond the uncompressed 16.8 MB, where ZIP
+/// writes 9.1 MB in about 115 ms more on two cores: a map is mostly empty
+/// texels and padding, which run lengths catch. Noisy maps without empty
+/// space compress better with ZIP or PIZ.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum ExrCompression {
     /// None: the largest file, the fastest to write and read.
     None,
-    /// ZIP over blocks of 16 scanlines: the usual choice for float maps,
-    /// compressed in parallel by block.
-    #[default]
+    /// ZIP over blocks of 16 scanlines, compressed in parallel by block.
     Zip,
     /// PIZ (wavelet): smaller than ZIP on noisy float data, slower.
     Piz,
     /// Run lengths: fast, good on maps that are mostly empty.
+    #[default]
     Rle,
 }
 
@@ -211,13 +234,13 @@ impl ExrCompression {
     }
 }
 
-/// Encodes a single-channel `f32` image as OpenEXR (channel `Y`), ZIP
-/// compressed.
+/// Encodes a single-channel `f32` image as OpenEXR (channel `Y`) with the
+/// default compression.
 ///
 /// # Errors
 /// When the encoder fails.
 pub fn encode_exr(width: u32, height: u32, data: &[f32]) -> Result<Vec<u8>, String> {
-    encode_exr_with(width, height, data, ExrCompression::Zip)
+    encode_exr_with(width, height, data, ExrCompression::default())
 }
 
 /// Encodes a single-channel `f32` image as OpenEXR (channel `Y`) with the

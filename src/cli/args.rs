@@ -104,10 +104,11 @@ pub(crate) struct BakeArgs {
     /// the coverage loss, with a picture of it (coverage.png).
     #[arg(long)]
     pub(crate) quality: bool,
-    /// How displacement.exr is compressed (all lossless): zip (the usual,
-    /// compressed in parallel by block), none (fastest, largest), piz
-    /// (smaller on noisy maps, slower) or rle (fast on mostly empty maps).
-    #[arg(long, value_enum, default_value_t = ExrCompressionName::Zip)]
+    /// How displacement.exr is compressed (all lossless): rle (fast, and
+    /// small on maps that are mostly empty texels and padding), zip
+    /// (somewhat smaller, several times slower), piz (smaller on noisy
+    /// maps, slower) or none (fastest, largest).
+    #[arg(long, value_enum, default_value_t = ExrCompressionName::Rle)]
     pub(crate) exr_compression: ExrCompressionName,
     /// Bake even when no low triangle owns a texel of the map (one tile of
     /// a multi-tile UV layout, on purpose); otherwise that is an error.
