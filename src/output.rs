@@ -118,9 +118,7 @@ fn first_frontier(state: &[u8], w: usize, h: usize) -> Vec<u32> {
         .flat_map_iter(|y| {
             (0..w).filter_map(move |x| {
                 let t = y * w + x;
-                let near = wide[t]
-                    || (y > 0 && wide[t - w])
-                    || (y + 1 < h && wide[t + w]);
+                let near = wide[t] || (y > 0 && wide[t - w]) || (y + 1 < h && wide[t + w]);
                 (state[t] == EMPTY && near).then_some(t as u32)
             })
         })

@@ -407,3 +407,45 @@ fn obj_texture_coordinates_may_have_one_or_three_components() {
     let m = Mesh::load(&dir.join("vt.obj")).unwrap();
     assert_eq!(m.uvs.unwrap(), vec![[0.25, 0.0], [0.5, 0.5], [1.0, 1.0]]);
 }
+
+#[test]
+fn gltf_strips_and_fans_read_as_the_specification_says() {
+    // glTF 2.0, 3.7.2.1: a strip's triangle k is (k, k+1, k+2), its odd
+    // ones wound the other way; a fan's is (k, k+1, 0).
+    let m = quad();
+    let as_mode = |mode: u32| {
+        // The GLB's JSON chunk with the primitive's mode set, re-padded and
+        // with the lengths it changes rewritten.
+        let bytes = glb(&m, [0.0; 3]);
+        let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+        let json = String::from_utf8(bytes[20..20 + len].to_vec()).unwrap();
+        let mut json = json.replacen(
+            "\"indices\":2",
+            &format!("\"indices\":2,\"mode\":{mode}"),
+            1,
+        );
+        while json.len() % 4 != 0 {
+            json.push(' ');
+        }
+        let mut out = bytes[..12].to_vec();
+        out.extend((json.len() as u32).to_le_bytes());
+        out.extend(&bytes[16..20]);
+        out.extend(json.as_bytes());
+        out.extend(&bytes[20 + len..]);
+        let total = out.len() as u32;
+        out[8..12].copy_from_slice(&total.to_le_bytes());
+        Mesh::from_bytes(Path::new("t.glb"), "glb", &out)
+    };
+    let flat: Vec<u32> = m.triangles.iter().flatten().copied().collect();
+    assert_eq!(flat, [0, 1, 2, 0, 2, 3]);
+    let strip = as_mode(5).unwrap();
+    assert_eq!(
+        strip.triangles,
+        [[0, 1, 2], [2, 1, 0], [2, 0, 2], [2, 0, 3]]
+    );
+    let fan = as_mode(6).unwrap();
+    assert_eq!(fan.triangles, [[1, 2, 0], [2, 0, 0], [0, 2, 0], [2, 3, 0]]);
+    // Lines are no surface: skipped, and a mesh of lines alone has nothing.
+    let e = message(as_mode(1));
+    assert!(e.contains("no triangles"), "{e}");
+}

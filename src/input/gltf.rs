@@ -196,15 +196,14 @@ fn add_mesh(
     let mirrored = world.determinant() < 0.0;
     for prim in mesh.primitives() {
         let at = || format!("mesh {} primitive {}", mesh.index(), prim.index());
-        if prim.mode() != gltf::mesh::Mode::Triangles {
-            return Err(Error::Unsupported {
-                path: path.into(),
-                message: format!(
-                    "{}: mode {:?}; only triangle lists are read",
-                    at(),
-                    prim.mode()
-                ),
-            });
+        use gltf::mesh::Mode;
+        if matches!(
+            prim.mode(),
+            Mode::Points | Mode::Lines | Mode::LineLoop | Mode::LineStrip
+        ) {
+            // Not surfaces: nothing to bake from or onto (glTF allows them
+            // beside the triangles of a mesh).
+            continue;
         }
         check_accessors(path, &prim, &at())?;
         let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.0.as_slice()));
@@ -238,6 +237,7 @@ fn add_mesh(
             Some(i) => i.into_u32().collect(),
             None => (0..n as u32).collect(),
         };
+        let indices = triangle_list(prim.mode(), indices);
         if indices.len() % 3 != 0 {
             return Err(Error::invalid(
                 path,
@@ -261,6 +261,28 @@ fn add_mesh(
         }));
     }
     Ok(())
+}
+
+/// The triangles of a primitive as a list, from the modes glTF 2.0 allows
+/// (3.7.2.1): strips alternate their winding so that every triangle keeps
+/// the first one's, fans turn about their first vertex.
+fn triangle_list(mode: gltf::mesh::Mode, i: Vec<u32>) -> Vec<u32> {
+    use gltf::mesh::Mode;
+    match mode {
+        Mode::TriangleStrip => (0..i.len().saturating_sub(2))
+            .flat_map(|k| {
+                if k % 2 == 0 {
+                    [i[k], i[k + 1], i[k + 2]]
+                } else {
+                    [i[k + 1], i[k], i[k + 2]]
+                }
+            })
+            .collect(),
+        Mode::TriangleFan => (1..i.len().saturating_sub(1))
+            .flat_map(|k| [i[k], i[k + 1], i[0]])
+            .collect(),
+        _ => i,
+    }
 }
 
 /// Refuses accessors of types the `gltf` crate's readers do not handle (they
