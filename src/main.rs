@@ -8,9 +8,8 @@ use std::time::Instant;
 
 use clap::Parser;
 use dispbake::{
-    samples, table, Backend, BackendSummary, BakeParams, Baker, Bounds, CompareReport, Error,
-    OutputSet, Pair, PairReport, Report, RunInfo, TreeKind, DEFAULT_MAX_DIST_FRACTION,
-    PICTURE_LEGEND,
+    table, Backend, BackendSummary, BakeParams, Baker, Bounds, CompareReport, Error, OutputSet,
+    Pair, PairReport, Report, RunInfo, TreeKind, PICTURE_LEGEND,
 };
 
 mod cli;
@@ -24,6 +23,7 @@ fn main() -> ExitCode {
         Command::Reconstruct(args) => reconstruct(&args).map(|()| true),
         Command::Table(args) => table(&args).map(|()| true),
         Command::Verify(args) => verify(&args),
+        Command::Cases(args) => cases(&args).map(|()| true),
     };
     match result {
         Ok(true) => ExitCode::SUCCESS,
@@ -37,37 +37,6 @@ fn main() -> ExitCode {
 
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
-}
-
-/// The pair (the Sphere sample without files), its names, `D` and where
-/// `D` came from.
-fn load_pair(args: &PairArgs) -> Result<(Pair, String, String, f64, String), Error> {
-    let (pair, high, low) = match (&args.high, &args.low) {
-        (Some(h), Some(l)) => (
-            Pair::load(h, l)?,
-            h.display().to_string(),
-            l.display().to_string(),
-        ),
-        _ => {
-            let (h, l) = samples::sphere_pair();
-            let names = (
-                h.source.display().to_string(),
-                l.source.display().to_string(),
-            );
-            (Pair::new(&h, &l)?, names.0, names.1)
-        }
-    };
-    let (d, source) = match args.max_dist {
-        Some(d) => (d, "given".to_string()),
-        None => (
-            pair.default_max_dist(),
-            format!(
-                "default: {}% of the high mesh's bounding-box diagonal",
-                DEFAULT_MAX_DIST_FRACTION * 100.0
-            ),
-        ),
-    };
-    Ok((pair, high, low, d, source))
 }
 
 fn bake(args: &BakeArgs) -> Result<(), Error> {
@@ -91,7 +60,7 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
     dispbake::prepare_folder(&args.out)?;
 
     let start = Instant::now();
-    let (pair, high, low, max_dist, source) = load_pair(&args.pair)?;
+    let (pair, high, low, max_dist, source) = cli::load_pair(&args.pair)?;
     let load_ms = ms(start);
     params.max_dist = max_dist;
     eprintln!(
@@ -106,11 +75,7 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         (false, TreeName::Bvh) => TreeKind::Bvh,
         (false, TreeName::Octree) => TreeKind::Octree,
     };
-    let bar = indicatif::ProgressBar::new(pair.low.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} low triangles {elapsed}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let bar = cli::progress_bar(pair.low.len() as u64);
     let baker = Baker::new(pair, kind);
     let backend = match args.backend {
         BakeBackend::Cpu => Backend::Cpu,
@@ -191,7 +156,7 @@ fn compare(args: &CompareArgs) -> Result<bool, Error> {
     params.cull_backfaces = args.pair.cull_backfaces;
     params.validate()?;
     dispbake::prepare_folder(&args.out)?;
-    let (pair, high, low, max_dist, _) = load_pair(&args.pair)?;
+    let (pair, high, low, max_dist, _) = cli::load_pair(&args.pair)?;
     params.max_dist = max_dist;
     eprintln!(
         "high: {high}, low: {low}, D = {max_dist}, map {0}x{0}",
@@ -362,31 +327,47 @@ fn verify(args: &VerifyArgs) -> Result<bool, Error> {
         BakeParams::new(1, 1, d).validate()?;
     }
     dispbake::prepare_folder(&args.out)?;
-    let file = dispbake::MapFile::read(
-        &args.map,
-        args.channel.as_deref(),
-        args.mask_channel.as_deref(),
-    )?;
-    let pair = Pair::load(&args.high, &args.low)?;
-    let max_dist = args.max_dist.unwrap_or_else(|| pair.default_max_dist());
-    let opts = dispbake::VerifyOptions {
-        profile: args.profile.into(),
-        tolerance: args.tolerance,
-        min_agree: args.min_agree,
-        max_dist,
-        encoding: args.encoding.map(Into::into),
-        flip_v: args.flip_v,
-        negate: args.negate,
-        cull_backfaces: args.cull_backfaces,
+    let (channel, mask) = (args.channel.as_deref(), args.mask_channel.as_deref());
+    if let (Some(cases), Some(maps)) = (&args.cases, &args.maps) {
+        let all = dispbake::verify_cases(cases, maps, &args.options(1.0), channel, mask)?;
+        let mut within = 0;
+        for (case, v) in &all {
+            match v {
+                Ok(v) => println!("{}", v.summary(&case.name)),
+                Err(e) => println!("{}: error: {e}", case.name),
+            }
+            within += v.as_ref().is_ok_and(|v| v.within_bounds) as usize;
+        }
+        println!("{within} of {} cases within bounds", all.len());
+        return Ok(within == all.len());
+    }
+    let (Some(high), Some(low), Some(map)) = (&args.high, &args.low, &args.map) else {
+        return Err(Error::InvalidParams(
+            "verify needs --high, --low and --map, or --cases and --maps".into(),
+        ));
     };
-    let baker = Baker::new(pair, TreeKind::Octree);
-    let v = baker.verify(&file, &opts)?;
-    let title = format!("{} against the CPU reference", args.map.display());
+    let file = dispbake::MapFile::read(map, channel, mask)?;
+    let pair = Pair::load(high, low)?;
+    let opts = args.options(args.max_dist.unwrap_or_else(|| pair.default_max_dist()));
+    let v = Baker::new(pair, TreeKind::Octree).verify(&file, &opts)?;
+    let title = format!("{} against the CPU reference", map.display());
     v.files(&args.out, file.width, file.height, &title)?
         .write(&args.out)?;
-    println!("{}", v.summary(&args.map.display().to_string()));
+    println!("{}", v.summary(&map.display().to_string()));
     if let Some(h) = &v.hint {
         eprintln!("hint: {h}");
     }
     Ok(v.within_bounds)
+}
+
+fn cases(args: &CasesArgs) -> Result<(), Error> {
+    dispbake::prepare_folder(&args.out)?;
+    let cases = dispbake::cases(args.count, args.seed);
+    dispbake::write_cases(&args.out, &cases)?;
+    println!(
+        "{} cases -> {}",
+        cases.len(),
+        args.out.join("cases.json").display()
+    );
+    Ok(())
 }

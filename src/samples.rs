@@ -512,3 +512,145 @@ pub fn sword_pair() -> (Mesh, Mesh) {
     }
     (high, low)
 }
+
+/// A random pair built to be hard: a jittered low grid over the unit square
+/// with extra low triangles that overlap it, are slivers or have zero area,
+/// reach outside `[0,1]` or far beyond; and high triangles of three kinds:
+/// anywhere near the square, with corners exactly on low edges (at random
+/// heights), and with corners far away.
+#[must_use]
+pub fn adversarial_pair(seed: u64, n_high: usize) -> (Mesh, Mesh) {
+    let mut rng = Rng::new(seed);
+    let low = adversarial_low(&mut rng);
+    let high = soup_high(&mut rng, &low, n_high);
+    (high, low)
+}
+
+/// The low mesh of [`adversarial_pair`].
+#[must_use]
+pub fn adversarial_low(rng: &mut Rng) -> Mesh {
+    let n = 1 + (rng.next_u64() % 4) as u32;
+    let mut low = Mesh {
+        source: PathBuf::from("adversarial low"),
+        uvs: Some(Vec::new()),
+        ..Mesh::default()
+    };
+    let (su, sv) = (rng.range(0.6, 1.3), rng.range(0.6, 1.3));
+    let (ou, ov) = (rng.range(-0.2, 0.2), rng.range(-0.2, 0.2));
+    for j in 0..=n {
+        for i in 0..=n {
+            let x = i as f64 / n as f64 + rng.range(-0.1, 0.1) / n as f64;
+            let y = j as f64 / n as f64 + rng.range(-0.1, 0.1) / n as f64;
+            let z = rng.range(-0.05, 0.05);
+            low.positions.push([x as f32, y as f32, z as f32]);
+            low.uvs
+                .as_mut()
+                .unwrap()
+                .push([(x * su + ou) as f32, (y * sv + ov) as f32]);
+        }
+    }
+    let at = |i: u32, j: u32| j * (n + 1) + i;
+    for j in 0..n {
+        for i in 0..n {
+            let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            low.triangles.extend([[a, b, c], [a, c, d]]);
+        }
+    }
+    let extra = rng.next_u64() % 6;
+    for _ in 0..extra {
+        let base = low.positions.len() as u32;
+        let kind = rng.next_u64() % 5;
+        for k in 0..3 {
+            let p = [
+                rng.range(0.0, 1.0),
+                rng.range(0.0, 1.0),
+                rng.range(-0.1, 0.1),
+            ];
+            let uv = match kind {
+                // Overlapping the grid.
+                0 => [rng.range(0.0, 1.0), rng.range(0.0, 1.0)],
+                // A sliver: nearly collinear UVs.
+                1 => {
+                    let t = rng.range(0.0, 1.0);
+                    [t, 0.5 + 1e-4 * t + if k == 2 { 1e-6 } else { 0.0 }]
+                }
+                // Outside [0, 1].
+                2 => [rng.range(-2.0, 3.0), rng.range(-2.0, 3.0)],
+                // Far outside, with one corner in.
+                3 if k == 0 => [0.5, 0.5],
+                3 => [rng.range(-1e7, 1e7), rng.range(-1e7, 1e7)],
+                // Zero area in UV.
+                _ => [0.25, 0.25],
+            };
+            low.positions.push([p[0] as f32, p[1] as f32, p[2] as f32]);
+            low.uvs.as_mut().unwrap().push([uv[0] as f32, uv[1] as f32]);
+        }
+        low.triangles.push([base, base + 1, base + 2]);
+    }
+    low
+}
+
+/// A soup of `n_high` triangles near, on the edges of, and far from `low`.
+#[must_use]
+pub fn soup_high(rng: &mut Rng, low: &Mesh, n_high: usize) -> Mesh {
+    let mut high = Mesh {
+        source: PathBuf::from("adversarial high"),
+        ..Mesh::default()
+    };
+    for _ in 0..n_high {
+        let base = high.positions.len() as u32;
+        let kind = rng.next_u64() % 4;
+        let (cx, cy, cz) = (
+            rng.range(-0.2, 1.2),
+            rng.range(-0.2, 1.2),
+            rng.range(-0.3, 0.3),
+        );
+        for _ in 0..3 {
+            let p = match kind {
+                // On a low edge, at a random height.
+                0 | 1 => {
+                    let t = &low.triangles[(rng.next_u64() % low.triangles.len() as u64) as usize];
+                    let e = (rng.next_u64() % 3) as usize;
+                    let (a, b) = (
+                        low.positions[t[e] as usize],
+                        low.positions[t[(e + 1) % 3] as usize],
+                    );
+                    let s = if kind == 0 {
+                        rng.range(0.0, 1.0)
+                    } else {
+                        (rng.next_u64() % 3) as f64 / 2.0
+                    };
+                    let h = rng.range(-0.2, 0.2);
+                    [0, 1, 2].map(|k| {
+                        a[k] as f64 + s * (b[k] as f64 - a[k] as f64) + if k == 2 { h } else { 0.0 }
+                    })
+                }
+                // Far away.
+                2 if rng.next_u64() % 2 == 0 => {
+                    let r = 10f64.powf(rng.range(2.0, 9.0));
+                    [rng.range(-r, r), rng.range(-r, r), rng.range(-0.3, 0.3)]
+                }
+                _ => [
+                    cx + rng.range(-0.2, 0.2),
+                    cy + rng.range(-0.2, 0.2),
+                    cz + rng.range(-0.1, 0.1),
+                ],
+            };
+            high.positions.push(p.map(|v| v as f32));
+        }
+        high.triangles.push([base, base + 1, base + 2]);
+    }
+    high
+}
+
+/// The low mesh of [`adversarial_pair`] under a jittered heightfield of
+/// `2 n^2` triangles: a surface without self-intersections, whose
+/// triangles meet only at shared edges (what the portable bounds assume).
+#[must_use]
+pub fn heightfield_pair(seed: u64, n: u32) -> (Mesh, Mesh) {
+    let mut rng = Rng::new(seed);
+    let low = adversarial_low(&mut rng);
+    let offset = rng.range(-0.1, 0.1);
+    let high = heightfield(&mut rng, n, offset);
+    (high, low)
+}

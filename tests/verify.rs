@@ -223,3 +223,51 @@ fn a_map_with_nothing_where_the_reference_hits_fails() {
     assert_eq!(v.compared, 0);
     assert!(v.coverage.only_reference > 1000);
 }
+
+#[test]
+fn the_hard_cases_judge_their_reference_maps_and_catch_a_wrong_one() {
+    let dir = temp_dir("verify-cases");
+    let cases = dispbake::cases(5, 7);
+    assert_eq!(cases.len(), 5);
+    let kinds: std::collections::BTreeSet<&str> = cases.iter().map(|c| c.what.as_str()).collect();
+    assert_eq!(kinds.len(), 5, "every kind once");
+    dispbake::write_cases(&dir, &cases).unwrap();
+    let entries = dispbake::read_cases(&dir).unwrap();
+    assert_eq!(entries.len(), 5);
+    let maps = temp_dir("verify-cases-maps");
+    for c in &entries {
+        std::fs::copy(
+            dir.join(&c.name).join("reference.exr"),
+            maps.join(format!("{}.exr", c.name)),
+        )
+        .unwrap();
+    }
+    let opts = VerifyOptions {
+        profile: Profile::Exact,
+        tolerance: None,
+        min_agree: None,
+        max_dist: 1.0,
+        encoding: None,
+        flip_v: false,
+        negate: false,
+        cull_backfaces: false,
+    };
+    let all = dispbake::verify_cases(&dir, &maps, &opts, None, None).unwrap();
+    for (c, v) in &all {
+        let v = v.as_ref().unwrap();
+        assert!(v.within_bounds, "{}: {:?}", c.name, v.failures);
+        assert!(v.compared > 0, "{}", c.name);
+    }
+    // The 16-bit PNG of one case is not the f32 bits; a missing map is an error.
+    std::fs::remove_file(maps.join("case-001.exr")).unwrap();
+    std::fs::copy(
+        dir.join("case-001/reference.png"),
+        maps.join("case-001.png"),
+    )
+    .unwrap();
+    std::fs::remove_file(maps.join("case-002.exr")).unwrap();
+    let all = dispbake::verify_cases(&dir, &maps, &opts, None, None).unwrap();
+    assert!(!all[1].1.as_ref().unwrap().within_bounds);
+    assert!(all[2].1.is_err());
+    assert!(all[0].1.as_ref().unwrap().within_bounds);
+}

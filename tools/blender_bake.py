@@ -61,14 +61,15 @@ low.data.materials.append(mat)
 
 
 def bake(kind, to_active, **kw):
-    image.pixels.foreach_set(np.full(n * n * 4, np.nan, dtype=np.float32))
+    # The image is cleared by the bake (alpha 0); what it writes has alpha
+    # 1. (Pixels set beforehand through `pixels` came back as zeros.)
     bpy.ops.object.select_all(action="DESELECT")
     if to_active:
         high.select_set(True)
     low.select_set(True)
     bpy.context.view_layer.objects.active = low
     bpy.ops.object.bake(type=kind, use_selected_to_active=to_active, cage_extrusion=D,
-                        max_ray_distance=2 * D, margin=0, use_clear=False,
+                        max_ray_distance=2 * D, margin=0, use_clear=True,
                         target="IMAGE_TEXTURES", **kw)
     buf = np.empty(n * n * 4, dtype=np.float32)
     image.pixels.foreach_get(buf)
@@ -77,9 +78,11 @@ def bake(kind, to_active, **kw):
 
 hit = bake("POSITION", True)
 p = bake("POSITION", False)
-normal = bake("NORMAL", False, normal_space="OBJECT") * 2.0 - 1.0
+normal = bake("NORMAL", False, normal_space="OBJECT")
+covered = (hit[:, 3] > 0) & (p[:, 3] > 0) & (normal[:, 3] > 0)
+normal = normal * 2.0 - 1.0
 d = np.sum((hit[:, :3] - p[:, :3]) * normal[:, :3], axis=1)
-ok = np.isfinite(d) & (np.abs(d) <= D * (1 + 1e-6))
+ok = covered & np.isfinite(d) & (np.abs(d) <= D * (1 + 1e-6))
 d = np.where(ok, d, 0.0).astype(np.float32)
 out = np.stack([d, d, d, ok.astype(np.float32)], axis=1).reshape(-1)
 result = bpy.data.images.new("displacement", n, n, float_buffer=True, alpha=True)

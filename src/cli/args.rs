@@ -36,6 +36,11 @@ pub(crate) enum Command {
     /// diff.png and report.html. Exits with status 0 within bounds, 2
     /// beyond them, 1 for an error.
     Verify(VerifyArgs),
+    /// Write the hard cases for another baker: the degenerate and
+    /// adversarial UV layouts the project fuzzes with, as OBJ pairs with
+    /// their reference maps (EXR, PNG16) and cases.json. Bake them with
+    /// your baker, then `dispbake verify --cases DIR --maps YOUR_MAPS`.
+    Cases(CasesArgs),
     /// Reproduce the paper's Table 1 (SPEC 11) on this machine: tree build
     /// and bakes with and without the tree at 512 and 2048, for the Sphere,
     /// the Sword (a generated stand-in) and the bunny, on the CPU with the
@@ -239,16 +244,36 @@ pub(crate) struct ReconstructArgs {
 }
 
 #[derive(Args)]
+pub(crate) struct CasesArgs {
+    /// Output folder.
+    #[arg(long, default_value = "cases")]
+    pub(crate) out: PathBuf,
+    /// How many cases.
+    #[arg(long, default_value_t = 20)]
+    pub(crate) count: usize,
+    /// The seed they are drawn from.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+}
+
+#[derive(Args)]
 pub(crate) struct VerifyArgs {
     /// The detailed mesh the map was baked from.
-    #[arg(long)]
-    pub(crate) high: PathBuf,
+    #[arg(long, required_unless_present = "cases")]
+    pub(crate) high: Option<PathBuf>,
     /// The simplified mesh it was baked onto, with UVs.
-    #[arg(long)]
-    pub(crate) low: PathBuf,
+    #[arg(long, required_unless_present = "cases")]
+    pub(crate) low: Option<PathBuf>,
     /// The map to judge: EXR (any float channel) or PNG of 8- or 16-bit grey.
+    #[arg(long, required_unless_present = "cases")]
+    pub(crate) map: Option<PathBuf>,
+    /// Judge every case of a folder `dispbake cases` wrote, with the maps
+    /// in --maps (NAME.exr, NAME.png or NAME/displacement.exr).
+    #[arg(long, requires = "maps", conflicts_with_all = ["high", "low", "map"])]
+    pub(crate) cases: Option<PathBuf>,
+    /// The folder of your maps of the cases.
     #[arg(long)]
-    pub(crate) map: PathBuf,
+    pub(crate) maps: Option<PathBuf>,
     /// The EXR channel holding the displacement [default: Y, else R, else
     /// the only channel].
     #[arg(long)]
@@ -299,6 +324,22 @@ pub(crate) enum ProfileName {
     Rasterizer,
     /// A ray-casting baker.
     Ray,
+}
+
+impl VerifyArgs {
+    /// The library's options, with `D`.
+    pub(crate) fn options(&self, max_dist: f64) -> dispbake::VerifyOptions {
+        dispbake::VerifyOptions {
+            profile: self.profile.into(),
+            tolerance: self.tolerance,
+            min_agree: self.min_agree,
+            max_dist,
+            encoding: self.encoding.map(Into::into),
+            flip_v: self.flip_v,
+            negate: self.negate,
+            cull_backfaces: self.cull_backfaces,
+        }
+    }
 }
 
 impl From<ProfileName> for dispbake::Profile {
