@@ -25,49 +25,25 @@ pub struct DisplacementImage {
 }
 
 impl DisplacementImage {
-    /// Reads the first `f32` channel of an OpenEXR file (the bake writes
-    /// one, `Y`).
+    /// Reads the displacement channel of an OpenEXR file (`Y`, as the bake
+    /// writes it, else `R`, else the only one), as `verify` reads maps.
     ///
     /// # Errors
-    /// [`Error::Io`] or [`Error::InvalidInput`] when the file cannot be read
-    /// or holds no `f32` channel.
+    /// [`Error::Io`] or [`Error::InvalidInput`] when the file cannot be read,
+    /// has no such channel, or holds a value that is not finite.
     pub fn read_exr(path: &Path) -> Result<DisplacementImage> {
-        use exr::prelude::*;
-        let image = read()
-            .no_deep_data()
-            .largest_resolution_level()
-            .all_channels()
-            .first_valid_layer()
-            .all_attributes()
-            .from_file(path)
-            .map_err(|e| {
-                crate::Error::invalid(path, format!("not a readable OpenEXR image: {e}"))
-            })?;
-        let layer = image.layer_data;
-        let size = layer.size;
-        let channel = layer
-            .channel_data
-            .list
-            .iter()
-            .find(|c| matches!(c.sample_data, FlatSamples::F32(_)))
-            .ok_or_else(|| crate::Error::invalid(path, "the image has no 32-bit float channel"))?;
-        let FlatSamples::F32(data) = &channel.sample_data else {
-            unreachable!("matched above")
-        };
-        if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+        let map = crate::MapFile::read(path, None, None)?;
+        if let Some(i) = map.values.iter().position(|v| !v.is_finite()) {
+            let w = map.width as usize;
             return Err(crate::Error::invalid(
                 path,
-                format!(
-                    "texel ({}, {}) is not a finite number",
-                    i % size.0,
-                    i / size.0
-                ),
+                format!("texel ({}, {}) is not a finite number", i % w, i / w),
             ));
         }
         Ok(DisplacementImage {
-            width: size.0 as u32,
-            height: size.1 as u32,
-            data: data.clone(),
+            width: map.width,
+            height: map.height,
+            data: map.values,
         })
     }
 

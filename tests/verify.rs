@@ -27,19 +27,7 @@ fn options(baker: &Baker, profile: Profile) -> VerifyOptions {
 /// writes them.
 fn written(baker: &Baker, backend: Backend, size: u32, dir: &std::path::Path) {
     let p = BakeParams::new(size, size, baker.pair().default_max_dist());
-    let b = baker.bake_with(backend, &p).unwrap();
-    let padded = b.map.padded(16);
-    let mut set = dispbake::OutputSet::new();
-    dispbake::bake_outputs(
-        &b.map,
-        &padded,
-        false,
-        dispbake::ExrCompression::Zip,
-        dir,
-        &mut set,
-    )
-    .unwrap();
-    set.write(dir).unwrap();
+    write_outputs(&baker.bake_with(backend, &p).unwrap().map, dir);
 }
 
 #[test]

@@ -285,3 +285,13 @@ pub fn run(args: &[&str]) -> (i32, String, String) {
 pub const LOW_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nf 1/1 2/2 3/3\nf 1/1 3/3 4/4\n";
 /// A high square under it at height 0.1, as OBJ.
 pub const HIGH_OBJ: &str = "v -1 -1 0.1\nv 2 -1 0.1\nv 2 2 0.1\nv -1 2 0.1\nf 1 2 3\nf 1 3 4\n";
+
+/// Writes a bake's outputs (16 rings of padding, the default EXR
+/// compression) into `dir`, as the command line does.
+pub fn write_outputs(map: &TexelMap, dir: &std::path::Path) {
+    let padded = map.padded(16);
+    let mut set = dispbake::OutputSet::new();
+    let compression = dispbake::ExrCompression::default();
+    dispbake::bake_outputs(map, &padded, false, compression, dir, &mut set).unwrap();
+    set.write(dir).unwrap();
+}

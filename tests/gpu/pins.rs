@@ -57,18 +57,7 @@ pub fn the_gpu_maps_pass_verify(gpu: &Arc<Gpu>) {
         let b = baker
             .bake_with(Backend::Gpu(mode), &BakeParams::new(256, 256, d))
             .unwrap();
-        let padded = b.map.padded(16);
-        let mut set = dispbake::OutputSet::new();
-        dispbake::bake_outputs(
-            &b.map,
-            &padded,
-            false,
-            dispbake::ExrCompression::Zip,
-            &dir,
-            &mut set,
-        )
-        .unwrap();
-        set.write(&dir).unwrap();
+        write_outputs(&b.map, &dir);
         let file = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
         let opts = VerifyOptions {
             profile,
