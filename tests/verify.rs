@@ -259,3 +259,85 @@ fn the_hard_cases_judge_their_reference_maps_and_catch_a_wrong_one() {
     assert!(all[2].1.is_err());
     assert!(all[0].1.as_ref().unwrap().within_bounds);
 }
+
+/// Blender's bake of the bunny at 256 (`tests/data/README.md` says how it
+/// was made): a ray-casting baker no one here wrote.
+fn blender_map() -> MapFile {
+    MapFile::read(
+        &meshes_dir().join("blender-bunny-256.exr"),
+        Some("R"),
+        Some("A"),
+    )
+    .unwrap()
+}
+
+#[test]
+fn blenders_bake_passes_the_ray_profile_and_mistakes_with_it_fail() {
+    let baker = bunny_baker();
+    let blender = blender_map();
+    assert_eq!((blender.width, blender.height), (256, 256));
+    let v = baker
+        .verify(&blender, &options(&baker, Profile::Ray))
+        .unwrap();
+    eprintln!(
+        "blender: {:.3}% of {} within 1e-3 D, p99.9 {:.3e} D, max {:.3e} D, coverage {:?}",
+        100.0 * v.agree,
+        v.compared,
+        v.p999,
+        v.max,
+        v.coverage
+    );
+    assert!(v.within_bounds, "{:?}", v.failures);
+    assert!(v.compared > 20_000 && v.agree > 0.995, "{}", v.agree);
+    assert!(v.hint.is_none());
+    // Read flipped: out of bounds, and the hint says how to read it.
+    let mut o = options(&baker, Profile::Ray);
+    o.flip_v = true;
+    let v = baker.verify(&blender, &o).unwrap();
+    assert!(!v.within_bounds);
+    assert!(v.hint.expect("a hint").contains("without --flip-v"));
+    // One island's values shifted by 0.01 D: that island fails.
+    let v = baker
+        .verify(&blender, &options(&baker, Profile::Ray))
+        .unwrap();
+    let island = v
+        .islands
+        .iter()
+        .filter(|i| (64..400).contains(&i.texels))
+        .max_by_key(|i| i.texels)
+        .unwrap();
+    let (x0, y0) = island.first;
+    let owner = baker.low_setup(256, 256).owner.clone();
+    let mut shifted = blender.clone();
+    let d = baker.pair().default_max_dist();
+    let mut stack = vec![y0 as usize * 256 + x0 as usize];
+    let mut seen = vec![false; 256 * 256];
+    while let Some(t) = stack.pop() {
+        if seen[t] || owner[t] == dispbake::NONE {
+            continue;
+        }
+        seen[t] = true;
+        shifted.values[t] += (0.01 * d) as f32;
+        let (x, y) = (t % 256, t / 256);
+        stack.extend(
+            [
+                (x > 0, t.wrapping_sub(1)),
+                (x < 255, t + 1),
+                (y > 0, t.wrapping_sub(256)),
+                (y < 255, t + 256),
+            ]
+            .into_iter()
+            .filter_map(|(ok, u)| ok.then_some(u)),
+        );
+    }
+    let v = baker
+        .verify(&shifted, &options(&baker, Profile::Ray))
+        .unwrap();
+    assert!(!v.within_bounds);
+    assert!(
+        v.agree > 0.98,
+        "the overall share alone would pass: {}",
+        v.agree
+    );
+    assert_eq!(v.failed_islands, 1, "{:?}", v.failures);
+}

@@ -48,6 +48,9 @@ scene = bpy.context.scene
 scene.render.engine = "CYCLES"
 scene.cycles.device = "CPU"
 scene.cycles.samples = 1
+# This build has no OpenImageDenoise: with denoising on (the default) every
+# bake came back empty.
+scene.cycles.use_denoising = False
 n = a.size
 image = bpy.data.images.new("bake", n, n, float_buffer=True, alpha=True)
 image.colorspace_settings.name = "Non-Color"
@@ -79,7 +82,9 @@ def bake(kind, to_active, **kw):
 hit = bake("POSITION", True)
 p = bake("POSITION", False)
 normal = bake("NORMAL", False, normal_space="OBJECT")
+# A ray that misses leaves the low mesh's own position: the hit is then p.
 covered = (hit[:, 3] > 0) & (p[:, 3] > 0) & (normal[:, 3] > 0)
+covered &= np.any(hit[:, :3] != p[:, :3], axis=1)
 normal = normal * 2.0 - 1.0
 d = np.sum((hit[:, :3] - p[:, :3]) * normal[:, :3], axis=1)
 ok = covered & np.isfinite(d) & (np.abs(d) <= D * (1 + 1e-6))
