@@ -69,7 +69,7 @@ pub use output::{
     folder_names, json_bytes, png16_value, prepare_folder, temp_name, write_atomic, ExrCompression,
     OutputSet,
 };
-pub use page::verify_page;
+pub use page::{compare_page, verify_page};
 pub use projection::{LowProjection, Skip};
 pub use quality::{
     coverage, quality, reconstruct, to_obj, Coverage, DisplacementImage, Distances, Quality,

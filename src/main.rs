@@ -231,6 +231,12 @@ fn compare(args: &CompareArgs) -> Result<bool, Error> {
         "compare.json",
         dispbake::json_bytes(&args.out.join("compare.json"), &report)?,
     );
+    let maps: Vec<(&str, &dispbake::TexelMap)> =
+        baked.iter().map(|(n, b)| (n.as_str(), &b.map)).collect();
+    files.add(
+        "report.html",
+        dispbake::compare_page(&report, &maps).into_bytes(),
+    );
     files.write(&args.out)?;
     Ok(within_bounds)
 }

@@ -137,3 +137,55 @@ fn esc(s: &str) -> String {
         .replace('<', "&lt;")
         .replace('>', "&gt;")
 }
+
+/// The page of a comparison (`dispbake compare`'s `report.html`): each
+/// backend's map side by side, then per pair its verdict and figures and
+/// its difference picture with the legend; pictures embedded.
+#[must_use]
+pub fn compare_page(report: &crate::CompareReport, maps: &[(&str, &crate::TexelMap)]) -> String {
+    let (w, h, d) = (report.width, report.height, report.max_dist);
+    let figures: String = maps
+        .iter()
+        .map(|(name, m)| {
+            let values: Vec<f32> = (0..m.winner.len())
+                .map(|t| m.displacement(t).map_or(f32::NAN, |x| x as f32))
+                .collect();
+            img(w, h, &grey(&values, d), name)
+        })
+        .collect();
+    let pairs: String = report
+        .pairs
+        .iter()
+        .map(|p| {
+            let c = &p.comparison;
+            let verdict = if c.within_bounds {
+                "<span class=\"ok\">within bounds</span>".to_string()
+            } else {
+                format!(
+                    "<span class=\"bad\">out of bounds</span>: {}",
+                    esc(&c.failures.join("; "))
+                )
+            };
+            format!(
+                "<h2>{} against {}</h2><p>{verdict}</p><p>{}</p>{}",
+                esc(&p.a),
+                esc(&p.b),
+                esc(&c.summary(&p.a, &p.b, d)),
+                img(
+                    w,
+                    h,
+                    &c.picture,
+                    &format!("where {} and {} differ", p.a, p.b)
+                )
+            )
+        })
+        .collect();
+    format!(
+        "<!doctype html><html><head><meta charset=\"utf-8\"><title>compare</title><style>body{{font-family:sans-serif;margin:2em;max-width:1100px}}figure{{display:inline-block;margin:0 1em 1em 0}}img{{width:320px;image-rendering:pixelated;border:1px solid #ccc}}.ok{{color:#070}}.bad{{color:#a00}}</style></head><body>\
+<h1>{} on {} ({w}x{h}, D = {d})</h1><p>{}</p>{figures}{pairs}<p>Legend: {}.</p></body></html>\n",
+        esc(&report.high),
+        esc(&report.low),
+        if report.within_bounds { "Every pair within the bounds of SPEC 9." } else { "A pair is out of bounds." },
+        esc(&report.legend),
+    )
+}
