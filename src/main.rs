@@ -295,7 +295,14 @@ fn table(args: &TableArgs) -> Result<(), Error> {
         .collect::<Vec<_>>()
         .join(" ");
     let log = |line: &str| eprintln!("{line}");
-    let models = table::models(&meshes)?;
+    let mut models = if args.pair_only {
+        Vec::new()
+    } else {
+        table::models(&meshes)?
+    };
+    if let (Some(h), Some(l)) = (&args.high, &args.low) {
+        models.push(table::user_model(h, l)?);
+    }
     if args.scaling {
         println!(
             "{}",

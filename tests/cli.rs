@@ -701,3 +701,32 @@ fn compare_writes_its_report_page() {
     assert!(page.contains("data:image/png;base64,"), "pictures embedded");
     assert!(page.contains("cpu against ray") && page.contains("within bounds"));
 }
+
+#[test]
+fn table_adds_the_users_pair() {
+    let dir = temp_dir("cli-table-pair");
+    std::fs::write(dir.join("low.obj"), LOW_OBJ).unwrap();
+    std::fs::write(dir.join("mine.obj"), HIGH_OBJ).unwrap();
+    let out = dir.join("out");
+    let (code, stdout, stderr) = run(&[
+        "table",
+        "--high",
+        dir.join("mine.obj").to_str().unwrap(),
+        "--low",
+        dir.join("low.obj").to_str().unwrap(),
+        "--pair-only",
+        "--quick",
+        "--no-gpu",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}\n{stderr}");
+    let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
+    for tree in ["octree", "bvh", "none"] {
+        assert!(
+            md.contains(&format!("| mine | 2 | 2 | cpu | {tree} |")),
+            "{tree}: {md}"
+        );
+    }
+    assert!(!md.contains("| Sphere |") && !md.contains("NaN"), "{md}");
+}

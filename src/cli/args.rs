@@ -398,4 +398,14 @@ pub(crate) struct TableArgs {
     /// With --scaling, only the scaling runs.
     #[arg(long, requires = "scaling")]
     pub(crate) only_scaling: bool,
+    /// A pair of your own to add as rows (tree build, R and RT at 512 and
+    /// 2048, both trees): what the culling tree buys on your meshes.
+    #[arg(long, requires = "low")]
+    pub(crate) high: Option<PathBuf>,
+    /// The low mesh of your pair.
+    #[arg(long, requires = "high")]
+    pub(crate) low: Option<PathBuf>,
+    /// With --high and --low, only your pair (not the paper's three).
+    #[arg(long, requires = "high")]
+    pub(crate) pair_only: bool,
 }

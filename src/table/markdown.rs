@@ -7,9 +7,12 @@ use crate::error::Result;
 /// `ours (paper, ratio)` for one cell; the ratio says how many times faster
 /// this machine is.
 fn cell_text(ours: Option<f64>, paper: f64) -> String {
-    match ours {
-        Some(v) => format!("{} ({}, {:.1}x)", fmt_ms(v), fmt_ms(paper), paper / v),
-        None => format!("- ({})", fmt_ms(paper)),
+    match (ours, paper.is_nan()) {
+        // A pair of the user's: no figure of the paper's to set beside.
+        (Some(v), true) => fmt_ms(v),
+        (None, true) => "-".into(),
+        (Some(v), false) => format!("{} ({}, {:.1}x)", fmt_ms(v), fmt_ms(paper), paper / v),
+        (None, false) => format!("- ({})", fmt_ms(paper)),
     }
 }
 
@@ -77,7 +80,10 @@ pub fn markdown(rows: &[Row], models: &[Model], header: &str) -> String {
         s.push_str(&format!("- {}: {}.\n", m.name, m.note));
     }
     s.push_str("\nTargets (CPU rows with a tree): tree build at least 100 times faster than the paper's, every RT cell below the paper's, every R cell at least 10 times faster.\n\n");
-    for r in rows.iter().filter(|r| r.backend == "cpu") {
+    for r in rows
+        .iter()
+        .filter(|r| r.backend == "cpu" && !r.paper.t_tree_ms.is_nan())
+    {
         let p = r.paper;
         let mut checks = Vec::new();
         if let Some(t) = r.t_tree_ms {

@@ -53,7 +53,7 @@ pub struct PaperRow {
 /// One model of the table.
 pub struct Model {
     /// As the paper names it.
-    pub name: &'static str,
+    pub name: String,
     /// The pair baked.
     pub pair: Arc<Pair>,
     /// What the pair is, when it is not the paper's own model.
@@ -106,6 +106,31 @@ pub struct Options<'a> {
     pub gpu_brute_force: bool,
 }
 
+/// A pair of the user's as a model of the table: its rows have no
+/// figures of the paper's beside them.
+///
+/// # Errors
+/// When a mesh cannot be read.
+pub fn user_model(high: &Path, low: &Path) -> Result<Model> {
+    let pair = Pair::load(high, low)?;
+    let name = high
+        .file_stem()
+        .map_or("yours".into(), |s| s.to_string_lossy().into_owned());
+    let none = f64::NAN;
+    Ok(Model {
+        name,
+        pair: Arc::new(pair),
+        note: format!("{} onto {}", high.display(), low.display()),
+        paper: PaperRow {
+            t_tree_ms: none,
+            r512_ms: none,
+            rt512_ms: none,
+            r2048_ms: none,
+            rt2048_ms: none,
+        },
+    })
+}
+
 /// The three pairs: the Sphere sample, the bunny split to the paper's count
 /// (from `meshes`), and the generated Sword.
 ///
@@ -128,20 +153,20 @@ pub fn models(meshes: &Path) -> Result<Vec<Model>> {
     };
     Ok(vec![
         Model {
-            name: "Sphere",
+            name: "Sphere".into(),
             pair: Arc::new(sphere),
             note: "built-in latitude-longitude pair (samples::sphere_pair)".into(),
             paper: row(118724.9, 131838.6, 126.3, 170696.3, 139.3),
         },
         Model {
-            name: "Sword",
+            name: "Sword".into(),
             pair: Arc::new(sword),
             note: "generated stand-in (samples::sword_pair): the paper's model is not public"
                 .into(),
             paper: row(3531.8, 4076.8, 24.9, 4738.4, 27.8),
         },
         Model {
-            name: "Bunny",
+            name: "Bunny".into(),
             pair: Arc::new(bunny),
             note: "Stanford bunny scan split in two (138902), bunny_low.obj".into(),
             paper: row(5463.3, 3325.8, 24.0, 3511.1, 24.5),
@@ -223,7 +248,7 @@ fn set_cell(row: &mut Row, name: &str, ms: f64, mib: f64) {
 
 fn new_row(model: &Model, backend: &str, tree: &str) -> Row {
     Row {
-        model: model.name.into(),
+        model: model.name.clone(),
         high_tris: model.pair.high.input_triangles,
         low_tris: model.pair.low.len(),
         backend: backend.into(),
