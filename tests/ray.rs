@@ -14,6 +14,21 @@ fn cpu_and_ray(seed: u64, n: u32, size: u32, d: f64, cull: bool) -> dispbake::Co
     let r = bake_with(&baker, Backend::RAY, size, d, cull).map;
     let setup = baker.low_setup(size, size);
     let cmp = compare(&c, &r, baker.pair(), &setup, Bounds::RAY);
+    if cmp.hit_both == 0 {
+        // A surface beyond D everywhere: nothing to compare but that both
+        // miss it everywhere (the comparator says so, and fails).
+        assert_eq!(
+            cmp.hit_agree, cmp.owned,
+            "seed {seed}: one hits, one misses"
+        );
+        assert!(c
+            .winner
+            .iter()
+            .chain(&r.winner)
+            .all(|&w| w == dispbake::NONE));
+        assert!(!cmp.within_bounds, "an empty comparison passed");
+        return cmp;
+    }
     assert!(
         cmp.within_bounds,
         "seed {seed} n {n} size {size} D {d} cull {cull}: {:?}",
@@ -118,4 +133,12 @@ fn binned_oracle_equals_the_traversal() {
     let a = bake_with(&baker, Backend::Ray(RayWalk::Binned), 512, d, false);
     let b = bake_with(&baker, Backend::Ray(RayWalk::PerRay), 512, d, false);
     assert_same_bits(&a.map, &b.map, "bunny 512: binned vs traversal");
+}
+
+/// A case the property test drew in a CI run: the surface beyond D at every
+/// texel, so the comparison has nothing to compare (kept explicitly).
+#[test]
+fn a_surface_beyond_d_everywhere_has_nothing_to_compare() {
+    let cmp = cpu_and_ray(1002281284254169025, 17, 144, 0.04107476266879362, false);
+    assert_eq!(cmp.hit_both, 0);
 }

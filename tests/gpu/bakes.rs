@@ -63,14 +63,24 @@ fn cpu_and_gpu(
     let bounds = Bounds::between(Backend::Cpu, gpu(mode));
     let setup = b.low_setup(size, size);
     let cmp = compare(&c.map, &g.map, b.pair(), &setup, bounds);
-    assert!(
-        cmp.within_bounds,
-        "seed {seed} size {size} D {d} cull {cull} {mode:?}: {:?}",
-        cmp.failures
-    );
     if mode == GpuMode::Exact {
         assert_same_bits(&c.map, &g.map, "exact");
         assert_eq!(g.counts.overlap, setup.overlap);
+    }
+    if cmp.hit_both == 0 {
+        // Nothing hit by both: they must miss the same texels, and the
+        // comparator must say there was nothing to compare.
+        assert_eq!(
+            cmp.hit_agree, cmp.owned,
+            "seed {seed}: one hits, one misses"
+        );
+        assert!(!cmp.within_bounds, "an empty comparison passed");
+    } else {
+        assert!(
+            cmp.within_bounds,
+            "seed {seed} size {size} D {d} cull {cull} {mode:?}: {:?}",
+            cmp.failures
+        );
     }
     let t = g.gpu.as_ref().unwrap().timings_ms;
     [
