@@ -104,10 +104,31 @@ fn case(data: &[u8], max_size: u32) -> Option<Case> {
     if data.len() < 4 {
         return None;
     }
+    // An input with one byte beyond its last whole float is read "on the
+    // map": each number's bits as a share of its range (positions in
+    // [-0.2, 1.2] over the heightfield, heights within +-0.1, UVs in
+    // [-0.1, 1.1]), so that a quarter of the generated inputs are layouts
+    // in scope, where the share checks can run. Every other input (every
+    // saved one among them) reads its floats as they are.
+    let on_map = (data.len() - 3) % 4 == 1;
     let floats: Vec<f32> = data[3..]
         .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .map(|f| if f.is_finite() { f } else { 0.5 })
+        .enumerate()
+        .map(|(k, c)| {
+            let f = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+            if on_map {
+                let u = (f.to_bits() >> 8) as f32 / (1u32 << 24) as f32;
+                match k % 5 {
+                    0 | 1 => -0.2 + 1.4 * u,
+                    2 => -0.1 + 0.2 * u,
+                    _ => -0.1 + 1.2 * u,
+                }
+            } else if f.is_finite() {
+                f
+            } else {
+                0.5
+            }
+        })
         .collect();
     let verts: Vec<&[f32]> = floats.chunks_exact(5).collect();
     let n = verts.len() / 3 * 3;
