@@ -487,7 +487,7 @@ impl Baker {
             profile: opts.profile,
         };
         let mut v = judge(&reference, file, read, reading, bounds);
-        v.hint = hint(&reference, file, reading, tol, v.agree, opts.max_dist);
+        v.hint = hint(&reference, file, (reading, &v.read), tol, v.agree);
         if let Some(h) = &v.hint {
             v.failures.push(h.clone());
         }
@@ -496,18 +496,19 @@ impl Baker {
 }
 
 /// Another reading of the file that agrees far better than `reading`.
+/// `read` is the map as `reading` gives it (already computed).
 fn hint(
     reference: &TexelMap,
     file: &MapFile,
-    reading: Reading,
+    (reading, read): (Reading, &[f32]),
     tol: f64,
     agree: f64,
-    d: f64,
 ) -> Option<String> {
     // Conventions are judged at the ray profile's tolerance at least: the
     // question is which reading the map was meant in, not its precision.
     let tol = tol.max(1e-3);
-    let base = share(reference, &displacements(file, reading, d), tol);
+    let d = reference.max_dist;
+    let base = share(reference, read, tol);
     let mut best: Option<(f64, Reading)> = None;
     for encoding in [Encoding::Raw, Encoding::Normalized] {
         for flip_v in [false, true] {
@@ -531,33 +532,26 @@ fn hint(
     if s < base + 0.2 || s < 0.5 {
         return None;
     }
+    let flag = |on: bool, option: &str| {
+        if on {
+            format!("with {option}")
+        } else {
+            format!("without {option}")
+        }
+    };
     let mut opts = Vec::new();
     if r.flip_v != reading.flip_v {
-        opts.push(
-            if r.flip_v {
-                "with --flip-v"
-            } else {
-                "without --flip-v"
-            }
-            .to_string(),
-        );
+        opts.push(flag(r.flip_v, "--flip-v"));
     }
     if r.negate != reading.negate {
-        opts.push(
-            if r.negate {
-                "with --negate"
-            } else {
-                "without --negate"
-            }
-            .to_string(),
-        );
+        opts.push(flag(r.negate, "--negate"));
     }
     if r.encoding != reading.encoding {
         let e = match r.encoding {
-            Encoding::Raw => "with --encoding raw",
-            Encoding::Normalized => "with --encoding normalized",
+            Encoding::Raw => "--encoding raw",
+            Encoding::Normalized => "--encoding normalized",
         };
-        opts.push(e.to_string());
+        opts.push(flag(true, e));
     }
     Some(format!(
         "the map reads better another way: read {}, {:.1}% agree (against {:.1}% as read)",

@@ -672,29 +672,7 @@ fn bake_cli_regressions_keep_their_promises() {
 
 #[test]
 fn compare_writes_its_report_page() {
-    let dir = temp_dir("cli-compare-page");
-    std::fs::write(dir.join("low.obj"), LOW_OBJ).unwrap();
-    std::fs::write(
-        dir.join("high.obj"),
-        HIGH_OBJ.replace("v 2 2 0.1", "v 2 2 0.3"),
-    )
-    .unwrap();
-    let out = dir.join("out");
-    let (code, stdout, stderr) = run(&[
-        "compare",
-        "--high",
-        dir.join("high.obj").to_str().unwrap(),
-        "--low",
-        dir.join("low.obj").to_str().unwrap(),
-        "--size",
-        "32",
-        "--max-dist",
-        "0.5",
-        "--backends",
-        "cpu,cpu-notree,ray",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, stdout, stderr, out) = compare_squares("cli-compare-page", 32, "cpu,cpu-notree,ray");
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     let page = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert_eq!(page.matches("<h2>").count(), 3, "a section a pair");

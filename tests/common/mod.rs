@@ -295,3 +295,33 @@ pub fn write_outputs(map: &TexelMap, dir: &std::path::Path) {
     dispbake::bake_outputs(map, &padded, false, compression, dir, &mut set).unwrap();
     set.write(dir).unwrap();
 }
+
+/// Runs `dispbake compare` on the low square over a tilted high square at
+/// `size` with D = 0.5: exit status, stdout, stderr and the output folder.
+pub fn compare_squares(name: &str, size: u32, backends: &str) -> (i32, String, String, PathBuf) {
+    let dir = temp_dir(name);
+    std::fs::write(dir.join("low.obj"), LOW_OBJ).unwrap();
+    std::fs::write(
+        dir.join("high.obj"),
+        HIGH_OBJ.replace("v 2 2 0.1", "v 2 2 0.3"),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let size = size.to_string();
+    let (code, stdout, stderr) = run(&[
+        "compare",
+        "--high",
+        dir.join("high.obj").to_str().unwrap(),
+        "--low",
+        dir.join("low.obj").to_str().unwrap(),
+        "--size",
+        &size,
+        "--max-dist",
+        "0.5",
+        "--backends",
+        backends,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    (code, stdout, stderr, out)
+}

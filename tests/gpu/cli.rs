@@ -8,29 +8,8 @@ use dispbake::Gpu;
 use crate::common::*;
 
 pub fn compare_writes_figures_and_pictures_and_passes_within_bounds(_: &Arc<Gpu>) {
-    let dir = temp_dir("cli-compare");
-    std::fs::write(dir.join("low.obj"), LOW_OBJ).unwrap();
-    std::fs::write(
-        dir.join("high.obj"),
-        HIGH_OBJ.replace("v 2 2 0.1", "v 2 2 0.3"),
-    )
-    .unwrap();
-    let out = dir.join("out");
-    let (code, stdout, stderr) = run(&[
-        "compare",
-        "--high",
-        dir.join("high.obj").to_str().unwrap(),
-        "--low",
-        dir.join("low.obj").to_str().unwrap(),
-        "--size",
-        "64",
-        "--max-dist",
-        "0.5",
-        "--backends",
-        "cpu,cpu-notree,gpu,gpu-exact",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, stdout, stderr, out) =
+        compare_squares("cli-compare", 64, "cpu,cpu-notree,gpu,gpu-exact");
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     assert_eq!(stdout.matches("within bounds").count(), 6, "{stdout}");
     let r: serde_json::Value =
