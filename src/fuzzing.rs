@@ -100,55 +100,112 @@ impl Case {
     }
 }
 
+/// Whether an input is read "on the map" ([`case`]): every length but a
+/// whole number of floats after the three option bytes.
+fn on_map(data: &[u8]) -> bool {
+    (data.len() - 3) % 4 != 0
+}
+
 fn case(data: &[u8], max_size: u32) -> Option<Case> {
     if data.len() < 4 {
         return None;
     }
-    // An input with one byte beyond its last whole float is read "on the
-    // map": each number's bits as a share of its range (positions in
-    // [-0.2, 1.2] over the heightfield, heights within +-0.1, UVs in
-    // [-0.1, 1.1]), so that a quarter of the generated inputs are layouts
-    // in scope, where the share checks can run. Every other input (every
-    // saved one among them) reads its floats as they are.
-    let on_map = (data.len() - 3) % 4 == 1;
+    let on_map = on_map(data);
     let floats: Vec<f32> = data[3..]
         .chunks_exact(4)
-        .enumerate()
-        .map(|(k, c)| {
-            let f = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-            if on_map {
-                let u = (f.to_bits() >> 8) as f32 / (1u32 << 24) as f32;
-                match k % 5 {
-                    0 | 1 => -0.2 + 1.4 * u,
-                    2 => -0.1 + 0.2 * u,
-                    _ => -0.1 + 1.2 * u,
-                }
-            } else if f.is_finite() {
-                f
-            } else {
-                0.5
-            }
-        })
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
         .collect();
-    let verts: Vec<&[f32]> = floats.chunks_exact(5).collect();
-    let n = verts.len() / 3 * 3;
-    if n == 0 {
+    let low = if on_map {
+        covering_low(&floats)
+    } else {
+        let raw: Vec<f32> = floats
+            .iter()
+            .map(|f| if f.is_finite() { *f } else { 0.5 })
+            .collect();
+        free_triangles(&raw)
+    };
+    if low.triangles.is_empty() {
         return None;
     }
+    // On the map, sizes from a quarter of the largest up, where the share
+    // checks' texel counts can be reached.
+    let size = if on_map {
+        let least = max_size / 4;
+        least + 1 + data[0] as u32 % (max_size - least)
+    } else {
+        1 + data[0] as u32 % max_size
+    };
     Some(Case {
-        size: 1 + (data[0] as u32 % max_size),
+        size,
         max_dist: 0.02 + data[1] as f64 / 255.0,
         cull: data[2] & 1 == 1,
         seed: data[2],
         low: Mesh {
             source: "fuzz low".into(),
-            positions: verts[..n].iter().map(|v| [v[0], v[1], v[2]]).collect(),
-            uvs: Some(verts[..n].iter().map(|v| [v[3], v[4]]).collect()),
-            triangles: (0..n as u32 / 3)
-                .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
-                .collect(),
+            ..low
         },
     })
+}
+
+/// Low triangles of five numbers per vertex (x, y, z, u, v), three
+/// vertices each; numbers short of a whole triangle are left out.
+fn free_triangles(floats: &[f32]) -> Mesh {
+    let verts: Vec<&[f32]> = floats.chunks_exact(5).collect();
+    let n = verts.len() / 3 * 3;
+    Mesh {
+        positions: verts[..n].iter().map(|v| [v[0], v[1], v[2]]).collect(),
+        uvs: Some(verts[..n].iter().map(|v| [v[3], v[4]]).collect()),
+        triangles: (0..n as u32 / 3)
+            .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
+            .collect(),
+        ..Mesh::default()
+    }
+}
+
+/// A layout read on the map: each number's bits as a share of a bounded
+/// range. The first `5 x 9` numbers jitter the corners of a 2 x 2 grid of
+/// quads that covers the map over the heightfield (positions by up to
+/// 0.15, heights within +-0.1, UVs by up to 0.15); the rest are free
+/// triangles (positions in `[-0.2, 1.2]`, heights within +-0.1, UVs in
+/// `[-0.1, 1.1]`), listed first so that they own where they lie. So every
+/// such input is a layout in scope whose texels the share checks can
+/// count, from a real file's tidy grid to overlapping, folded triangles.
+fn covering_low(floats: &[f32]) -> Mesh {
+    let share = |f: &f32| (f.to_bits() >> 8) as f32 / (1u32 << 24) as f32;
+    let (grid, free) = floats.split_at(floats.len().min(45));
+    let bounded: Vec<f32> = free
+        .iter()
+        .enumerate()
+        .map(|(k, f)| match k % 5 {
+            0 | 1 => -0.2 + 1.4 * share(f),
+            2 => -0.1 + 0.2 * share(f),
+            _ => -0.1 + 1.2 * share(f),
+        })
+        .collect();
+    let mut mesh = free_triangles(&bounded);
+    let first = mesh.positions.len() as u32;
+    let jitter = |k: usize, reach: f32| grid.get(k).map_or(0.0, |f| reach * (2.0 * share(f) - 1.0));
+    let uvs = mesh.uvs.get_or_insert_with(Vec::new);
+    for j in 0..3 {
+        for i in 0..3 {
+            let k = 5 * (3 * j + i);
+            let (x, y) = (i as f32 * 0.5, j as f32 * 0.5);
+            mesh.positions.push([
+                x + jitter(k, 0.15),
+                y + jitter(k + 1, 0.15),
+                jitter(k + 2, 0.1),
+            ]);
+            uvs.push([x + jitter(k + 3, 0.15), y + jitter(k + 4, 0.15)]);
+        }
+    }
+    let at = |i: u32, j: u32| first + 3 * j + i;
+    for j in 0..2 {
+        for i in 0..2 {
+            let (p, q, r, s) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            mesh.triangles.extend([[p, q, r], [p, r, s]]);
+        }
+    }
+    mesh
 }
 
 fn same_bits(a: &crate::TexelMap, b: &crate::TexelMap, what: &str) {
@@ -262,18 +319,70 @@ struct Scope {
     /// the per-ray walk's `f32` ray loses hits (a corner at -1.7e38). The
     /// ray checks need it; the GPU does not cast rays.
     origins: Vec<Option<String>>,
+    /// The high mesh's edges lie at least [`SQUEEZE_TEXELS`] texels apart
+    /// on the low triangle's map in its narrowest direction (its least
+    /// scale, texels per world unit, times the high mesh's median edge).
+    /// Where they do not (a fuzz find: a low triangle whose UV image is a
+    /// needle 0.03 texels wide under a world triangle a tenth of a unit
+    /// wide), every high edge runs almost along the line of texel centres
+    /// it covers, within the snapping's reach of a large share of them, so
+    /// the snapping alone flips the winner of more texels than SPEC 9's
+    /// 99.5% leaves room for. The ray shares need it; the allowance and
+    /// the GPU's checks do not.
+    squeeze: Vec<Option<String>>,
+}
+
+/// The least spacing of the high mesh's edges, in texels, on a low
+/// triangle's map for the CPU/ray winner share to mean the rasterizer and
+/// not the snapping ([`Scope`]'s `squeeze`): a centre within a snap unit
+/// of an edge may change winner, so edges two texels apart leave about
+/// one texel in 500 exposed, the share's margin.
+pub const SQUEEZE_TEXELS: f64 = 2.0;
+
+/// The median edge length of the high mesh, in world units.
+fn median_edge(pair: &Pair) -> f64 {
+    let mut lengths: Vec<f64> = pair
+        .high
+        .tris
+        .iter()
+        .flat_map(|t| {
+            (0..3).map(move |k| {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let d = |j: usize| (a[j] - b[j]) as f64;
+                (d(0) * d(0) + d(1) * d(1) + d(2) * d(2)).sqrt()
+            })
+        })
+        .collect();
+    lengths.sort_by(f64::total_cmp);
+    lengths.get(lengths.len() / 2).copied().unwrap_or(0.0)
+}
+
+/// The least scale of a low triangle's map (texels per world unit in its
+/// narrowest direction): the smaller singular value of the rows `rx`,
+/// `ry`.
+fn least_scale(lp: &crate::LowProjection) -> f64 {
+    let (a, b, c) = (lp.rx.dot(lp.rx), lp.rx.dot(lp.ry), lp.ry.dot(lp.ry));
+    let mean = 0.5 * (a + c);
+    let spread = (0.25 * (a - c) * (a - c) + b * b).sqrt();
+    (mean - spread).max(0.0).sqrt()
 }
 
 impl Scope {
     fn new(pair: &Pair, setup: &LowSetup) -> Scope {
         let bound = pair.high.coordinate_bound();
-        let (mut projection, mut origins) = (Vec::new(), Vec::new());
+        let edge = median_edge(pair);
+        let (mut projection, mut origins, mut squeeze) = (Vec::new(), Vec::new(), Vec::new());
         for i in 0..pair.low.len() {
             let Some(lp) = setup.projection(i) else {
                 projection.push(None);
                 origins.push(None);
+                squeeze.push(None);
                 continue;
             };
+            let least = least_scale(lp);
+            squeeze.push((least * edge < SQUEEZE_TEXELS).then(|| {
+                format!("low triangle {i}: {least:.2} texels per world unit across, the high edges (median {edge:.2e}) under {SQUEEZE_TEXELS} texels apart")
+            }));
             let reach = bound + lp.p0.abs().max_element();
             let magnitude =
                 lp.s.iter()
@@ -297,6 +406,7 @@ impl Scope {
         Scope {
             projection,
             origins,
+            squeeze,
         }
     }
 
@@ -492,14 +602,20 @@ pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
         }
         record.ran("ray-allowance");
     }
+    let spread = |o: u32| both(o) && scope.squeeze[o as usize].is_none();
+    let cmp = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &spread);
     if cmp.hit_both >= RAY_SHARE_TEXELS {
         assert!(cmp.within_bounds, "CPU vs ray: {:?}", cmp.failures);
         record.ran("ray-shares");
     } else {
-        let why = format!(
+        let rules: [&[Option<String>]; 3] = [&scope.projection, &scope.origins, &scope.squeeze];
+        let mut why = format!(
             "{} texels hit in scope, fewer than {RAY_SHARE_TEXELS}",
             cmp.hit_both
         );
+        if let Some(w) = rules.iter().flat_map(|r| r.iter().flatten()).next() {
+            why += &format!("; left out: {w}");
+        }
         record.skip("ray-shares", why);
     }
     record.outcome(cmp.hit_both)
@@ -560,14 +676,18 @@ pub fn tally(outcome: &Outcome) {
 }
 
 /// The command line's whole bake (`dispbake bake`, the binary at `bin`) on
-/// fuzzed files and options, in a folder of its own under `work`: the high
-/// and low meshes are the input's bytes (split at the first `0xff`, the
-/// formats chosen by its first byte), the options by its second and third,
-/// and the output folder holds an earlier set of outputs. The checks:
-/// `status`, the exit status is 0 or 1 (never a crash); `message`, a
-/// failure says `error:` and why on one line; `set-intact`, after a
-/// failure the earlier set is byte for byte as it was; `complete`, after a
-/// success the set is whole and new; `no-temp`, no temporary file is left.
+/// fuzzed files and options, in a folder of its own under `work`. Where
+/// bits 4 and 5 of the first byte are clear, the high and low meshes are
+/// the input's bytes (split at the first `0xff`, the formats chosen by the
+/// first byte's low bits); otherwise they are OBJ files of a heightfield
+/// and a low mesh read on the map from the bytes (as the bake targets read
+/// theirs), so that the successful path is walked as often as the failing
+/// one. The options come from the second and third bytes, and the output
+/// folder holds an earlier set of outputs. The checks: `status`, the exit
+/// status is 0 or 1 (never a crash); `message`, a failure says `error:`
+/// and why on one line; `set-intact`, after a failure the earlier set is
+/// byte for byte as it was; `complete`, after a success the set is whole
+/// and new; `no-temp`, no temporary file is left.
 ///
 /// # Panics
 /// When one of these promises breaks.
@@ -576,16 +696,31 @@ pub fn bake_cli(bin: &std::path::Path, work: &std::path::Path, data: &[u8]) -> O
     let [formats, options, sizes, rest @ ..] = data else {
         return Outcome::TooShort;
     };
-    let cut = rest.iter().position(|&b| b == 0xff).unwrap_or(rest.len());
-    let (high, low) = (&rest[..cut], rest.get(cut + 1..).unwrap_or(&[]));
-    let ext = |k: u8| ["obj", "ply", "gltf", "glb"][(k & 3) as usize];
+    let (high, low, ext): (Vec<u8>, Vec<u8>, [&str; 2]) = if formats >> 4 & 3 == 0 {
+        let cut = rest.iter().position(|&b| b == 0xff).unwrap_or(rest.len());
+        let ext = |k: u8| ["obj", "ply", "gltf", "glb"][(k & 3) as usize];
+        let low = rest.get(cut + 1..).unwrap_or(&[]);
+        (
+            rest[..cut].to_vec(),
+            low.to_vec(),
+            [ext(*formats), ext(formats >> 2)],
+        )
+    } else {
+        let floats: Vec<f32> = rest
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let high = crate::quality::to_obj(&surface(*sizes));
+        let low = crate::quality::to_obj(&covering_low(&floats));
+        (high, low, ["obj", "obj"])
+    };
     let dir = work.join(format!("case-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let out = dir.join("out");
     std::fs::create_dir_all(&out).expect("a work folder");
     let (h, l) = (
-        dir.join(format!("high.{}", ext(*formats))),
-        dir.join(format!("low.{}", ext(formats >> 2))),
+        dir.join(format!("high.{}", ext[0])),
+        dir.join(format!("low.{}", ext[1])),
     );
     std::fs::write(&h, high).expect("write the high mesh");
     std::fs::write(&l, low).expect("write the low mesh");
@@ -594,7 +729,7 @@ pub fn bake_cli(bin: &std::path::Path, work: &std::path::Path, data: &[u8]) -> O
         std::fs::write(out.join(name), format!("earlier {name}")).expect("an earlier set");
     }
     let size = (1 + (sizes & 63) as u32).to_string();
-    let dist = ["0.05", "0.5", "0", "-1", "inf", "1e-30", "3"][(options & 7) as usize % 7];
+    let dist = ["0.05", "0.5", "0", "-1", "inf", "1e-30", "3", "0.2"][(options & 7) as usize];
     let mut args: Vec<String> = [
         "bake",
         "--high",
@@ -672,4 +807,59 @@ pub fn bake_cli(bin: &std::path::Path, work: &std::path::Path, data: &[u8]) -> O
     }
     let _ = std::fs::remove_dir_all(&dir);
     record.outcome(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The `squeeze` rule leaves out exactly the needle of its fuzz find,
+    /// and without the rule that input breaks the CPU/ray winner share.
+    #[test]
+    fn the_squeeze_rule_leaves_out_the_needle_it_was_made_for() {
+        let data = include_bytes!(
+            "../fuzz/regressions/ray_vs_cpu/baked-uv-needle-squeezing-the-high-edges-onto-the-texel-centres.bin"
+        );
+        let (c, baker) = surface_case(data, 160, TreeKind::Bvh).ok().unwrap();
+        let p = c.params();
+        let cpu = baker.bake(&p).unwrap().map;
+        let ray = baker
+            .bake_with(Backend::Ray(RayWalk::Binned), &p)
+            .unwrap()
+            .map;
+        let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
+        let scope = Scope::new(pair, &setup);
+        let out: Vec<usize> = (0..scope.squeeze.len())
+            .filter(|&i| scope.squeeze[i].is_some())
+            .collect();
+        assert_eq!(out, [4], "{:?}", scope.squeeze);
+        let all = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|_| true);
+        assert!(!all.within_bounds, "the needle breaks the winner share");
+        assert!(
+            all.failures.iter().any(|f| f.contains("winner")),
+            "{:?}",
+            all.failures
+        );
+        let rest = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|o| o != 4);
+        assert!(rest.within_bounds, "{:?}", rest.failures);
+    }
+
+    /// Inputs read on the map cover it: a grid of 8 low triangles after
+    /// the free ones, at sizes from a quarter of the largest.
+    #[test]
+    fn an_input_read_on_the_map_covers_it() {
+        let mut data = vec![0u8, 100, 0];
+        data.extend(std::iter::repeat_n(0x5a, 4 * (45 + 15) + 1));
+        let c = case(&data, 96).unwrap();
+        assert_eq!(c.low.triangles.len(), 1 + 8);
+        assert!(c.size > 24, "{}", c.size);
+        data.pop();
+        let raw = case(&data, 96).unwrap();
+        assert_eq!(
+            raw.low.triangles.len(),
+            4,
+            "a whole number of floats is raw"
+        );
+        assert_eq!(raw.size, 1);
+    }
 }
