@@ -10,6 +10,7 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::limits::NONE;
 use crate::map::TexelMap;
+use crate::projection::displacement;
 
 impl TexelMap {
     /// The displacement image with `passes` rings of padding: each pass
@@ -23,106 +24,189 @@ impl TexelMap {
     /// the rings' area, not the map's. Each mean sums the neighbours filled
     /// before the pass in a fixed order, so the values do not depend on the
     /// order texels are visited in.
+    ///
+    /// The map is padded in bands of rows, in parallel: each band pads a
+    /// copy of itself and of `passes` rows on either side (a pass reaches
+    /// one row further, so what the copy lacks beyond its edge reaches no
+    /// row of the band), read from the map and small enough to stay in a
+    /// core's cache, in buffers each thread reuses.
     #[must_use]
     pub fn padded(&self, passes: u32) -> Vec<f32> {
         let (w, h) = (self.width as usize, self.height as usize);
-        let mut img = self.displacement_f32();
         if passes == 0 || w == 0 || h == 0 {
-            return img;
+            return self.displacement_f32();
         }
-        // Per texel: FILLED (a hit, or padded), OWNED (a miss: never
-        // filled), EMPTY, or QUEUED (empty, in the next frontier).
-        let mut state: Vec<u8> = (0..w * h)
-            .into_par_iter()
-            .map(|t| match (self.winner[t] != NONE, self.owner[t] != NONE) {
-                (true, _) => FILLED,
-                (false, true) => OWNED,
-                (false, false) => EMPTY,
-            })
-            .collect();
-        let mut frontier = first_frontier(&state, w, h);
-        let mut next = Vec::new();
-        for _ in 0..passes {
-            if frontier.is_empty() {
-                break;
-            }
-            let values: Vec<f32> = frontier
-                .par_iter()
-                .map(|&t| {
-                    let (mut sum, mut n) = (0.0f64, 0u32);
-                    for_each_neighbour(t, w, h, |u| {
-                        if state[u] == FILLED {
-                            sum += img[u] as f64;
-                            n += 1;
-                        }
-                    });
-                    (sum / n as f64) as f32
-                })
-                .collect();
-            for (&t, &v) in frontier.iter().zip(&values) {
-                img[t as usize] = v;
-                state[t as usize] = FILLED;
-            }
-            next.clear();
-            for &t in &frontier {
-                for_each_neighbour(t, w, h, |u| {
-                    if state[u] == EMPTY {
-                        state[u] = QUEUED;
-                        next.push(u as u32);
-                    }
-                });
-            }
-            std::mem::swap(&mut frontier, &mut next);
-        }
-        img
+        let halo = (passes as usize).min(h);
+        let band = (4 * halo).max(PAD_BAND_ROWS);
+        let mut out = vec![0f32; w * h];
+        out.par_chunks_mut(band * w).enumerate().for_each_init(
+            Scratch::default,
+            |scratch, (b, out)| {
+                let (y0, y1) = (b * band, (b * band + band).min(h));
+                let (l0, l1) = (y0.saturating_sub(halo), (y1 + halo).min(h));
+                self.band_into(scratch, l0..l1);
+                scratch.pad(passes);
+                let stride = w + 2;
+                for (k, row) in out.chunks_mut(w).enumerate() {
+                    let at = (y0 - l0 + k + 1) * stride + 1;
+                    row.copy_from_slice(&scratch.img[at..at + w]);
+                }
+            },
+        );
+        out
     }
+
+    /// Rows `rows` of the unpadded displacement image and their padding
+    /// states into `scratch`, with a border of one [`OUTSIDE`] texel all
+    /// round, so that every texel of the copy has its eight neighbours.
+    fn band_into(&self, scratch: &mut Scratch, rows: std::ops::Range<usize>) {
+        let w = self.width as usize;
+        let stride = w + 2;
+        let n = stride * (rows.len() + 2);
+        scratch.stride = stride;
+        scratch.img.clear();
+        scratch.img.resize(n, 0.0);
+        scratch.state.clear();
+        scratch.state.resize(n, OUTSIDE);
+        for (k, y) in rows.enumerate() {
+            let at = (k + 1) * stride + 1;
+            let span = y * w..(y + 1) * w;
+            let (winner, owner) = (&self.winner[span.clone()], &self.owner[span.clone()]);
+            let depth = &self.depth[span];
+            let img = &mut scratch.img[at..at + w];
+            let state = &mut scratch.state[at..at + w];
+            for x in 0..w {
+                // Selects, not branches: hits and misses interleave.
+                let hit = winner[x] != NONE;
+                let d = displacement(depth[x], self.max_dist) as f32;
+                img[x] = if hit { d } else { 0.0 };
+                let owned = if owner[x] != NONE { OWNED } else { EMPTY };
+                state[x] = if hit { FILLED } else { owned };
+            }
+        }
+    }
+}
+
+/// A band of [`TexelMap::padded`] and the frontiers of its passes, kept
+/// by a thread from one band to the next.
+#[derive(Default)]
+struct Scratch {
+    stride: usize,
+    img: Vec<f32>,
+    state: Vec<u8>,
+    frontier: Vec<u32>,
+    next: Vec<u32>,
 }
 
 const EMPTY: u8 = 0;
 const FILLED: u8 = 1;
 const OWNED: u8 = 2;
 const QUEUED: u8 = 3;
+/// Beyond the map: never filled, never queued.
+const OUTSIDE: u8 = 4;
+/// Filled by the pass under way: not yet a neighbour to take the mean of.
+const NEW: u8 = 5;
 
-/// Calls `f` with each 8-neighbour of texel `t` (and `t` itself) inside
-/// the map, rows above first, left to right: the order the means sum in.
-#[inline(always)]
-fn for_each_neighbour(t: u32, w: usize, h: usize, mut f: impl FnMut(usize)) {
-    let t = t as usize;
-    let (x, y) = (t % w, t / w);
-    let (x0, x1) = (x.saturating_sub(1), (x + 1).min(w - 1));
-    for ny in y.saturating_sub(1)..=(y + 1).min(h - 1) {
-        let row = ny * w;
-        for nx in x0..=x1 {
-            f(row + nx);
+/// Rows of a band of [`TexelMap::padded`], at least: with 16 passes a
+/// band and its copied neighbours are 96 rows, under 1 MB at 2048.
+const PAD_BAND_ROWS: usize = 256;
+
+impl Scratch {
+    /// `passes` rings of padding on the band, one frontier at a time: the
+    /// empty texels next to a filled one are exactly those the pass fills,
+    /// and the next frontier is the empty neighbours of what it filled, so
+    /// the work is the rings' area, not the map's. Each mean sums the
+    /// neighbours filled before the pass in a fixed order, so the values
+    /// do not depend on the order texels are visited in. The inner loops
+    /// select rather than branch: whether a neighbour is filled is a coin
+    /// toss along a ring.
+    fn pad(&mut self, passes: u32) {
+        let stride = self.stride;
+        // The eight neighbours in a window from the texel above-left of a
+        // texel to the one below-right: rows above first, left to right,
+        // the order the means sum in.
+        let offsets = [
+            0,
+            1,
+            2,
+            stride,
+            stride + 2,
+            2 * stride,
+            2 * stride + 1,
+            2 * stride + 2,
+        ];
+        self.first_frontier();
+        let Scratch {
+            img,
+            state,
+            frontier,
+            next,
+            ..
+        } = self;
+        for _ in 0..passes {
+            if frontier.is_empty() {
+                break;
+            }
+            next.clear();
+            next.resize(8 * frontier.len(), 0);
+            let mut len = 0;
+            for &t in frontier.iter() {
+                let corner = t as usize - stride - 1;
+                let window = corner..=corner + 2 * stride + 2;
+                let (values, seen) = (&img[window.clone()], &mut state[window]);
+                let (mut sum, mut n) = (0.0f64, 0u32);
+                for o in offsets {
+                    // Filled before this pass: this pass's texels are NEW.
+                    let filled = seen[o] == FILLED;
+                    let more = sum + values[o] as f64;
+                    sum = if filled { more } else { sum };
+                    n += filled as u32;
+                }
+                seen[stride + 1] = NEW;
+                for o in offsets {
+                    let empty = seen[o] == EMPTY;
+                    next[len] = (corner + o) as u32;
+                    len += empty as usize;
+                    seen[o] = if empty { QUEUED } else { seen[o] };
+                }
+                img[t as usize] = (sum / n as f64) as f32;
+            }
+            for &t in frontier.iter() {
+                state[t as usize] = FILLED;
+            }
+            next.truncate(len);
+            std::mem::swap(frontier, next);
         }
     }
-}
 
-/// The empty texels with a filled 8-neighbour, in row-major order, marked
-/// QUEUED: a texel's 3x3 neighbourhood holds a filled texel when the row
-/// above, its own row or the row below, each dilated by one texel
-/// sideways, does.
-fn first_frontier(state: &[u8], w: usize, h: usize) -> Vec<u32> {
-    let mut wide = vec![false; w * h];
-    wide.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-        let s = &state[y * w..(y + 1) * w];
-        for (x, out) in row.iter_mut().enumerate() {
-            *out = s[x] == FILLED
-                || (x > 0 && s[x - 1] == FILLED)
-                || (x + 1 < w && s[x + 1] == FILLED);
+    /// The empty texels with a filled 8-neighbour, in row-major order,
+    /// marked QUEUED, into `frontier`. By rows: a texel's neighbourhood
+    /// holds a filled texel when a column of three beside it or under it
+    /// does, which the compiler turns into byte-wide vector work.
+    fn first_frontier(&mut self) {
+        let (stride, state) = (self.stride, &mut self.state);
+        let rows = state.len() / stride;
+        self.frontier.clear();
+        let mut column = vec![0u8; stride];
+        for y in 1..rows.saturating_sub(1) {
+            let [above, row, below] =
+                [y - 1, y, y + 1].map(|r| &state[r * stride..(r + 1) * stride]);
+            for x in 0..stride {
+                column[x] = (above[x] == FILLED) as u8
+                    | (row[x] == FILLED) as u8
+                    | (below[x] == FILLED) as u8;
+            }
+            for x in 1..stride - 1 {
+                let near = column[x - 1] | column[x] | column[x + 1];
+                if near != 0 && row[x] == EMPTY {
+                    self.frontier.push((y * stride + x) as u32);
+                }
+            }
         }
-    });
-    let wide = &wide;
-    (0..h)
-        .into_par_iter()
-        .flat_map_iter(|y| {
-            (0..w).filter_map(move |x| {
-                let t = y * w + x;
-                let near = wide[t] || (y > 0 && wide[t - w]) || (y + 1 < h && wide[t + w]);
-                (state[t] == EMPTY && near).then_some(t as u32)
-            })
-        })
-        .collect()
+        for &t in &self.frontier {
+            state[t as usize] = QUEUED;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -174,7 +258,16 @@ mod tests {
         let (high, low) = crate::samples::random_pair(9, 12, 300);
         let pair = crate::Pair::new(&high, &low).unwrap();
         let baker = crate::Baker::new(pair, crate::TreeKind::Octree);
-        for (w, h, passes) in [(64, 48, 16), (33, 70, 3), (8, 8, 40), (1, 5, 2)] {
+        // Several bands (64 rows, or 4 x passes), one band, thin maps.
+        for (w, h, passes) in [
+            (64, 48, 16),
+            (33, 70, 3),
+            (8, 8, 40),
+            (1, 5, 2),
+            (40, 300, 5),
+            (50, 401, 30),
+            (7, 130, 1),
+        ] {
             let mut p = crate::BakeParams::new(w, h, 0.3);
             p.allow_empty = true;
             let m = baker.bake(&p).unwrap().map;
