@@ -8,6 +8,7 @@
 
 mod gltf;
 mod obj;
+mod obj_plain;
 mod ply;
 
 use std::path::{Path, PathBuf};

@@ -26,7 +26,17 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         Error::invalid(path, format!("line {line}: not UTF-8 text"))
     })?;
     let (text, first_line) = normalize(text);
-    scan_lines(path, &text, &first_line)?;
+    if let Some(mut mesh) = super::obj_plain::parse(&text) {
+        mesh.source = path.into();
+        return Ok(mesh);
+    }
+    careful(path, &text, first_line.as_deref())
+}
+
+/// The careful path: a line scan that names the line of what is wrong,
+/// then `tobj`.
+pub(super) fn careful(path: &Path, text: &str, first_line: Option<&[usize]>) -> Result<Mesh> {
+    scan_lines(path, text, first_line)?;
     let options = tobj::LoadOptions {
         triangulate: true,
         single_index: true,
@@ -74,11 +84,11 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
 
 /// Checks each `v`, `vt` and `f` line for what `tobj` lets through or
 /// reports without a place.
-fn scan_lines(path: &Path, text: &str, first_line: &[usize]) -> Result<()> {
+fn scan_lines(path: &Path, text: &str, first_line: Option<&[usize]>) -> Result<()> {
     let (mut nv, mut nvt) = (0i64, 0i64);
     for (k, line) in text.lines().enumerate() {
         // The line of the file this (possibly joined) line starts on.
-        let n = first_line[k];
+        let n = first_line.map_or(k + 1, |f| f[k]);
         let mut words = line.split_whitespace();
         // The numbers a line must have, and may have.
         let (want, most, what) = match words.next() {
@@ -164,12 +174,12 @@ fn lone_u(line: &str) -> bool {
 
 /// The text without a byte-order mark, with continued lines joined and
 /// `vt u` completed to `vt u 0`, and for each of its lines the number of
-/// the file's line it starts on.
-fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Vec<usize>) {
+/// the file's line it starts on (`None`: each line is the file's own).
+fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Option<Vec<usize>>) {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let rewrite = text.lines().any(|l| l.ends_with('\\') || lone_u(l));
     if !rewrite {
-        return (text.into(), (1..=text.lines().count() + 1).collect());
+        return (text.into(), None);
     }
     let (mut out, mut first) = (String::with_capacity(text.len()), Vec::new());
     let mut open = false;
@@ -198,5 +208,5 @@ fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Vec<usize>) {
     if open {
         out.push('\n');
     }
-    (out.into(), first)
+    (out.into(), Some(first))
 }
