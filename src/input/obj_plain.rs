@@ -105,10 +105,8 @@ fn read_block(text: &str) -> Option<Block> {
                 b.normals += 1;
             }
             Some("f") => face(&mut b, words)?,
-            Some("o" | "g") => {
-                if b.models.last() != Some(&b.corners.len()) {
-                    b.models.push(b.corners.len());
-                }
+            Some("o" | "g") if b.models.last() != Some(&b.corners.len()) => {
+                b.models.push(b.corners.len());
             }
             Some("usemtl") if words.next().is_none() => return None,
             Some("l") => return None,
