@@ -32,6 +32,7 @@
 
 mod backend;
 mod bake;
+mod buffers;
 mod cases;
 mod compare;
 mod cull;

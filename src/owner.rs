@@ -47,8 +47,7 @@ pub(crate) fn owner_map(
         }
     }
     let n = width as usize * height as usize;
-    let mut owner = Vec::with_capacity(n);
-    owner.par_extend(rayon::iter::repeat_n(NONE, n));
+    let mut owner = crate::buffers::filled(n, NONE);
     let band_len = (BAND_ROWS * width) as usize;
     // Per band: the texels covered more than once, and (low triangle,
     // texels covered, texels owned) for each triangle that covers any.

@@ -116,13 +116,9 @@ pub(crate) fn bake(job: &Job<'_>) -> TexelMap {
     let setup = job.setup;
     let (width, height) = (setup.width, setup.height);
     let n = width as usize * height as usize;
-    // Filled in parallel, so that the first touch of each page is shared
-    // among the threads.
-    let mut depth_buf = Vec::with_capacity(n);
-    let mut winner = Vec::with_capacity(n);
-    rayon::join(
-        || depth_buf.par_extend(rayon::iter::repeat_n(f64::NAN, n)),
-        || winner.par_extend(rayon::iter::repeat_n(NONE, n)),
+    let (mut depth_buf, mut winner) = rayon::join(
+        || crate::buffers::filled(n, f64::NAN),
+        || crate::buffers::filled(n, NONE),
     );
     let out = Out {
         depth: depth_buf.as_mut_ptr(),
