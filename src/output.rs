@@ -346,12 +346,20 @@ pub fn encode_exr_with(
     compression: ExrCompression,
 ) -> Result<Vec<u8>, String> {
     use exr::prelude::*;
-    let channel = AnyChannel::new("Y", FlatSamples::F32(data.to_vec()));
+    let (w, h) = (width as usize, height as usize);
+    if data.len() != w * h {
+        return Err("buffer size does not match the image".into());
+    }
+    // Samples read from `data` where they lie, not copied into the
+    // encoder's own buffer.
+    let channels = SpecificChannels::build()
+        .with_channel("Y")
+        .with_pixel_fn(|p: Vec2<usize>| (data[p.y() * w + p.x()],));
     let layer = Layer::new(
-        (width as usize, height as usize),
+        (w, h),
         LayerAttributes::named("displacement"),
         compression.encoding(),
-        AnyChannels::sort(SmallVec::from_vec(vec![channel])),
+        channels,
     );
     let image = Image::from_layer(layer);
     let mut bytes = std::io::Cursor::new(Vec::new());
@@ -394,12 +402,17 @@ pub fn encode_exr_u32(
 /// # Errors
 /// When the encoder fails.
 pub fn encode_png16(width: u32, height: u32, data: &[u16]) -> Result<Vec<u8>, String> {
+    let samples: Vec<u8> = data.iter().flat_map(|v| v.to_ne_bytes()).collect();
+    encode_png16_samples(width, height, &samples)
+}
+
+/// [`encode_png16`] of samples already as native-endian bytes (what the
+/// encoder takes; it writes them big-endian).
+fn encode_png16_samples(width: u32, height: u32, samples: &[u8]) -> Result<Vec<u8>, String> {
     use image::ImageEncoder;
-    if data.len() != width as usize * height as usize {
+    if samples.len() != 2 * width as usize * height as usize {
         return Err("buffer size does not match the image".into());
     }
-    // The encoder takes native-endian samples and writes them big-endian.
-    let ne: Vec<u8> = data.iter().flat_map(|v| v.to_ne_bytes()).collect();
     let mut bytes = Vec::new();
     // Fast deflate: the samples are the same, the file somewhat larger,
     // the encoding several times faster than the default level.
@@ -408,7 +421,7 @@ pub fn encode_png16(width: u32, height: u32, data: &[u16]) -> Result<Vec<u8>, St
         image::codecs::png::CompressionType::Fast,
         image::codecs::png::FilterType::Adaptive,
     )
-    .write_image(&ne, width, height, image::ExtendedColorType::L16)
+    .write_image(samples, width, height, image::ExtendedColorType::L16)
     .map_err(|e| e.to_string())?;
     Ok(bytes)
 }
@@ -633,11 +646,11 @@ pub fn bake_outputs(
         (
             "displacement.png",
             Box::new(move || {
-                let png: Vec<u16> = padded
+                let samples: Vec<u8> = padded
                     .par_iter()
-                    .map(|&d| png16_value(d, map.max_dist))
+                    .flat_map_iter(|&d| png16_value(d, map.max_dist).to_ne_bytes())
                     .collect();
-                encode_png16(w, h, &png)
+                encode_png16_samples(w, h, &samples)
             }),
         ),
     ];
