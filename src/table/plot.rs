@@ -51,13 +51,22 @@ pub fn plot(series: &[Series], title: &str, x_label: &str, svg: &Path, png: &Pat
         } else {
             b.x_label_area_size(8).y_label_area_size(8);
         }
+        // Ticks at the measured x values, and at 1, 2 and 5 times the
+        // powers of ten on the time axis.
+        let mut xs: Vec<f64> = series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).collect();
+        xs.sort_by(f64::total_cmp);
+        xs.dedup();
+        let ys = time_ticks(y0 / 1.5, y1 * 1.5);
         let mut chart = b
             .build_cartesian_2d(
-                (x0 / 1.5..x1 * 1.5).log_scale(),
-                (y0 / 1.5..y1 * 1.5).log_scale(),
+                (x0 / 1.5..x1 * 1.5).log_scale().with_key_points(xs),
+                (y0 / 1.5..y1 * 1.5).log_scale().with_key_points(ys),
             )
             .map_err(|x| e(&x))?;
         let mut mesh = chart.configure_mesh();
+        mesh.light_line_style(WHITE)
+            .x_label_formatter(&axis_label)
+            .y_label_formatter(&|v| format!("{v}"));
         if text {
             mesh.x_desc(x_label).y_desc("bake time (ms)");
         } else {
@@ -81,7 +90,7 @@ pub fn plot(series: &[Series], title: &str, x_label: &str, svg: &Path, png: &Pat
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK)
-                .position(SeriesLabelPosition::UpperLeft)
+                .position(SeriesLabelPosition::LowerRight)
                 .draw()
                 .map_err(|x| e(&x))?;
         }
@@ -115,6 +124,33 @@ pub fn plot(series: &[Series], title: &str, x_label: &str, svg: &Path, png: &Pat
     .map_err(|e| fail(png, &e))?;
     let bytes = crate::output::encode_png_rgb(w, h, &rgb).map_err(|e| fail(png, &e))?;
     crate::output::write_atomic(png, &bytes)
+}
+
+/// A measured value as an axis label: a power of two of 4096 or more as
+/// `2^k` (the high triangle counts), anything else as a whole number.
+fn axis_label(v: &f64) -> String {
+    let k = v.log2().round();
+    if *v >= 4096.0 && (v - k.exp2()).abs() < 0.5 {
+        format!("2^{k}")
+    } else {
+        format!("{v:.0}")
+    }
+}
+
+/// 1, 2 and 5 times the powers of ten within `lo..hi`.
+fn time_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let mut ticks = Vec::new();
+    let mut decade = 10f64.powf(lo.log10().floor());
+    while decade <= hi {
+        for m in [1.0, 2.0, 5.0] {
+            let t = m * decade;
+            if (lo..=hi).contains(&t) {
+                ticks.push(t);
+            }
+        }
+        decade *= 10.0;
+    }
+    ticks
 }
 
 /// Registers a system TrueType font for the bitmap plots, once; whether
