@@ -68,7 +68,7 @@ pub fn plot(series: &[Series], title: &str, x_label: &str, svg: &Path, png: &Pat
             .x_label_formatter(&axis_label)
             .y_label_formatter(&|v| format!("{v}"));
         if text {
-            mesh.x_desc(x_label).y_desc("bake time (ms)");
+            mesh.x_desc(x_label).y_desc("time (ms)");
         } else {
             mesh.x_labels(0).y_labels(0);
         }
@@ -126,11 +126,11 @@ pub fn plot(series: &[Series], title: &str, x_label: &str, svg: &Path, png: &Pat
     crate::output::write_atomic(png, &bytes)
 }
 
-/// A measured value as an axis label: a power of two of 4096 or more as
+/// A measured value as an axis label: a power of two of 16384 or more as
 /// `2^k` (the high triangle counts), anything else as a whole number.
 fn axis_label(v: &f64) -> String {
     let k = v.log2().round();
-    if *v >= 4096.0 && (v - k.exp2()).abs() < 0.5 {
+    if *v >= 16384.0 && (v - k.exp2()).abs() < 0.5 {
         format!("2^{k}")
     } else {
         format!("{v:.0}")
