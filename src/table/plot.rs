@@ -53,7 +53,10 @@ pub fn plot(series: &[Series], title: &str, x_label: &str, svg: &Path, png: &Pat
         }
         // Ticks at the measured x values, and at 1, 2 and 5 times the
         // powers of ten on the time axis.
-        let mut xs: Vec<f64> = series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).collect();
+        let mut xs: Vec<f64> = series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.0))
+            .collect();
         xs.sort_by(f64::total_cmp);
         xs.dedup();
         let ys = time_ticks(y0 / 1.5, y1 * 1.5);
