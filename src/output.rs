@@ -363,8 +363,12 @@ pub fn encode_exr_with(
     );
     let image = Image::from_layer(layer);
     let mut bytes = std::io::Cursor::new(Vec::new());
+    // One thread: the PNG (and with `--maps` the other files) are encoded
+    // beside it, and the crate's own thread pool on top of those cost
+    // more than it gave (bunny at 2048: encoding 53 -> 48 ms).
     image
         .write()
+        .non_parallel()
         .to_buffered(&mut bytes)
         .map_err(|e| e.to_string())?;
     Ok(bytes.into_inner())
@@ -547,11 +551,17 @@ impl OutputSet {
             path: path.into(),
             message: e.to_string(),
         };
-        for ((_, bytes), tmp) in self.files.iter().zip(&temps) {
-            if let Err(e) = write_synced(tmp, bytes) {
-                clean(&temps);
-                return Err(fail(tmp, &e));
-            }
+        // The temporary files are written (and synced) in parallel; the
+        // first failure in the set's order is the one reported.
+        let written: Vec<std::io::Result<()>> = self
+            .files
+            .par_iter()
+            .zip(&temps)
+            .map(|((_, bytes), tmp)| write_synced(tmp, bytes))
+            .collect();
+        if let Some((k, Err(e))) = written.iter().enumerate().find(|(_, r)| r.is_err()) {
+            clean(&temps);
+            return Err(fail(&temps[k], e));
         }
         for d in &dests {
             if let Err(message) = replaceable(d) {
