@@ -12,6 +12,7 @@ The pair is the bunny of tests/data (69451 / 1698), default padding.
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -81,6 +82,9 @@ def main():
         runs = [run_once(a.size, out) for _ in range(a.runs)]
         walls = [w for w, _ in runs]
         stages = {s: statistics.median(t.get(s, 0.0) for _, t in runs) for s in STAGES}
+        # The largest peak resident set of any run so far (KiB), before
+        # Blender's runs join the children.
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         blender = None
         if a.blender:
             blender_once(min(a.size, 256), tmp)
@@ -94,6 +98,7 @@ def main():
         f"- Machine: {machine()}",
         f"- Pair: the bunny of `tests/data` (69451 / 1698 triangles), {a.size}x{a.size}, default padding (16 rings), default outputs (EXR RLE, PNG16, JSON).",
         f"- Wall time of the process, median of {a.runs} runs after a warm-up: **{med:.0f} ms** (min {min(walls):.0f}, max {max(walls):.0f}).",
+        f"- Peak resident set, the largest of the runs: **{peak:.0f} MiB**.",
         "",
         "| stage (report.json `timings_ms`, medians) | ms |",
         "| --- | --- |",
