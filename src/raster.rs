@@ -202,9 +202,15 @@ impl Setup {
         }
         for y in rect.y0..rect.y1 {
             let mut e = row;
+            // A triangle is convex: the centres it covers in a row are one
+            // run, so the row ends where the run does.
+            let mut inside = false;
             for x in rect.x0..rect.x1 {
                 if ((e[0] + bias[0]) | (e[1] + bias[1]) | (e[2] + bias[2])) >= T::ZERO {
+                    inside = true;
                     f(x, y, [e[0].to_f64(), e[1].to_f64(), e[2].to_f64()]);
+                } else if inside {
+                    break;
                 }
                 for k in 0..3 {
                     e[k] += step_x[k];
