@@ -334,7 +334,7 @@ struct Scope {
 
 /// The least spacing of the high mesh's edges, in texels, on a low
 /// triangle's map for the CPU/ray winner share to mean the rasterizer and
-/// not the snapping ([`Scope`]'s `squeeze`): a centre within a snap unit
+/// not the snapping (the `squeeze` scope rule): a centre within a snap unit
 /// of an edge may change winner, so edges two texels apart leave about
 /// one texel in 500 exposed, the share's margin.
 pub const SQUEEZE_TEXELS: f64 = 2.0;
@@ -410,10 +410,14 @@ impl Scope {
         }
     }
 
+    /// The first reason one of `rules` gives for leaving a triangle out.
+    fn first_reason<'a>(rules: &[&'a [Option<String>]]) -> Option<&'a String> {
+        rules.iter().flat_map(|r| r.iter().flatten()).next()
+    }
+
     /// Why no owned texel is left in a check, for its record.
     fn nothing_left(rules: &[&[Option<String>]]) -> String {
-        let why = rules.iter().flat_map(|r| r.iter().flatten()).next();
-        match why {
+        match Scope::first_reason(rules) {
             Some(w) => format!("no owned texel in scope ({w})"),
             None => "no owned texel".into(),
         }
@@ -458,9 +462,10 @@ fn no_f64_allowed() -> bool {
 /// (below 1000 texels, every displacement); `portable-shares`, every share
 /// of the portable bounds where at least [`PORTABLE_SHARE_TEXELS`] texels in
 /// scope are hit. The portable checks leave out the low triangles whose
-/// projection is out of scope ([`Scope`]). A check counts as run only
-/// where the GPU itself computed at least [`GPU_SHARE`] of what it checks
-/// (the pairs; the owner texels for `exact-owners`), not the CPU fallback.
+/// projection is out of scope (the README's fuzzing section). A check
+/// counts as run only where the GPU itself computed at least
+/// [`GPU_SHARE`] of what it checks (the pairs; the owner texels for
+/// `exact-owners`), not the CPU fallback.
 ///
 /// # Panics
 /// When a bound breaks, when the GPU fails, or when the adapter lacks the
@@ -548,7 +553,7 @@ pub fn gpu_vs_cpu(gpu: &Arc<Gpu>, data: &[u8]) -> Outcome {
 
 /// Arbitrary low meshes over a heightfield, rasterized and ray-cast. The
 /// checks: `binned=per-ray`, the oracle's two ways of finding candidates
-/// give the same bits (where the ray origins are in scope, [`Scope`]);
+/// give the same bits (where the ray origins are in scope, by the scope rules);
 /// `ray-allowance`, every displacement where winners agree is within
 /// `1e-4 D` plus the snapping allowance, and `ray-shares`, the CPU/ray
 /// bounds' shares where at least [`RAY_SHARE_TEXELS`] texels are hit (both
@@ -613,7 +618,7 @@ pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
             "{} texels hit in scope, fewer than {RAY_SHARE_TEXELS}",
             cmp.hit_both
         );
-        if let Some(w) = rules.iter().flat_map(|r| r.iter().flatten()).next() {
+        if let Some(w) = Scope::first_reason(&rules) {
             why += &format!("; left out: {w}");
         }
         record.skip("ray-shares", why);

@@ -18,14 +18,8 @@ impl TexelMap {
     /// its filled 8-neighbours. Owned texels are never changed; misses keep
     /// 0 and are not spread.
     ///
-    /// Each pass visits only its frontier: the empty texels next to a
-    /// filled one. They are exactly the texels the pass fills, and the next
-    /// frontier is the empty neighbours of what it filled, so the work is
-    /// the rings' area, not the map's. Each mean sums the neighbours filled
-    /// before the pass in a fixed order, so the values do not depend on the
-    /// order texels are visited in.
-    ///
-    /// The map is padded in bands of rows, in parallel: each band pads a
+    /// Each pass visits only its frontier (see `Scratch::pad`). The map is
+    /// padded in bands of rows, in parallel: each band pads a
     /// copy of itself and of `passes` rows on either side (a pass reaches
     /// one row further, so what the copy lacks beyond its edge reaches no
     /// row of the band), read from the map and small enough to stay in a
@@ -253,6 +247,55 @@ mod tests {
         img
     }
 
+    /// The one channel an EXR of ours holds, read back.
+    fn read_back(bytes: &[u8]) -> exr::prelude::FlatSamples {
+        use exr::prelude::{read, ReadChannels, ReadLayers};
+        let image = read()
+            .no_deep_data()
+            .largest_resolution_level()
+            .all_channels()
+            .first_valid_layer()
+            .all_attributes()
+            .from_buffered(std::io::Cursor::new(bytes))
+            .unwrap();
+        let list = &image.layer_data.channel_data.list;
+        assert_eq!(list.len(), 1);
+        assert_eq!(list[0].name.to_string(), "Y");
+        list[0].sample_data.clone()
+    }
+
+    #[test]
+    fn exr_encoders_write_their_samples_in_row_order() {
+        use exr::prelude::FlatSamples;
+        let (w, h) = (37u32, 5u32);
+        let owners: Vec<u32> = (0..w * h)
+            .map(|t| if t % 7 == 0 { NONE } else { t * 3 })
+            .collect();
+        let bytes = encode_exr_u32(w, h, "owner", &owners).unwrap();
+        assert!(matches!(read_back(&bytes), FlatSamples::U32(v) if v == owners));
+        let depths: Vec<f32> = (0..w * h).map(|t| t as f32 * -0.25 + 1e-3).collect();
+        for c in [
+            ExrCompression::Rle,
+            ExrCompression::None,
+            ExrCompression::Zip,
+            ExrCompression::Piz,
+        ] {
+            let bytes = encode_exr_with(w, h, &depths, c).unwrap();
+            let FlatSamples::F32(v) = read_back(&bytes) else {
+                panic!("not f32")
+            };
+            assert_eq!(
+                v.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                depths.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                "{c:?}"
+            );
+        }
+        assert!(
+            encode_exr_u32(w, h + 1, "owner", &owners).is_err(),
+            "a short buffer"
+        );
+    }
+
     #[test]
     fn padding_by_frontier_is_the_definition() {
         let (high, low) = crate::samples::random_pair(9, 12, 300);
@@ -345,33 +388,7 @@ pub fn encode_exr_with(
     data: &[f32],
     compression: ExrCompression,
 ) -> Result<Vec<u8>, String> {
-    use exr::prelude::*;
-    let (w, h) = (width as usize, height as usize);
-    if data.len() != w * h {
-        return Err("buffer size does not match the image".into());
-    }
-    // Samples read from `data` where they lie, not copied into the
-    // encoder's own buffer.
-    let channels = SpecificChannels::build()
-        .with_channel("Y")
-        .with_pixel_fn(|p: Vec2<usize>| (data[p.y() * w + p.x()],));
-    let layer = Layer::new(
-        (w, h),
-        LayerAttributes::named("displacement"),
-        compression.encoding(),
-        channels,
-    );
-    let image = Image::from_layer(layer);
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    // One thread: the PNG (and with `--maps` the other files) are encoded
-    // beside it, and the crate's own thread pool on top of those cost
-    // more than it gave (bunny at 2048: encoding 53 -> 48 ms).
-    image
-        .write()
-        .non_parallel()
-        .to_buffered(&mut bytes)
-        .map_err(|e| e.to_string())?;
-    Ok(bytes.into_inner())
+    encode_exr_channel(width, height, "displacement", data, compression.encoding())
 }
 
 /// Encodes a single-channel `u32` image as OpenEXR (channel `Y`); used for
@@ -385,17 +402,43 @@ pub fn encode_exr_u32(
     name: &str,
     data: &[u32],
 ) -> Result<Vec<u8>, String> {
+    encode_exr_channel(
+        width,
+        height,
+        name,
+        data,
+        exr::prelude::Encoding::SMALL_LOSSLESS,
+    )
+}
+
+/// One channel `Y` of samples in a layer called `name`, read from `data`
+/// where they lie (not copied into the encoder's own buffer).
+fn encode_exr_channel<T>(
+    width: u32,
+    height: u32,
+    name: &str,
+    data: &[T],
+    encoding: exr::prelude::Encoding,
+) -> Result<Vec<u8>, String>
+where
+    T: exr::prelude::IntoSample + Copy + Sync,
+{
     use exr::prelude::*;
-    let channel = AnyChannel::new("Y", FlatSamples::U32(data.to_vec()));
-    let layer = Layer::new(
-        (width as usize, height as usize),
-        LayerAttributes::named(name),
-        Encoding::SMALL_LOSSLESS,
-        AnyChannels::sort(SmallVec::from_vec(vec![channel])),
-    );
+    let (w, h) = (width as usize, height as usize);
+    if data.len() != w * h {
+        return Err("buffer size does not match the image".into());
+    }
+    let channels = SpecificChannels::build()
+        .with_channel("Y")
+        .with_pixel_fn(|p: Vec2<usize>| (data[p.y() * w + p.x()],));
+    let layer = Layer::new((w, h), LayerAttributes::named(name), encoding, channels);
     let mut bytes = std::io::Cursor::new(Vec::new());
+    // One thread: the outputs of a bake are encoded beside each other, and
+    // the crate's own thread pool on top of those cost more than it gave
+    // (bunny at 2048: encoding 53 -> 48 ms).
     Image::from_layer(layer)
         .write()
+        .non_parallel()
         .to_buffered(&mut bytes)
         .map_err(|e| e.to_string())?;
     Ok(bytes.into_inner())

@@ -29,7 +29,7 @@ impl DisplacementImage {
     /// writes it, else `R`, else the only one), as `verify` reads maps.
     ///
     /// # Errors
-    /// [`Error::Io`] or [`Error::InvalidInput`] when the file cannot be read,
+    /// [`crate::Error::Io`] or [`crate::Error::InvalidInput`] when the file cannot be read,
     /// has no such channel, or holds a value that is not finite.
     pub fn read_exr(path: &Path) -> Result<DisplacementImage> {
         let map = crate::MapFile::read(path, None, None)?;
@@ -78,7 +78,7 @@ pub const MAX_SEGMENTS: u32 = 4096;
 /// the paper's figure 1c).
 ///
 /// Each triangle gets a regular grid of `n` segments per edge, `n` the
-/// longest edge in texels rounded up (at most [`MAX_SEGMENTS`]); triangles
+/// longest edge in texels rounded up (at most `MAX_SEGMENTS`); triangles
 /// are not welded to their neighbours (each moves along its own normal).
 /// Zero-area triangles are skipped.
 #[must_use]
@@ -267,7 +267,7 @@ fn one_way(points: &[[f32; 3]], tree: &Tree) -> (f64, f64) {
 /// vertices of each as sample points.
 ///
 /// # Errors
-/// [`Error::InvalidInput`] when the reconstruction has no triangle of
+/// [`crate::Error::InvalidInput`] when the reconstruction has no triangle of
 /// non-zero area.
 pub fn quality(recon: &Mesh, high: &HighMesh) -> Result<Quality> {
     let recon_high = HighMesh::new(recon)?;
