@@ -4,11 +4,16 @@
 //! Linux the buffers ask for transparent huge pages (where the system
 //! leaves that to programs, `madvise` mode), 512 times fewer faults, and
 //! they are filled in parallel so that the first touches are shared
-//! among the threads.
+//! among the threads. [`HugePageAlloc`] gives the same advice to every
+//! large allocation of a program that installs it (the command line does),
+//! the encoders' buffers among them.
+
+use std::alloc::{GlobalAlloc, Layout, System};
 
 use rayon::prelude::*;
 
-/// Buffers below this many bytes are not worth the advice.
+/// Blocks below this many bytes are not worth the advice (and hold at
+/// most one whole huge page).
 const ADVISE_BYTES: usize = 4 << 20;
 
 /// A vector of `n` copies of `value`, filled in parallel, on huge pages
@@ -24,22 +29,82 @@ pub(crate) fn filled<T: Copy + Send + Sync>(n: usize, value: T) -> Vec<T> {
 /// Only advice: the contents and the program's behaviour do not change.
 fn advise_huge_pages<T>(v: &mut Vec<T>) {
     let bytes = v.capacity() * std::mem::size_of::<T>();
+    // SAFETY: the range is the vector's own allocation.
+    unsafe { advise(v.as_mut_ptr().cast(), bytes) };
+}
+
+/// Asks for huge pages over the whole 2 MiB pages within `bytes` from
+/// `start`, when there are at least [`ADVISE_BYTES`].
+///
+/// # Safety
+/// `start..start + bytes` must lie within one live allocation.
+unsafe fn advise(start: *mut u8, bytes: usize) {
     if bytes < ADVISE_BYTES {
         return;
     }
     #[cfg(target_os = "linux")]
     {
         const HUGE: usize = 2 << 20;
-        let start = v.as_mut_ptr() as usize;
+        let start = start as usize;
         let first = start.next_multiple_of(HUGE);
         let end = (start + bytes) / HUGE * HUGE;
         if end > first {
-            // SAFETY: the range lies within the vector's own allocation;
+            // SAFETY: within the allocation (the caller's promise);
             // MADV_HUGEPAGE changes how pages are backed, never their
             // contents, and a failure (a kernel without THP) is harmless.
             unsafe {
                 libc::madvise(first as *mut libc::c_void, end - first, libc::MADV_HUGEPAGE);
             }
+        }
+    }
+}
+
+/// The system allocator, with huge pages asked for every block of
+/// [`ADVISE_BYTES`] or more (and for a block grown to that size). A bake
+/// at 2048 allocates over 100 MB that it touches once; in 4 KiB pages the
+/// kernel's page faults took a quarter of the whole process's CPU time on
+/// the benchmark machine, in 2 MiB pages a fifth of that. Install it with
+/// `#[global_allocator]`; the contents of memory never change.
+pub struct HugePageAlloc;
+
+// SAFETY: every call is passed to `System` as it came; the advice only
+// changes how the returned pages are backed.
+unsafe impl GlobalAlloc for HugePageAlloc {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        // SAFETY: the caller's promises are System's.
+        unsafe {
+            let p = System.alloc(layout);
+            if !p.is_null() {
+                advise(p, layout.size());
+            }
+            p
+        }
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        // SAFETY: as for `alloc`.
+        unsafe {
+            let p = System.alloc_zeroed(layout);
+            if !p.is_null() {
+                advise(p, layout.size());
+            }
+            p
+        }
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: as for `alloc`.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        // SAFETY: as for `alloc`.
+        unsafe {
+            let p = System.realloc(ptr, layout, new_size);
+            if !p.is_null() {
+                advise(p, new_size);
+            }
+            p
         }
     }
 }

@@ -58,6 +58,7 @@ mod verify;
 pub use backend::gpu::{Gpu, ProjectionCheck, Shader};
 pub use backend::{Backend, GpuMode, GpuReport, GpuTimings, RayReport, RayWalk};
 pub use bake::{Bake, BakeParams, BakeTimings, Baker};
+pub use buffers::HugePageAlloc;
 pub use cases::{cases, read_cases, verify_cases, write_cases, Case, CaseEntry};
 pub use compare::{compare, compare_where, snap_allowance, Bounds, Comparison};
 pub use cull::{Prism, Tree, TreeKind, TreeStats};

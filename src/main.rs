@@ -14,6 +14,10 @@ use dispbake::{
 
 mod cli;
 
+/// Large buffers on huge pages (see [`dispbake::HugePageAlloc`]).
+#[global_allocator]
+static ALLOC: dispbake::HugePageAlloc = dispbake::HugePageAlloc;
+
 use cli::args::*;
 
 fn main() -> ExitCode {

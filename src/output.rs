@@ -297,6 +297,71 @@ mod tests {
     }
 
     #[test]
+    fn png16_value_rounds_as_the_formula_does() {
+        let formula = |d: f32, m: f64| {
+            ((d as f64 + m) / (2.0 * m) * 65535.0)
+                .round()
+                .clamp(0.0, 65535.0) as u16
+        };
+        let mut values = vec![f32::NAN, f32::INFINITY, -f32::INFINITY, 0.0, -0.0];
+        let mut x = 0.377f64;
+        for _ in 0..200_000 {
+            x = (x * 991.0 + 0.13).fract();
+            values.push(((x - 0.5) * 2.2) as f32);
+        }
+        for m in [1.0, 0.01, 3.7e-3, 1e6] {
+            for &d in &values {
+                let d = d * m as f32;
+                assert_eq!(png16_value(d, m), formula(d, m), "{d} {m}");
+            }
+            // Exactly half way, and the largest value just below it.
+            for k in [0u32, 1, 2, 32767, 65534] {
+                let half = (k as f64 + 0.5) / 65535.0 * 2.0 * m - m;
+                for d in [
+                    half as f32,
+                    (half as f32).next_down(),
+                    (half as f32).next_up(),
+                ] {
+                    assert_eq!(png16_value(d, m), formula(d, m), "{d} {m}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn exr_blocks_compressed_in_parallel_are_the_crates_own_file() {
+        use exr::prelude::*;
+        let (w, h) = (300usize, 70usize);
+        let depths: Vec<f32> = (0..w * h)
+            .map(|t| if t % 11 < 4 { 0.0 } else { (t as f32).sin() })
+            .collect();
+        for c in [
+            ExrCompression::Rle,
+            ExrCompression::None,
+            ExrCompression::Zip,
+            ExrCompression::Piz,
+        ] {
+            let channels = SpecificChannels::build()
+                .with_channel("Y")
+                .with_pixel_fn(|p: Vec2<usize>| (depths[p.y() * w + p.x()],));
+            let layer = Layer::new(
+                (w, h),
+                LayerAttributes::named("displacement"),
+                c.encoding(),
+                channels,
+            );
+            let mut want = std::io::Cursor::new(Vec::new());
+            Image::from_layer(layer)
+                .write()
+                .non_parallel()
+                .to_buffered(&mut want)
+                .unwrap();
+            let got = encode_exr_with(w as u32, h as u32, &depths, c).unwrap();
+            assert!(got == want.into_inner(), "{c:?}");
+        }
+    }
+
+    #[test]
     fn padding_by_frontier_is_the_definition() {
         let (high, low) = crate::samples::random_pair(9, 12, 300);
         let pair = crate::Pair::new(&high, &low).unwrap();
@@ -325,9 +390,13 @@ mod tests {
 /// `round((d + D) / (2 D) * 65535)`, clamped to the range.
 #[must_use]
 pub fn png16_value(d: f32, max_dist: f64) -> u16 {
-    ((d as f64 + max_dist) / (2.0 * max_dist) * 65535.0)
-        .round()
-        .clamp(0.0, 65535.0) as u16
+    let x = (d as f64 + max_dist) / (2.0 * max_dist) * 65535.0;
+    // `x.round()` (half away from zero) without the library call: for
+    // x >= 0 the truncation and the fraction it leaves are exact; a
+    // negative or NaN x gives 0 either way.
+    let t = x as i64 as f64;
+    let r = if x - t >= 0.5 { t + 1.0 } else { t };
+    r.clamp(0.0, 65535.0) as u16
 }
 
 /// How the displacement EXR is compressed. All are lossless and in the
@@ -411,18 +480,41 @@ pub fn encode_exr_u32(
     )
 }
 
-/// One channel `Y` of samples in a layer called `name`, read from `data`
-/// where they lie (not copied into the encoder's own buffer).
-fn encode_exr_channel<T>(
+/// The samples the EXR encoders take, as the bytes a block holds them in.
+trait ExrSample: exr::prelude::IntoSample + Copy + Sync {
+    fn ne_bytes(self) -> [u8; 4];
+}
+
+impl ExrSample for f32 {
+    fn ne_bytes(self) -> [u8; 4] {
+        self.to_ne_bytes()
+    }
+}
+
+impl ExrSample for u32 {
+    fn ne_bytes(self) -> [u8; 4] {
+        self.to_ne_bytes()
+    }
+}
+
+/// Raw bytes of blocks compressed at once by [`encode_exr_channel`]:
+/// enough to share among the threads, little to hold.
+const EXR_GROUP_BYTES: usize = 1 << 20;
+
+/// One channel `Y` of samples in a layer called `name`. The headers are
+/// the ones the `exr` crate's own image writer makes (the file is the same
+/// bytes, `exr_blocks_compressed_in_parallel_are_the_crates_own_file`);
+/// the blocks are cut straight from `data` and compressed in parallel on
+/// the program's pool, in groups, then written in order.
+fn encode_exr_channel<T: ExrSample>(
     width: u32,
     height: u32,
     name: &str,
     data: &[T],
     encoding: exr::prelude::Encoding,
-) -> Result<Vec<u8>, String>
-where
-    T: exr::prelude::IntoSample + Copy + Sync,
-{
+) -> Result<Vec<u8>, String> {
+    use exr::block::writer::ChunksWriter;
+    use exr::block::UncompressedBlock;
     use exr::prelude::*;
     let (w, h) = (width as usize, height as usize);
     if data.len() != w * h {
@@ -432,16 +524,39 @@ where
         .with_channel("Y")
         .with_pixel_fn(|p: Vec2<usize>| (data[p.y() * w + p.x()],));
     let layer = Layer::new((w, h), LayerAttributes::named(name), encoding, channels);
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    // One thread: the outputs of a bake are encoded beside each other, and
-    // the crate's own thread pool on top of those cost more than it gave
-    // (bunny at 2048: encoding 53 -> 48 ms).
-    Image::from_layer(layer)
-        .write()
-        .non_parallel()
-        .to_buffered(&mut bytes)
-        .map_err(|e| e.to_string())?;
+    let headers = Image::from_layer(layer).write().infer_meta_data();
+    let mut bytes = std::io::Cursor::new(output_buffer(4 * w * h));
+    exr::block::write(&mut bytes, headers, true, |meta, writer| {
+        let blocks: Vec<_> = meta.enumerate_ordered_header_block_indices().collect();
+        let block_bytes = 4 * w * blocks.first().map_or(1, |b| b.1.pixel_size.height());
+        let group = (EXR_GROUP_BYTES / block_bytes.max(1)).max(2);
+        for part in blocks.chunks(group) {
+            let chunks: Vec<_> = part
+                .par_iter()
+                .map(|&(_, index)| {
+                    // A scanline block spans the whole width.
+                    let y = index.pixel_position.y();
+                    let rows = &data[y * w..(y + index.pixel_size.height()) * w];
+                    let data = rows.iter().flat_map(|v| v.ne_bytes()).collect();
+                    UncompressedBlock { index, data }.compress_to_chunk(&meta.headers)
+                })
+                .collect();
+            for (&(at, _), chunk) in part.iter().zip(chunks) {
+                writer.write_chunk(at, chunk?)?;
+            }
+        }
+        Ok(())
+    })
+    .map_err(|e| e.to_string())?;
     Ok(bytes.into_inner())
+}
+
+/// An empty buffer for a file of about `raw` bytes of samples: room for
+/// them uncompressed and for what an encoder adds, so that the file is
+/// written once in place rather than copied each time a growing buffer
+/// moves (the room is only reserved; pages nobody writes cost nothing).
+fn output_buffer(raw: usize) -> Vec<u8> {
+    Vec::with_capacity(raw + raw / 64 + (64 << 10))
 }
 
 /// Encodes a 16-bit greyscale PNG.
@@ -460,13 +575,16 @@ fn encode_png16_samples(width: u32, height: u32, samples: &[u8]) -> Result<Vec<u
     if samples.len() != 2 * width as usize * height as usize {
         return Err("buffer size does not match the image".into());
     }
-    let mut bytes = Vec::new();
+    let mut bytes = output_buffer(samples.len());
     // Fast deflate: the samples are the same, the file somewhat larger,
-    // the encoding several times faster than the default level.
+    // the encoding several times faster than the default level. Paeth on
+    // every row: on the bunny's map at 2048 it writes a file no larger
+    // than the adaptive choice per row (which mostly picks it) in two
+    // thirds of the time (20 against 33 ms).
     image::codecs::png::PngEncoder::new_with_quality(
         &mut bytes,
         image::codecs::png::CompressionType::Fast,
-        image::codecs::png::FilterType::Adaptive,
+        image::codecs::png::FilterType::Paeth,
     )
     .write_image(samples, width, height, image::ExtendedColorType::L16)
     .map_err(|e| e.to_string())?;
@@ -585,10 +703,11 @@ impl OutputSet {
         let dests: Vec<PathBuf> = self.files.iter().map(|(n, _)| dir.join(n)).collect();
         let temps: Vec<PathBuf> = dests.iter().map(|d| temp_name(d)).collect();
         let olds: Vec<PathBuf> = dests.iter().map(|d| backup_name(d)).collect();
+        // In parallel: freeing a large file's blocks takes milliseconds.
         let clean = |paths: &[PathBuf]| {
-            for p in paths {
+            paths.par_iter().for_each(|p| {
                 let _ = std::fs::remove_file(p);
-            }
+            });
         };
         let fail = |path: &Path, e: &dyn std::fmt::Display| Error::Output {
             path: path.into(),
@@ -699,10 +818,16 @@ pub fn bake_outputs(
         (
             "displacement.png",
             Box::new(move || {
-                let samples: Vec<u8> = padded
-                    .par_iter()
-                    .flat_map_iter(|&d| png16_value(d, map.max_dist).to_ne_bytes())
-                    .collect();
+                let mut samples = vec![0u8; 2 * padded.len()];
+                let row = 2 * (w as usize).max(1);
+                samples
+                    .par_chunks_mut(row)
+                    .zip(padded.par_chunks(row / 2))
+                    .for_each(|(out, row)| {
+                        for (o, &d) in out.chunks_exact_mut(2).zip(row) {
+                            o.copy_from_slice(&png16_value(d, map.max_dist).to_ne_bytes());
+                        }
+                    });
                 encode_png16_samples(w, h, &samples)
             }),
         ),
