@@ -11,6 +11,10 @@ use std::sync::Arc;
 use criterion::{criterion_group, criterion_main, Criterion};
 use dispbake::{BakeParams, Baker, Tree, TreeKind};
 
+/// The command line's allocator, so that bakes meet memory as there.
+#[global_allocator]
+static ALLOC: dispbake::HugePageAlloc = dispbake::HugePageAlloc;
+
 fn bench(c: &mut Criterion) {
     for (name, pair) in common::pairs() {
         let mut g = c.benchmark_group(name);

@@ -10,6 +10,10 @@ use std::sync::Arc;
 use criterion::{criterion_group, criterion_main, Criterion};
 use dispbake::{BakeParams, Baker, ExrCompression, Mesh, Pair, TreeKind};
 
+/// The command line's allocator, so that the stages meet memory as there.
+#[global_allocator]
+static ALLOC: dispbake::HugePageAlloc = dispbake::HugePageAlloc;
+
 fn bench(c: &mut Criterion) {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data");
     let (high, low) = (dir.join("stanford-bunny.obj"), dir.join("bunny_low.obj"));

@@ -25,11 +25,14 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
             + 1;
         Error::invalid(path, format!("line {line}: not UTF-8 text"))
     })?;
-    let (text, first_line) = normalize(text);
-    if let Some(mut mesh) = super::obj_plain::parse(&text) {
+    // A plain file needs no normalizing (the fast path refuses the lines
+    // that would be rewritten), so the whole text is not scanned first.
+    let plain = text.strip_prefix('\u{feff}').unwrap_or(text);
+    if let Some(mut mesh) = super::obj_plain::parse(plain) {
         mesh.source = path.into();
         return Ok(mesh);
     }
+    let (text, first_line) = normalize(text);
     careful(path, &text, first_line.as_deref())
 }
 

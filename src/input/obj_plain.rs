@@ -3,8 +3,9 @@
 //! parallel by blocks of lines, to the very mesh `tobj` makes of them.
 //!
 //! Anything else, and anything wrong, returns `None`, and the careful path
-//! (`obj.rs`: a line scan that names what is wrong, then `tobj`) reads the
-//! file instead; so this path never decides an error. What it reproduces
+//! (`obj.rs`: normalizing, a line scan that names what is wrong, then
+//! `tobj`) reads the file instead (so also a continued line, or a `vt` with
+//! its `u` alone, which normalizing rewrites); so this path never decides an error. What it reproduces
 //! of `tobj` (4.0, triangulated, single index): a new model at each `o` or
 //! `g` after faces; in each model one vertex per distinct (position, UV,
 //! normal) index triple, numbered by first use; polygons as fans from
@@ -18,14 +19,38 @@ use super::Mesh;
 /// Blocks of about this many bytes are read in parallel.
 const BLOCK_BYTES: usize = 1 << 18;
 
-/// An index of a face corner as written: 1-based, or negative (counted
-/// back from the last defined) already resolved against the block's own
-/// count, so `local` is 0-based from the block's first element.
+/// An index of a face corner as written, in 8 bytes (a block holds three
+/// per corner, so its size is the reader's memory): missing; 1-based,
+/// stored 0-based as `0..2^32`; or negative (counted back from the last
+/// defined) already resolved against the block's own count, stored as
+/// that 0-based position (negative where it reaches into earlier blocks)
+/// minus [`LOCAL`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-enum Index {
-    Missing,
-    Absolute(u32),
-    Local(i64),
+struct Index(i64);
+
+const LOCAL: i64 = 1 << 40;
+
+impl Index {
+    const MISSING: Index = Index(i64::MIN);
+
+    fn absolute(i: u32) -> Index {
+        Index(i as i64)
+    }
+
+    /// `None` beyond any count a file can reach (the careful path then
+    /// names the line).
+    fn local(i: i64) -> Option<Index> {
+        (i.abs() < LOCAL / 2).then_some(Index(i - LOCAL))
+    }
+
+    /// The 0-based index given what the blocks before defined.
+    fn resolve(self, before: i64) -> Option<u32> {
+        match self.0 {
+            i64::MIN => Some(u32::MAX),
+            i if i >= 0 => Some(i as u32),
+            i => u32::try_from(before + i + LOCAL).ok(),
+        }
+    }
 }
 
 /// What one block of lines holds.
@@ -73,11 +98,20 @@ fn split_blocks(text: &str) -> Vec<&str> {
 }
 
 fn read_block(text: &str) -> Option<Block> {
+    // Room for what a block of a scanned mesh holds (three corners in a
+    // face line of about 24 bytes or more, a position line as long), so
+    // that it is seldom copied as it grows; a denser one grows as usual.
     let mut b = Block {
         ahead: [i64::MIN; 3],
+        corners: Vec::with_capacity(text.len() / 8),
+        positions: Vec::with_capacity(text.len() / 24),
         ..Block::default()
     };
     for line in text.lines() {
+        // A continued line is joined by the careful path's normalizing.
+        if line.ends_with('\\') {
+            return None;
+        }
         let mut words = line.split_whitespace();
         match words.next() {
             Some("v") => {
@@ -142,7 +176,7 @@ fn face(b: &mut Block, words: std::str::SplitWhitespace) -> Option<()> {
 
 /// One corner `v`, `v/vt`, `v//vn` or `v/vt/vn`.
 fn corner(word: &str, counts: [usize; 3], ahead: &mut [i64; 3]) -> Option<[Index; 3]> {
-    let mut out = [Index::Missing; 3];
+    let mut out = [Index::MISSING; 3];
     for (k, part) in word.split('/').enumerate() {
         if part.is_empty() {
             continue;
@@ -153,12 +187,12 @@ fn corner(word: &str, counts: [usize; 3], ahead: &mut [i64; 3]) -> Option<[Index
             0 => return None,
             i if i > 0 => {
                 ahead[k] = ahead[k].max(i - counts[k] as i64);
-                Index::Absolute(u32::try_from(i - 1).ok()?)
+                Index::absolute(u32::try_from(i - 1).ok()?)
             }
-            i => Index::Local(counts[k] as i64 + i),
+            i => Index::local(counts[k] as i64 + i)?,
         };
     }
-    (out[0] != Index::Missing).then_some(out)
+    (out[0] != Index::MISSING).then_some(out)
 }
 
 /// The blocks as one mesh, as `tobj` numbers it.
@@ -166,9 +200,11 @@ fn assemble(blocks: Vec<Block>) -> Option<Mesh> {
     // Elements defined before each block, and the faces' indices resolved
     // against them.
     let mut before = [0i64; 3];
-    let mut corners: Vec<[u32; 3]> = Vec::new();
+    let total = |f: fn(&Block) -> usize| blocks.iter().map(f).sum::<usize>();
+    let mut corners: Vec<[u32; 3]> = Vec::with_capacity(total(|b| b.corners.len()));
     let mut models = Vec::new();
-    let (mut positions, mut uvs) = (Vec::new(), Vec::new());
+    let mut positions = Vec::with_capacity(total(|b| b.positions.len()));
+    let mut uvs = Vec::with_capacity(total(|b| b.uvs.len()));
     for b in blocks {
         if (0..3).any(|k| b.ahead[k] > before[k]) {
             return None;
@@ -178,11 +214,7 @@ fn assemble(blocks: Vec<Block>) -> Option<Mesh> {
         for c in &b.corners {
             let mut out = [u32::MAX; 3];
             for (k, i) in c.iter().enumerate() {
-                out[k] = match *i {
-                    Index::Missing => u32::MAX,
-                    Index::Absolute(i) => i,
-                    Index::Local(i) => u32::try_from(before[k] + i).ok()?,
-                };
+                out[k] = i.resolve(before[k])?;
             }
             corners.push(out);
         }
@@ -334,9 +366,21 @@ mod tests {
             format!("{tri}l 1 2\nf 1 2 3\n"),
             format!("{tri}usemtl\nf 1 2 3\n"),
             format!("{tri}f 1 2 x\n"),
+            // Continued lines, which normalizing joins: a comment that
+            // swallows the next line, and a face split in two.
+            format!("{tri}v 1 1 0\n# four \\\nf 1 2 4\nf 1 2 3\n"),
+            format!("{tri}f 1 2 \\\n 3\n"),
             tri.to_string(),
         ] {
             assert!(parse(&text).is_none(), "{text}");
         }
+    }
+
+    #[test]
+    fn a_comment_continued_over_a_face_is_read_as_the_format_says() {
+        // The face on the continued line is part of the comment.
+        let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\n# see \\\nf 2 4 3\nf 1 2 3\n";
+        let mesh = super::super::obj::parse(Path::new("t.obj"), text.as_bytes()).unwrap();
+        assert_eq!(mesh.triangles.len(), 1);
     }
 }
