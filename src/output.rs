@@ -58,12 +58,20 @@ impl TexelMap {
         let stride = w + 2;
         let n = stride * (rows.len() + 2);
         scratch.stride = stride;
-        scratch.img.clear();
+        // Every texel of the copy is written below, the border included, so
+        // what the buffers held from the last band is left to be overwritten.
         scratch.img.resize(n, 0.0);
-        scratch.state.clear();
         scratch.state.resize(n, OUTSIDE);
+        for edge in [0..stride, n - stride..n] {
+            scratch.img[edge.clone()].fill(0.0);
+            scratch.state[edge].fill(OUTSIDE);
+        }
         for (k, y) in rows.enumerate() {
             let at = (k + 1) * stride + 1;
+            for side in [at - 1, at + w] {
+                scratch.img[side] = 0.0;
+                scratch.state[side] = OUTSIDE;
+            }
             let span = y * w..(y + 1) * w;
             let (winner, owner) = (&self.winner[span.clone()], &self.owner[span.clone()]);
             let depth = &self.depth[span];

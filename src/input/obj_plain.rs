@@ -107,12 +107,17 @@ fn read_block(text: &str) -> Option<Block> {
         positions: Vec::with_capacity(text.len() / 24),
         ..Block::default()
     };
+    // Words are cut at ASCII white space, which for ASCII text is what
+    // `str::split_whitespace` (and `tobj`) cut at.
+    if !text.is_ascii() {
+        return None;
+    }
     for line in text.lines() {
         // A continued line is joined by the careful path's normalizing.
         if line.ends_with('\\') {
             return None;
         }
-        let mut words = line.split_whitespace();
+        let mut words = Words(line);
         match words.next() {
             Some("v") => {
                 let p = floats::<3>(&mut words)?;
@@ -150,7 +155,53 @@ fn read_block(text: &str) -> Option<Block> {
     Some(b)
 }
 
-fn floats<const N: usize>(words: &mut std::str::SplitWhitespace) -> Option<[f32; N]> {
+/// The words of an ASCII line.
+struct Words<'a>(&'a str);
+
+impl<'a> Iterator for Words<'a> {
+    type Item = &'a str;
+
+    #[inline]
+    fn next(&mut self) -> Option<&'a str> {
+        // What `char::is_whitespace` is within ASCII: tab to carriage
+        // return, and space.
+        let space = |c: u8| c == b' ' || (b'\t'..=b'\r').contains(&c);
+        let bytes = self.0.as_bytes();
+        let start = bytes.iter().position(|&c| !space(c))?;
+        let end = bytes[start..]
+            .iter()
+            .position(|&c| space(c))
+            .map_or(bytes.len(), |k| start + k);
+        let word = &self.0[start..end];
+        self.0 = &self.0[end..];
+        Some(word)
+    }
+}
+
+/// What `str::parse::<i64>` makes of ASCII digits with an optional sign
+/// (`None` also for `i64::MIN`, which no index reaches).
+#[inline]
+fn integer(text: &[u8]) -> Option<i64> {
+    let (negative, digits) = match text.first()? {
+        b'-' => (true, &text[1..]),
+        b'+' => (false, &text[1..]),
+        _ => (false, text),
+    };
+    if digits.is_empty() {
+        return None;
+    }
+    let mut v: i64 = 0;
+    for &d in digits {
+        let d = d.wrapping_sub(b'0');
+        if d > 9 {
+            return None;
+        }
+        v = v.checked_mul(10)?.checked_add(d as i64)?;
+    }
+    Some(if negative { -v } else { v })
+}
+
+fn floats<const N: usize>(words: &mut Words) -> Option<[f32; N]> {
     let mut out = [0f32; N];
     for v in &mut out {
         *v = words.next()?.parse().ok()?;
@@ -159,7 +210,7 @@ fn floats<const N: usize>(words: &mut std::str::SplitWhitespace) -> Option<[f32;
 }
 
 /// A face's corners, as triangles fanned from the first.
-fn face(b: &mut Block, words: std::str::SplitWhitespace) -> Option<()> {
+fn face(b: &mut Block, words: Words) -> Option<()> {
     let counts = [b.positions.len(), b.uvs.len(), b.normals];
     let (mut first, mut prev, mut n) = (None, None, 0);
     for word in words {
@@ -177,12 +228,12 @@ fn face(b: &mut Block, words: std::str::SplitWhitespace) -> Option<()> {
 /// One corner `v`, `v/vt`, `v//vn` or `v/vt/vn`.
 fn corner(word: &str, counts: [usize; 3], ahead: &mut [i64; 3]) -> Option<[Index; 3]> {
     let mut out = [Index::MISSING; 3];
-    for (k, part) in word.split('/').enumerate() {
+    for (k, part) in word.as_bytes().split(|&c| c == b'/').enumerate() {
         if part.is_empty() {
             continue;
         }
         let slot = out.get_mut(k)?;
-        let i: i64 = part.parse().ok()?;
+        let i = integer(part)?;
         *slot = match i {
             0 => return None,
             i if i > 0 => {
@@ -370,10 +421,54 @@ mod tests {
             // swallows the next line, and a face split in two.
             format!("{tri}v 1 1 0\n# four \\\nf 1 2 4\nf 1 2 3\n"),
             format!("{tri}f 1 2 \\\n 3\n"),
+            // Not ASCII: white space beyond it is the careful path's.
+            format!("{tri}\u{3000}f 1 2 3\n"),
+            format!("{tri}f 1 2 3\n# café\n"),
             tri.to_string(),
         ] {
             assert!(parse(&text).is_none(), "{text}");
         }
+    }
+
+    #[test]
+    fn words_and_integers_are_what_the_standard_library_makes_of_them() {
+        let lines = [
+            "f 1/2/3  4//5\t6 \x0b7\x0c8\r",
+            "  v\t\t1.5e3 -2 +3  ",
+            "",
+            " \t ",
+            "vt 0.5 0.25 0 # note",
+        ];
+        for line in lines {
+            let want: Vec<&str> = line.split_whitespace().collect();
+            assert_eq!(Words(line).collect::<Vec<_>>(), want, "{line:?}");
+        }
+        let words = [
+            "0",
+            "7",
+            "-7",
+            "+7",
+            "007",
+            "-",
+            "+",
+            "",
+            "1a",
+            "a1",
+            "--1",
+            "+-1",
+            " 1",
+            "9223372036854775807",
+            "9223372036854775808",
+            "-9223372036854775807",
+            "99999999999999999999",
+            "1.0",
+            "١",
+        ];
+        for w in words {
+            assert_eq!(integer(w.as_bytes()), w.parse::<i64>().ok(), "{w:?}");
+        }
+        // The one difference, where the careful path reads the file instead.
+        assert_eq!(integer(b"-9223372036854775808"), None);
     }
 
     #[test]
