@@ -5,7 +5,9 @@ warm-up), with the stage times from each run's report.json, written to
 reports/bench-e2e.md with the machine line and the commit.
 
     cargo build --release && python3 benches/e2e.py [--runs 9] [--size 2048]
-        [--blender]    also time Blender's whole bake of the same pair
+        [--blender]        also time Blender's whole bake of the same pair
+        [--baseline BIN]   also time another dispbake binary (an earlier
+                           commit's), its runs interleaved with this one's
 
 The pair is the bunny of tests/data (69451 / 1698), default padding.
 """
@@ -46,15 +48,24 @@ def commit():
     return out.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
 
 
-def run_once(size, out):
+def run_once(size, out, binary=BIN):
     start = time.perf_counter()
-    p = subprocess.run([BIN, "bake", "--high", HIGH, "--low", LOW, "--size", str(size),
+    p = subprocess.run([binary, "bake", "--high", HIGH, "--low", LOW, "--size", str(size),
                         "--out", out], capture_output=True, text=True)
     wall = (time.perf_counter() - start) * 1e3
     if p.returncode != 0:
         sys.exit(f"dispbake failed: {p.stderr}")
     with open(os.path.join(out, "report.json")) as f:
         return wall, json.load(f)["timings_ms"]
+
+
+def base_label(path):
+    """The baseline as given, with the commit it was built from where its
+    folder is a checkout."""
+    out = subprocess.run(["git", "-C", os.path.dirname(os.path.abspath(path)), "rev-parse",
+                          "--short=12", "HEAD"], capture_output=True, text=True)
+    rev = out.stdout.strip()
+    return f"{path}" + (f" (checkout at {rev})" if out.returncode == 0 and rev else "")
 
 
 def blender_once(size, out):
@@ -74,16 +85,27 @@ def main():
     ap.add_argument("--runs", type=int, default=9)
     ap.add_argument("--size", type=int, default=2048)
     ap.add_argument("--blender", action="store_true")
+    ap.add_argument("--baseline", help="another dispbake binary to time beside this one")
     ap.add_argument("--out", default=os.path.join(ROOT, "reports", "bench-e2e.md"))
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "out")
         run_once(a.size, out)  # warm-up: page cache, first touches
-        runs = [run_once(a.size, out) for _ in range(a.runs)]
+        runs, base_runs = [], []
+        if a.baseline:
+            run_once(a.size, out, a.baseline)
+        for _ in range(a.runs):
+            runs.append(run_once(a.size, out))
+            if a.baseline:
+                base_runs.append(run_once(a.size, out, a.baseline))
         walls = [w for w, _ in runs]
         stages = {s: statistics.median(t.get(s, 0.0) for _, t in runs) for s in STAGES}
+        base = None
+        if base_runs:
+            base = ([w for w, _ in base_runs],
+                    {s: statistics.median(t.get(s, 0.0) for _, t in base_runs) for s in STAGES})
         # The largest peak resident set of any run so far (KiB), before
-        # Blender's runs join the children.
+        # Blender's runs join the children (with a baseline, of both).
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         blender = None
         if a.blender:
@@ -93,19 +115,32 @@ def main():
     lines = [
         "# The whole process: `dispbake bake` from the outside",
         "",
-        f"- Made by: `python3 benches/e2e.py --runs {a.runs} --size {a.size}{' --blender' if a.blender else ''}`",
+        f"- Made by: `python3 benches/e2e.py --runs {a.runs} --size {a.size}{' --blender' if a.blender else ''}{' --baseline ' + base_label(a.baseline) if a.baseline else ''}`",
         f"- Commit: {commit()}",
         f"- Machine: {machine()}",
         f"- Pair: the bunny of `tests/data` (69451 / 1698 triangles), {a.size}x{a.size}, default padding (16 rings), default outputs (EXR RLE, PNG16, JSON).",
         f"- Wall time of the process, median of {a.runs} runs after a warm-up: **{med:.0f} ms** (min {min(walls):.0f}, max {max(walls):.0f}).",
-        f"- Peak resident set, the largest of the runs: **{peak:.0f} MiB**.",
+        f"- Peak resident set, the largest of the runs{' (of both binaries)' if base else ''}: **{peak:.0f} MiB**.",
         "",
-        "| stage (report.json `timings_ms`, medians) | ms |",
-        "| --- | --- |",
     ]
-    for s in STAGES:
-        lines.append(f"| {s} | {stages[s]:.1f} |")
-    lines.append(f"| whole process (wall) | {med:.1f} |")
+    if base:
+        bwalls, bstages = base
+        bmed0 = statistics.median(bwalls)
+        lines += [
+            f"- Baseline: `{base_label(a.baseline)}`, its runs interleaved with these: median **{bmed0:.0f} ms** (min {min(bwalls):.0f}, max {max(bwalls):.0f}); this commit takes **{med / bmed0:.2f}** of its time.",
+            "",
+            "| stage (report.json `timings_ms`, medians) | baseline ms | ms | ratio |",
+            "| --- | --- | --- | --- |",
+        ]
+        for s in STAGES:
+            ratio = stages[s] / bstages[s] if bstages[s] else float("nan")
+            lines.append(f"| {s} | {bstages[s]:.1f} | {stages[s]:.1f} | {ratio:.2f} |")
+        lines.append(f"| whole process (wall) | {bmed0:.1f} | {med:.1f} | {med / bmed0:.2f} |")
+    else:
+        lines += ["| stage (report.json `timings_ms`, medians) | ms |", "| --- | --- |"]
+        for s in STAGES:
+            lines.append(f"| {s} | {stages[s]:.1f} |")
+        lines.append(f"| whole process (wall) | {med:.1f} |")
     lines.append("")
     lines.append("`output` is padding plus encoding; writing the files (after the report is made) is in the wall time only.")
     if blender:

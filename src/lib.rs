@@ -37,6 +37,7 @@ mod cases;
 mod compare;
 mod cull;
 mod error;
+mod exr_rle;
 pub mod fuzzing;
 mod input;
 mod limits;

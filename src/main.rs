@@ -21,6 +21,7 @@ static ALLOC: dispbake::HugePageAlloc = dispbake::HugePageAlloc;
 use cli::args::*;
 
 fn main() -> ExitCode {
+    keep_freed_memory();
     let result = match Cli::parse().command {
         Command::Bake(args) => bake(&args).map(|()| true),
         Command::Compare(args) => compare(&args),
@@ -36,6 +37,24 @@ fn main() -> ExitCode {
             eprintln!("error: {e}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Lets the C allocator keep the memory a stage frees for the next stage
+/// (blocks up to 32 MiB from its heaps, none trimmed back), rather than
+/// hand it back to the system and fault fresh, zeroed pages in again: on
+/// the benchmark machine each fresh 4 KiB page costs microseconds, and
+/// reading the bunny pair allocates and frees tens of megabytes
+/// (`reports/bench-e2e.md`: load and tree 42 -> 32 ms). Only how memory is
+/// recycled changes; the peak stays the same.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets glibc's tuning parameters, here before any
+    // thread is started.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 512 << 20);
+        libc::mallopt(libc::M_TOP_PAD, 16 << 20);
     }
 }
 

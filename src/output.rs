@@ -32,10 +32,12 @@ impl TexelMap {
         }
         let halo = (passes as usize).min(h);
         let band = (4 * halo).max(PAD_BAND_ROWS);
-        let mut out = vec![0f32; w * h];
-        out.par_chunks_mut(band * w).enumerate().for_each_init(
-            Scratch::default,
-            |scratch, (b, out)| {
+        // Not cleared first: every row is written once, by its band.
+        let mut out: Vec<f32> = Vec::with_capacity(w * h);
+        out.spare_capacity_mut()[..w * h]
+            .par_chunks_mut(band * w)
+            .enumerate()
+            .for_each_init(Scratch::default, |scratch, (b, out)| {
                 let (y0, y1) = (b * band, (b * band + band).min(h));
                 let (l0, l1) = (y0.saturating_sub(halo), (y1 + halo).min(h));
                 self.band_into(scratch, l0..l1);
@@ -43,10 +45,13 @@ impl TexelMap {
                 let stride = w + 2;
                 for (k, row) in out.chunks_mut(w).enumerate() {
                     let at = (y0 - l0 + k + 1) * stride + 1;
-                    row.copy_from_slice(&scratch.img[at..at + w]);
+                    for (o, &v) in row.iter_mut().zip(&scratch.img[at..at + w]) {
+                        o.write(v);
+                    }
                 }
-            },
-        );
+            });
+        // SAFETY: the bands cover the rows 0..h, each written whole above.
+        unsafe { out.set_len(w * h) };
         out
     }
 
@@ -340,8 +345,14 @@ mod tests {
     fn exr_blocks_compressed_in_parallel_are_the_crates_own_file() {
         use exr::prelude::*;
         let (w, h) = (300usize, 70usize);
+        // Rows of runs and noise, and rows of noise alone (which RLE does
+        // not shrink: the file holds them raw).
         let depths: Vec<f32> = (0..w * h)
-            .map(|t| if t % 11 < 4 { 0.0 } else { (t as f32).sin() })
+            .map(|t| match (t / w) % 3 {
+                0 => (t as f32 * 12.9898).sin() * 43758.547,
+                _ if t % 11 < 4 => 0.0,
+                _ => (t as f32).sin(),
+            })
             .collect();
         for c in [
             ExrCompression::Rle,
@@ -491,17 +502,24 @@ pub fn encode_exr_u32(
 /// The samples the EXR encoders take, as the bytes a block holds them in.
 trait ExrSample: exr::prelude::IntoSample + Copy + Sync {
     fn ne_bytes(self) -> [u8; 4];
+    fn le_bytes(self) -> [u8; 4];
 }
 
 impl ExrSample for f32 {
     fn ne_bytes(self) -> [u8; 4] {
         self.to_ne_bytes()
     }
+    fn le_bytes(self) -> [u8; 4] {
+        self.to_le_bytes()
+    }
 }
 
 impl ExrSample for u32 {
     fn ne_bytes(self) -> [u8; 4] {
         self.to_ne_bytes()
+    }
+    fn le_bytes(self) -> [u8; 4] {
+        self.to_le_bytes()
     }
 }
 
@@ -513,7 +531,8 @@ const EXR_GROUP_BYTES: usize = 1 << 20;
 /// the ones the `exr` crate's own image writer makes (the file is the same
 /// bytes, `exr_blocks_compressed_in_parallel_are_the_crates_own_file`);
 /// the blocks are cut straight from `data` and compressed in parallel on
-/// the program's pool, in groups, then written in order.
+/// the program's pool, in groups, then written in order; RLE by
+/// [`crate::exr_rle`], the others by the crate.
 fn encode_exr_channel<T: ExrSample>(
     width: u32,
     height: u32,
@@ -521,9 +540,11 @@ fn encode_exr_channel<T: ExrSample>(
     data: &[T],
     encoding: exr::prelude::Encoding,
 ) -> Result<Vec<u8>, String> {
+    use exr::block::chunk::{Chunk, CompressedBlock, CompressedScanLineBlock};
     use exr::block::writer::ChunksWriter;
     use exr::block::UncompressedBlock;
     use exr::prelude::*;
+    let rle = encoding.compression == Compression::RLE;
     let (w, h) = (width as usize, height as usize);
     if data.len() != w * h {
         return Err("buffer size does not match the image".into());
@@ -545,8 +566,21 @@ fn encode_exr_channel<T: ExrSample>(
                     // A scanline block spans the whole width.
                     let y = index.pixel_position.y();
                     let rows = &data[y * w..(y + index.pixel_size.height()) * w];
-                    let data = rows.iter().flat_map(|v| v.ne_bytes()).collect();
-                    UncompressedBlock { index, data }.compress_to_chunk(&meta.headers)
+                    if !rle {
+                        let data = rows.iter().flat_map(|v| v.ne_bytes()).collect();
+                        return UncompressedBlock { index, data }.compress_to_chunk(&meta.headers);
+                    }
+                    let raw: Vec<u8> = rows.iter().flat_map(|v| v.le_bytes()).collect();
+                    let origin = meta.headers[index.layer].own_attributes.layer_position.y();
+                    Ok(Chunk {
+                        layer_index: index.layer,
+                        compressed_block: CompressedBlock::ScanLine(CompressedScanLineBlock {
+                            y_coordinate: i32::try_from(y)
+                                .map_err(|_| exr::error::Error::Invalid("image too tall".into()))?
+                                + origin,
+                            compressed_pixels_le: crate::exr_rle::compress(&raw).unwrap_or(raw),
+                        }),
+                    })
                 })
                 .collect();
             for (&(at, _), chunk) in part.iter().zip(chunks) {
