@@ -410,12 +410,19 @@ mod tests {
 #[must_use]
 pub fn png16_value(d: f32, max_dist: f64) -> u16 {
     let x = (d as f64 + max_dist) / (2.0 * max_dist) * 65535.0;
-    // `x.round()` (half away from zero) without the library call: for
-    // x >= 0 the truncation and the fraction it leaves are exact; a
-    // negative or NaN x gives 0 either way.
-    let t = x as i64 as f64;
-    let r = if x - t >= 0.5 { t + 1.0 } else { t };
-    r.clamp(0.0, 65535.0) as u16
+    // `x.round()` (half away from zero) and the clamp without the library
+    // call or the saturating casts: a negative or NaN x gives 0, and from
+    // 65535 up 65535, either way; in between the truncation and the
+    // fraction it leaves are exact.
+    if !(x >= 0.0) {
+        return 0;
+    }
+    if x >= 65535.0 {
+        return u16::MAX;
+    }
+    // SAFETY: 0 <= x < 65535, so its truncation fits a u32.
+    let t: u32 = unsafe { x.to_int_unchecked() };
+    (t + u32::from(x - t as f64 >= 0.5)) as u16
 }
 
 /// How the displacement EXR is compressed. All are lossless and in the
