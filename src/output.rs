@@ -414,7 +414,7 @@ pub fn png16_value(d: f32, max_dist: f64) -> u16 {
     // call or the saturating casts: a negative or NaN x gives 0, and from
     // 65535 up 65535, either way; in between the truncation and the
     // fraction it leaves are exact.
-    if !(x >= 0.0) {
+    if x.is_nan() || x < 0.0 {
         return 0;
     }
     if x >= 65535.0 {
