@@ -45,9 +45,7 @@ impl TexelMap {
                 let stride = w + 2;
                 for (k, row) in out.chunks_mut(w).enumerate() {
                     let at = (y0 - l0 + k + 1) * stride + 1;
-                    for (o, &v) in row.iter_mut().zip(&scratch.img[at..at + w]) {
-                        o.write(v);
-                    }
+                    row.write_copy_of_slice(&scratch.img[at..at + w]);
                 }
             });
         // SAFETY: the bands cover the rows 0..h, each written whole above.
@@ -154,8 +152,11 @@ impl Scratch {
             if frontier.is_empty() {
                 break;
             }
+            // Room for eight neighbours a texel, not cleared: each slot is
+            // written before `len` passes it.
             next.clear();
-            next.resize(8 * frontier.len(), 0);
+            next.reserve(8 * frontier.len());
+            let slots = next.spare_capacity_mut();
             let mut len = 0;
             for &t in frontier.iter() {
                 let corner = t as usize - stride - 1;
@@ -172,7 +173,7 @@ impl Scratch {
                 seen[stride + 1] = NEW;
                 for o in offsets {
                     let empty = seen[o] == EMPTY;
-                    next[len] = (corner + o) as u32;
+                    slots[len].write((corner + o) as u32);
                     len += empty as usize;
                     seen[o] = if empty { QUEUED } else { seen[o] };
                 }
@@ -181,7 +182,8 @@ impl Scratch {
             for &t in frontier.iter() {
                 state[t as usize] = FILLED;
             }
-            next.truncate(len);
+            // SAFETY: the first `len` slots were written above.
+            unsafe { next.set_len(len) };
             std::mem::swap(frontier, next);
         }
     }
