@@ -45,7 +45,9 @@ impl TexelMap {
                 let stride = w + 2;
                 for (k, row) in out.chunks_mut(w).enumerate() {
                     let at = (y0 - l0 + k + 1) * stride + 1;
-                    row.write_copy_of_slice(&scratch.img[at..at + w]);
+                    for (o, &v) in row.iter_mut().zip(&scratch.img[at..at + w]) {
+                        o.write(v);
+                    }
                 }
             });
         // SAFETY: the bands cover the rows 0..h, each written whole above.
