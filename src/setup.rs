@@ -31,6 +31,10 @@ pub struct LowSetup {
     pub(crate) covered: Vec<u32>,
     /// Per low triangle: the texels it owns.
     pub(crate) owned: Vec<u32>,
+    /// The low triangles in the order of their rectangles along a
+    /// Z-order curve over the map, so that triangles baked one after
+    /// another meet texels near each other.
+    pub(crate) order: Vec<u32>,
 }
 
 /// How many low triangles own no texel of the map, and why.
@@ -102,6 +106,28 @@ impl LowSkips {
     }
 }
 
+/// The triangles' indices sorted by the Z-order (Morton) code of their
+/// rectangles' corners; those without a rectangle last.
+fn z_order(rects: &[Option<Rect>]) -> Vec<u32> {
+    let spread = |v: u32| {
+        let mut x = u64::from(v.min(0xffff));
+        x = (x | (x << 8)) & 0x00ff_00ff;
+        x = (x | (x << 4)) & 0x0f0f_0f0f;
+        x = (x | (x << 2)) & 0x3333_3333;
+        (x | (x << 1)) & 0x5555_5555
+    };
+    let mut keyed: Vec<(u64, u32)> = rects
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let key = r.map_or(u64::MAX, |r| spread(r.x0) | (spread(r.y0) << 1));
+            (key, i as u32)
+        })
+        .collect();
+    keyed.sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
+}
+
 impl LowSetup {
     /// Projects every low triangle and computes the owner map.
     #[must_use]
@@ -115,7 +141,9 @@ impl LowSetup {
             .map(|p| p.as_ref().ok().and_then(|p| p.texel_rect(width, height)))
             .collect();
         let map = owner_map(&projections, &rects, width, height);
+        let order = z_order(&rects);
         LowSetup {
+            order,
             width,
             height,
             projections,
@@ -168,5 +196,30 @@ impl LowSetup {
     #[must_use]
     pub fn owned_texels(&self) -> u64 {
         self.owned.iter().map(|&n| n as u64).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn z_order_is_a_permutation_along_the_curve() {
+        let at = |x0: u32, y0: u32| {
+            Some(Rect {
+                x0,
+                y0,
+                x1: x0 + 1,
+                y1: y0 + 1,
+            })
+        };
+        // A 2 x 2 block of quadrants, listed out of order, and one
+        // triangle without a rectangle.
+        let rects = [at(1, 1), None, at(0, 1), at(1, 0), at(0, 0), at(9, 0)];
+        let order = z_order(&rects);
+        assert_eq!(order, vec![4, 3, 2, 0, 5, 1]);
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..rects.len() as u32).collect::<Vec<_>>());
     }
 }

@@ -127,7 +127,8 @@ pub(crate) fn bake(job: &Job<'_>) -> TexelMap {
     let done = AtomicU64::new(0);
     // Borrowed whole: the closure must capture the Sync wrapper, not its fields.
     let out = &out;
-    (0..setup.projections.len()).into_par_iter().for_each(|i| {
+    (0..setup.projections.len()).into_par_iter().for_each(|k| {
+        let i = setup.order[k] as usize;
         let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) else {
             return;
         };
