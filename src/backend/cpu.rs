@@ -66,9 +66,7 @@ pub(crate) fn bake_pair(
     let z = p.map(|q| depth(q.2, max_dist));
     // All corners in front of the near plane, or all clearly behind the far
     // one: no covered sample can have a depth in [0, 1] (see ARCHITECTURE.md).
-    if (z[0] < 0.0 && z[1] < 0.0 && z[2] < 0.0)
-        || (z[0] > 1.0 + 1e-9 && z[1] > 1.0 + 1e-9 && z[2] > 1.0 + 1e-9)
-    {
+    if (z[0] < 0.0 && z[1] < 0.0 && z[2] < 0.0) || (z[0] > FAR && z[1] > FAR && z[2] > FAR) {
         return;
     }
     if cull_backfaces && area_vector(tri).dot(lp.n) <= 0.0 {
@@ -101,6 +99,78 @@ pub(crate) fn bake_pair(
     });
 }
 
+/// Depths beyond this, at every corner, reject a pair.
+const FAR: f64 = 1.0 + 1e-9;
+
+/// The high mesh as distinct vertices (equal bits merged) and each
+/// triangle's indices into them, for the brute force: there every low
+/// triangle meets every high triangle, and almost all are rejected by where
+/// their corners lie, which [`outcodes`] then works out once per vertex
+/// rather than once per corner.
+struct Indexed {
+    /// The vertices' coordinates, a list per axis, so that the loop over
+    /// them in [`outcodes`] runs in vector registers.
+    xyz: [Vec<f32>; 3],
+    tris: Vec<[u32; 3]>,
+}
+
+impl Indexed {
+    fn new(tris: &[[[f32; 3]; 3]]) -> Indexed {
+        let mut at = std::collections::HashMap::with_capacity(tris.len());
+        let mut vertices = Vec::with_capacity(tris.len());
+        let tris = tris
+            .iter()
+            .map(|t| {
+                t.map(|p| {
+                    *at.entry(p.map(f32::to_bits)).or_insert_with(|| {
+                        vertices.push(p);
+                        (vertices.len() - 1) as u32
+                    })
+                })
+            })
+            .collect();
+        let xyz = [0, 1, 2].map(|k| vertices.iter().map(|v: &[f32; 3]| v[k]).collect());
+        Indexed { xyz, tris }
+    }
+}
+
+const BEFORE: u8 = 1;
+const BEYOND: u8 = 2;
+const LEFT: u8 = 4;
+const RIGHT: u8 = 8;
+const ABOVE: u8 = 16;
+const BELOW: u8 = 32;
+
+/// Where each vertex lies for `target`: a bit for each side of the depth
+/// range and for each side of the target's texels, a texel or more beyond
+/// them (snapping moves a corner by 1/512 texel at most). A
+/// triangle whose three corners share a bit is one [`bake_pair`] would
+/// leave before its first sample, so it need not be called: each bit is
+/// set only where `bake_pair`'s own arithmetic is sure to reject. Its
+/// depth is `(D - c) / 2D`; without the division, `D - c` (the same
+/// bits) below `-2D * 1e-300` gives a negative quotient that cannot
+/// round to zero, and above `2D (FAR + 1e-12)` one beyond `FAR` whatever
+/// the rounding of the product and the quotient.
+fn outcodes(target: &Target<'_>, xyz: &[Vec<f32>; 3], codes: &mut Vec<u8>) {
+    let (lp, r, d) = (target.lp, target.rect, target.max_dist);
+    let (x0, x1) = (f64::from(r.x0) - 0.5, f64::from(r.x1) + 0.5);
+    let (y0, y1) = (f64::from(r.y0) - 0.5, f64::from(r.y1) + 0.5);
+    let (near, far) = (-(2.0 * d) * 1e-300, (2.0 * d) * (FAR + 1e-12));
+    codes.clear();
+    codes.resize(xyz[0].len(), 0);
+    let vertices = xyz[0].iter().zip(&xyz[1]).zip(&xyz[2]);
+    for (code, ((&px, &py), &pz)) in codes.iter_mut().zip(vertices) {
+        let (x, y, c) = lp.project([px, py, pz]);
+        let t = d - c;
+        *code = u8::from(t < near) * BEFORE
+            | u8::from(t > far) * BEYOND
+            | u8::from(x < x0) * LEFT
+            | u8::from(x > x1) * RIGHT
+            | u8::from(y < y0) * ABOVE
+            | u8::from(y > y1) * BELOW;
+    }
+}
+
 /// Keeps the smallest `(z, h)` in a texel: the winner rule of SPEC 5.
 #[inline(always)]
 pub(crate) fn keep_min(depth: &mut f64, winner: &mut u32, z: f64, h: u32) {
@@ -127,33 +197,50 @@ pub(crate) fn bake(job: &Job<'_>) -> TexelMap {
     let done = AtomicU64::new(0);
     // Borrowed whole: the closure must capture the Sync wrapper, not its fields.
     let out = &out;
-    (0..setup.projections.len()).into_par_iter().for_each(|k| {
-        let i = setup.order[k] as usize;
-        let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) else {
-            return;
-        };
-        let target = Target {
-            lp,
-            i: i as u32,
-            rect,
-            width,
-            owner: &setup.owner,
-            max_dist: job.max_dist,
-            cull_backfaces: job.cull_backfaces,
-        };
-        candidates(job, lp, |tri, k| {
-            let h = job.high.ids[k as usize];
-            bake_pair(&target, tri, |t, z| {
-                // SAFETY: texel t is owned by i, and only the task of i
-                // touches it.
-                unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) }
-            });
+    let indexed = job.tree.is_none().then(|| Indexed::new(&job.high.tris));
+    (0..setup.projections.len())
+        .into_par_iter()
+        .for_each_init(Vec::new, |codes, k| {
+            let i = setup.order[k] as usize;
+            let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) else {
+                return;
+            };
+            let target = Target {
+                lp,
+                i: i as u32,
+                rect,
+                width,
+                owner: &setup.owner,
+                max_dist: job.max_dist,
+                cull_backfaces: job.cull_backfaces,
+            };
+            let pair = |tri: &[[f32; 3]; 3], k: u32| {
+                let h = job.high.ids[k as usize];
+                bake_pair(&target, tri, |t, z| {
+                    // SAFETY: texel t is owned by i, and only the task of i
+                    // touches it.
+                    unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) }
+                });
+            };
+            match &indexed {
+                Some(ix) => {
+                    outcodes(&target, &ix.xyz, codes);
+                    for (k, c) in ix.tris.iter().enumerate() {
+                        // SAFETY: every index `Indexed::new` made is below the
+                        // count of its vertices, one code each.
+                        let code = |v: u32| unsafe { *codes.get_unchecked(v as usize) };
+                        if code(c[0]) & code(c[1]) & code(c[2]) == 0 {
+                            pair(&job.high.tris[k], k as u32);
+                        }
+                    }
+                }
+                None => candidates(job, lp, pair),
+            }
+            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+            if d % 64 == 0 {
+                (job.progress)(d);
+            }
         });
-        let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-        if d % 64 == 0 {
-            (job.progress)(d);
-        }
-    });
     (job.progress)(setup.projections.len() as u64);
     TexelMap {
         width,
@@ -162,5 +249,103 @@ pub(crate) fn bake(job: &Job<'_>) -> TexelMap {
         owner: Arc::clone(&setup.owner),
         winner,
         depth: depth_buf,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::LowTri;
+
+    /// A small generator for the test's coordinates.
+    struct Rng(u64);
+
+    impl Rng {
+        fn unit(&mut self) -> f32 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            (self.0 >> 40) as f32 / (1u64 << 24) as f32
+        }
+    }
+
+    /// Every pair the brute force skips by its corners' codes is one that
+    /// `bake_pair` leaves without a sample; and it skips most of them.
+    #[test]
+    fn outcodes_skip_only_pairs_without_samples() {
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let (width, height) = (64u32, 64u32);
+        let owner = vec![0u32; (width * height) as usize];
+        let (mut skipped, mut sampled) = (0, 0);
+        for _ in 0..300 {
+            let mut p = || [rng.unit(), rng.unit(), 0.2 * rng.unit()];
+            let low = LowTri {
+                p: [p(), p(), p()],
+                uv: [[0.1, 0.1], [0.9, 0.2], [0.3, 0.8]],
+            };
+            let Ok(lp) = LowProjection::new(&low, width, height) else {
+                continue;
+            };
+            let Some(rect) = lp.texel_rect(width, height) else {
+                continue;
+            };
+            let max_dist = 0.02 + 0.1 * rng.unit() as f64;
+            let target = Target {
+                lp: &lp,
+                i: 0,
+                rect,
+                width,
+                owner: &owner,
+                max_dist,
+                cull_backfaces: false,
+            };
+            // Small high triangles near the low one and across its
+            // borders, some at exactly the heights the depth range ends at.
+            let tris: Vec<[[f32; 3]; 3]> = (0..400)
+                .map(|k| {
+                    let base = [rng.unit(), rng.unit(), 0.3 * rng.unit() - 0.05];
+                    let mut corner = |_| {
+                        let mut v = base.map(|b| b + 0.05 * (rng.unit() - 0.5));
+                        if k % 7 < 2 {
+                            // Onto the height D (depth 0) or -D (depth 1).
+                            let c = lp.project(v).2;
+                            let end = if k % 7 == 0 { max_dist } else { -max_dist };
+                            let lift = (end - c) as f32;
+                            v = std::array::from_fn(|a| v[a] + lift * lp.n[a] as f32);
+                        }
+                        v
+                    };
+                    [corner(0), corner(1), corner(2)]
+                })
+                .collect();
+            let ix = Indexed::new(&tris);
+            let mut codes = Vec::new();
+            outcodes(&target, &ix.xyz, &mut codes);
+            for (t, c) in tris.iter().zip(&ix.tris) {
+                let mut n = 0;
+                bake_pair(&target, t, |_, _| n += 1);
+                let code = codes[c[0] as usize] & codes[c[1] as usize] & codes[c[2] as usize];
+                if code != 0 {
+                    assert_eq!(n, 0, "a skipped pair has samples: {t:?}");
+                    skipped += 1;
+                } else if n > 0 {
+                    sampled += 1;
+                }
+            }
+        }
+        assert!(
+            sampled > 1000 && skipped > 5 * sampled,
+            "{skipped} {sampled}"
+        );
+    }
+
+    #[test]
+    fn indexed_merges_equal_corners_only() {
+        let a = [0.0, 1.0, 2.0];
+        let b = [0.0, 1.0, 2.5];
+        let z = [-0.0, 1.0, 2.0];
+        let ix = Indexed::new(&[[a, b, z], [b, a, a]]);
+        assert_eq!(ix.tris, vec![[0, 1, 2], [1, 0, 0]]);
+        assert_eq!(ix.xyz[2], vec![2.0, 2.5, 2.0]);
     }
 }
