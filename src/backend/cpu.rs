@@ -162,12 +162,12 @@ fn outcodes(target: &Target<'_>, xyz: &[Vec<f32>; 3], codes: &mut Vec<u8>) {
     for (code, ((&px, &py), &pz)) in codes.iter_mut().zip(vertices) {
         let (x, y, c) = lp.project([px, py, pz]);
         let t = d - c;
-        *code = u8::from(t < near) * BEFORE
-            | u8::from(t > far) * BEYOND
-            | u8::from(x < x0) * LEFT
-            | u8::from(x > x1) * RIGHT
-            | u8::from(y < y0) * ABOVE
-            | u8::from(y > y1) * BELOW;
+        *code = (u8::from(t < near) * BEFORE)
+            | (u8::from(t > far) * BEYOND)
+            | (u8::from(x < x0) * LEFT)
+            | (u8::from(x > x1) * RIGHT)
+            | (u8::from(y < y0) * ABOVE)
+            | (u8::from(y > y1) * BELOW);
     }
 }
 
