@@ -152,6 +152,24 @@ const BELOW: u8 = 32;
 /// round to zero, and above `2D (FAR + 1e-12)` one beyond `FAR` whatever
 /// the rounding of the product and the quotient.
 fn outcodes(target: &Target<'_>, xyz: &[Vec<f32>; 3], codes: &mut Vec<u8>) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2.
+        return unsafe { outcodes_avx2(target, xyz, codes) };
+    }
+    outcodes_with(target, xyz, codes);
+}
+
+/// [`outcodes`] in 256-bit vectors: the same operations on each vertex,
+/// so the same bits (no contraction into fused multiply-adds).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn outcodes_avx2(target: &Target<'_>, xyz: &[Vec<f32>; 3], codes: &mut Vec<u8>) {
+    outcodes_with(target, xyz, codes);
+}
+
+#[inline(always)]
+fn outcodes_with(target: &Target<'_>, xyz: &[Vec<f32>; 3], codes: &mut Vec<u8>) {
     let (lp, r, d) = (target.lp, target.rect, target.max_dist);
     let (x0, x1) = (f64::from(r.x0) - 0.5, f64::from(r.x1) + 0.5);
     let (y0, y1) = (f64::from(r.y0) - 0.5, f64::from(r.y1) + 0.5);
@@ -321,6 +339,10 @@ mod tests {
             let ix = Indexed::new(&tris);
             let mut codes = Vec::new();
             outcodes(&target, &ix.xyz, &mut codes);
+            // The vector path where the processor has one, and the plain.
+            let mut plain = Vec::new();
+            outcodes_with(&target, &ix.xyz, &mut plain);
+            assert_eq!(codes, plain);
             for (t, c) in tris.iter().zip(&ix.tris) {
                 let mut n = 0;
                 bake_pair(&target, t, |_, _| n += 1);
