@@ -433,10 +433,10 @@ pub fn png16_value(d: f32, max_dist: f64) -> u16 {
 /// base OpenEXR specification, so every reader takes them.
 ///
 /// The default is RLE: on the bunny at 2048 (16 rings of padding) it
-/// writes 9.9 MB in about 5 ms beyond the uncompressed 16.8 MB, where ZIP
-/// writes 9.1 MB in about 115 ms more on two cores: a map is mostly empty
-/// texels and padding, which run lengths catch. Noisy maps without empty
-/// space compress better with ZIP or PIZ.
+/// writes 9.9 MB in about 13 ms on two cores (criterion `exr_rle_2048`),
+/// where the uncompressed 16.8 MB take 3 ms and ZIP's 9.1 MB 165 ms: a
+/// map is mostly empty texels and padding, which run lengths catch. Noisy
+/// maps without empty space compress better with ZIP or PIZ.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum ExrCompression {
     /// None: the largest file, the fastest to write and read.
