@@ -40,10 +40,13 @@ def machine():
     return f"{os.cpu_count()} cores of an `{cpu}`, {mem:.0f} GiB"
 
 
-def commit():
+def commit(report):
+    """HEAD, and whether tracked files differ from it (the report this run
+    rewrites aside)."""
     out = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short=12", "HEAD"],
                          capture_output=True, text=True)
-    dirty = subprocess.run(["git", "-C", ROOT, "status", "--porcelain", "--untracked-files=no"],
+    dirty = subprocess.run(["git", "-C", ROOT, "status", "--porcelain", "--untracked-files=no",
+                            "--", ".", ":(exclude)" + os.path.relpath(os.path.abspath(report), ROOT)],
                            capture_output=True, text=True).stdout.strip()
     return out.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
 
@@ -116,7 +119,7 @@ def main():
         "# The whole process: `dispbake bake` from the outside",
         "",
         f"- Made by: `python3 benches/e2e.py --runs {a.runs} --size {a.size}{' --blender' if a.blender else ''}{' --baseline ' + base_label(a.baseline) if a.baseline else ''}`",
-        f"- Commit: {commit()}",
+        f"- Commit: {commit(a.out)}",
         f"- Machine: {machine()}",
         f"- Pair: the bunny of `tests/data` (69451 / 1698 triangles), {a.size}x{a.size}, default padding (16 rings), default outputs (EXR RLE, PNG16, JSON).",
         f"- Wall time of the process, median of {a.runs} runs after a warm-up: **{med:.0f} ms** (min {min(walls):.0f}, max {max(walls):.0f}).",
