@@ -1,10 +1,14 @@
 //! The CPU reference rasterizer (SPEC 5 and 6), with or without the tree.
 //!
-//! Low triangles are baked in parallel. Each writes only the texels it owns
-//! (the owner map says which), so no two tasks touch the same texel and the
-//! result is the same bits for any thread count. Within a
-//! texel the winner is the smallest `(z, h)`, which does not depend on the
-//! order in which candidates arrive (tree order or input order).
+//! Low triangles are baked in parallel, in the Z-order of their texels.
+//! Each writes only the texels it owns (the owner map says which), so no
+//! two tasks touch the same texel and the result is the same bits for any
+//! thread count and any order. Within a texel the winner is the smallest
+//! `(z, h)`, which does not depend on the order in which candidates arrive
+//! (tree order or input order). Without the tree every pair is looked at,
+//! through [`outcodes`]: a pair whose corners lie beyond one side of the
+//! low triangle's depth range or texels is passed over, as the exact test
+//! would pass it.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
