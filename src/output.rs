@@ -551,7 +551,6 @@ fn encode_exr_channel<T: ExrSample>(
     data: &[T],
     encoding: exr::prelude::Encoding,
 ) -> Result<Vec<u8>, String> {
-    use exr::block::chunk::{Chunk, CompressedBlock, CompressedScanLineBlock};
     use exr::block::writer::ChunksWriter;
     use exr::block::UncompressedBlock;
     use exr::prelude::*;
@@ -577,21 +576,11 @@ fn encode_exr_channel<T: ExrSample>(
                     // A scanline block spans the whole width.
                     let y = index.pixel_position.y();
                     let rows = &data[y * w..(y + index.pixel_size.height()) * w];
-                    if !rle {
-                        let data = rows.iter().flat_map(|v| v.ne_bytes()).collect();
-                        return UncompressedBlock { index, data }.compress_to_chunk(&meta.headers);
+                    if rle {
+                        return rle_chunk(index, rows, &meta.headers);
                     }
-                    let raw: Vec<u8> = rows.iter().flat_map(|v| v.le_bytes()).collect();
-                    let origin = meta.headers[index.layer].own_attributes.layer_position.y();
-                    Ok(Chunk {
-                        layer_index: index.layer,
-                        compressed_block: CompressedBlock::ScanLine(CompressedScanLineBlock {
-                            y_coordinate: i32::try_from(y)
-                                .map_err(|_| exr::error::Error::Invalid("image too tall".into()))?
-                                + origin,
-                            compressed_pixels_le: crate::exr_rle::compress(&raw).unwrap_or(raw),
-                        }),
-                    })
+                    let data = rows.iter().flat_map(|v| v.ne_bytes()).collect();
+                    UncompressedBlock { index, data }.compress_to_chunk(&meta.headers)
                 })
                 .collect();
             for (&(at, _), chunk) in part.iter().zip(chunks) {
@@ -602,6 +591,27 @@ fn encode_exr_channel<T: ExrSample>(
     })
     .map_err(|e| e.to_string())?;
     Ok(bytes.into_inner())
+}
+
+/// A scanline block under RLE, as the exr crate's `compress_to_chunk`
+/// makes it, by [`crate::exr_rle`]: the runs where they are smaller than
+/// the samples, else the samples (little-endian).
+fn rle_chunk<T: ExrSample>(
+    index: exr::block::BlockIndex,
+    rows: &[T],
+    headers: &[exr::meta::header::Header],
+) -> exr::error::Result<exr::block::chunk::Chunk> {
+    use exr::block::chunk::{Chunk, CompressedBlock, CompressedScanLineBlock};
+    let raw: Vec<u8> = rows.iter().flat_map(|v| v.le_bytes()).collect();
+    let y = i32::try_from(index.pixel_position.y())
+        .map_err(|_| exr::error::Error::Invalid("image too tall".into()))?;
+    Ok(Chunk {
+        layer_index: index.layer,
+        compressed_block: CompressedBlock::ScanLine(CompressedScanLineBlock {
+            y_coordinate: y + headers[index.layer].own_attributes.layer_position.y(),
+            compressed_pixels_le: crate::exr_rle::compress(&raw).unwrap_or(raw),
+        }),
+    })
 }
 
 /// An empty buffer for a file of about `raw` bytes of samples: room for

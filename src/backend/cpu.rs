@@ -121,19 +121,20 @@ struct Indexed {
 impl Indexed {
     fn new(tris: &[[[f32; 3]; 3]]) -> Indexed {
         let mut at = std::collections::HashMap::with_capacity(tris.len());
-        let mut vertices = Vec::with_capacity(tris.len());
+        let mut xyz: [Vec<f32>; 3] = Default::default();
         let tris = tris
             .iter()
             .map(|t| {
                 t.map(|p| {
                     *at.entry(p.map(f32::to_bits)).or_insert_with(|| {
-                        vertices.push(p);
-                        (vertices.len() - 1) as u32
+                        for (axis, v) in xyz.iter_mut().zip(p) {
+                            axis.push(v);
+                        }
+                        (xyz[0].len() - 1) as u32
                     })
                 })
             })
             .collect();
-        let xyz = [0, 1, 2].map(|k| vertices.iter().map(|v: &[f32; 3]| v[k]).collect());
         Indexed { xyz, tris }
     }
 }

@@ -4,9 +4,9 @@
 //!
 //! Anything else, and anything wrong, returns `None`, and the careful path
 //! (`obj.rs`: normalizing, a line scan that names what is wrong, then
-//! `tobj`) reads the file instead (so also a continued line, or a `vt` with
-//! its `u` alone, which normalizing rewrites); so this path never decides an error. What it reproduces
-//! of `tobj` (4.0, triangulated, single index): a new model at each `o` or
+//! `tobj`) reads the file instead, so also a continued line or a `vt` with
+//! its `u` alone (which normalizing rewrites); so this path never decides
+//! an error. What it reproduces of `tobj` (4.0, triangulated, single index): a new model at each `o` or
 //! `g` after faces; in each model one vertex per distinct (position, UV,
 //! normal) index triple, numbered by first use; polygons as fans from
 //! their first corner; UVs kept where every corner of a model has one.
@@ -98,6 +98,11 @@ fn split_blocks(text: &str) -> Vec<&str> {
 }
 
 fn read_block(text: &str) -> Option<Block> {
+    // Words are cut at ASCII white space, which for ASCII text is what
+    // `str::split_whitespace` (and `tobj`) cut at.
+    if !text.is_ascii() {
+        return None;
+    }
     // Room for what a block of a scanned mesh holds (three corners in a
     // face line of about 24 bytes or more, a position line as long), so
     // that it is seldom copied as it grows; a denser one grows as usual.
@@ -107,11 +112,6 @@ fn read_block(text: &str) -> Option<Block> {
         positions: Vec::with_capacity(text.len() / 24),
         ..Block::default()
     };
-    // Words are cut at ASCII white space, which for ASCII text is what
-    // `str::split_whitespace` (and `tobj`) cut at.
-    if !text.is_ascii() {
-        return None;
-    }
     for line in text.lines() {
         // A continued line is joined by the careful path's normalizing.
         if line.ends_with('\\') {
