@@ -19,10 +19,45 @@ const ADVISE_BYTES: usize = 4 << 20;
 /// A vector of `n` copies of `value`, filled in parallel, on huge pages
 /// where the system gives them.
 pub(crate) fn filled<T: Copy + Send + Sync>(n: usize, value: T) -> Vec<T> {
+    filled_by_chunks(n, 1 << 16, value, |_, _| ()).0
+}
+
+/// [`filled`], and more work on each chunk while it is in cache: chunk
+/// `k` (the vector's elements from `k * chunk`, `chunk` of them but the
+/// last) is filled with `value` and handed to `work(k, chunk)` by the
+/// thread that filled it. A buffer filled first and worked on in a second
+/// pass is read from memory twice. Returns the vector and what `work`
+/// returned for each chunk, in order.
+pub(crate) fn filled_by_chunks<T, R, F>(
+    n: usize,
+    chunk: usize,
+    value: T,
+    work: F,
+) -> (Vec<T>, Vec<R>)
+where
+    T: Copy + Send + Sync,
+    R: Send,
+    F: Fn(usize, &mut [T]) -> R + Sync,
+{
     let mut v = Vec::with_capacity(n);
     advise_huge_pages(&mut v);
-    v.par_extend(rayon::iter::repeat_n(value, n));
-    v
+    let results = v.spare_capacity_mut()[..n]
+        .par_chunks_mut(chunk.max(1))
+        .enumerate()
+        .map(|(k, part)| {
+            for slot in part.iter_mut() {
+                slot.write(value);
+            }
+            // SAFETY: every element of `part` was written just above, and
+            // `MaybeUninit<T>` has the layout of `T`.
+            let part = unsafe { &mut *(std::ptr::from_mut(part) as *mut [T]) };
+            work(k, part)
+        })
+        .collect();
+    // SAFETY: the chunks cover the first `n` elements, each written above
+    // (had `work` panicked, the length would have stayed 0).
+    unsafe { v.set_len(n) };
+    (v, results)
 }
 
 /// Advises the kernel to back `v`'s (untouched) capacity with huge pages.

@@ -4,8 +4,6 @@
 //! low triangles are visited in index order, so the lowest index owns a
 //! texel that several cover, whatever the thread count.
 
-use rayon::prelude::*;
-
 use crate::limits::{MAX_LOW_TRIANGLES, NONE};
 use crate::projection::{LowProjection, Skip};
 use crate::raster::Rect;
@@ -47,56 +45,51 @@ pub(crate) fn owner_map(
         }
     }
     let n = width as usize * height as usize;
-    let mut owner = crate::buffers::filled(n, NONE);
     let band_len = (BAND_ROWS * width) as usize;
     // Per band: the texels covered more than once, and (low triangle,
-    // texels covered, texels owned) for each triangle that covers any.
-    let per_band: Vec<(u64, Vec<[u32; 3]>)> = owner
-        .par_chunks_mut(band_len.max(1))
-        .zip(binned.par_iter())
-        .enumerate()
-        .map(|(b, (band, tris))| {
-            let y0 = b as u32 * BAND_ROWS;
-            let clip = Rect {
-                x0: 0,
-                y0,
-                x1: width,
-                y1: (y0 + BAND_ROWS).min(height),
+    // texels covered, texels owned) for each triangle that covers any. Each
+    // band is emptied (NONE) by the thread that scans it, in its cache.
+    let (owner, per_band) = crate::buffers::filled_by_chunks(n, band_len, NONE, |b, band| {
+        let y0 = b as u32 * BAND_ROWS;
+        let clip = Rect {
+            x0: 0,
+            y0,
+            x1: width,
+            y1: (y0 + BAND_ROWS).min(height),
+        };
+        let mut counts = Vec::new();
+        for &i in &binned[b] {
+            let (Ok(p), Some(r)) = (&projections[i as usize], rects[i as usize]) else {
+                continue;
             };
-            let mut counts = Vec::new();
-            for &i in tris {
-                let (Ok(p), Some(r)) = (&projections[i as usize], rects[i as usize]) else {
-                    continue;
-                };
-                let Some(r) = r.intersect(&clip) else {
-                    continue;
-                };
-                let (mut covered, mut owned) = (0u32, 0u32);
-                p.setup.scan(&r, |x, y, _| {
-                    let t = ((y - y0) * width + x) as usize;
-                    covered += 1;
-                    if band[t] == NONE {
-                        band[t] = i;
-                        owned += 1;
-                    } else {
-                        band[t] |= TWICE;
-                    }
-                });
-                if covered > 0 {
-                    counts.push([i, covered, owned]);
+            let Some(r) = r.intersect(&clip) else {
+                continue;
+            };
+            let (mut covered, mut owned) = (0u32, 0u32);
+            p.setup.scan(&r, |x, y, _| {
+                let t = ((y - y0) * width + x) as usize;
+                covered += 1;
+                if band[t] == NONE {
+                    band[t] = i;
+                    owned += 1;
+                } else {
+                    band[t] |= TWICE;
                 }
+            });
+            if covered > 0 {
+                counts.push([i, covered, owned]);
             }
-            // Count and clear the marks.
-            let mut twice = 0;
-            for o in band.iter_mut() {
-                if *o != NONE && *o & TWICE != 0 {
-                    twice += 1;
-                    *o &= !TWICE;
-                }
+        }
+        // Count and clear the marks.
+        let mut twice = 0u64;
+        for o in band.iter_mut() {
+            if *o != NONE && *o & TWICE != 0 {
+                twice += 1;
+                *o &= !TWICE;
             }
-            (twice, counts)
-        })
-        .collect();
+        }
+        (twice, counts)
+    });
     let mut map = OwnerMap {
         owner,
         overlap: 0,
