@@ -191,14 +191,19 @@ impl Scratch {
     }
 
     /// The empty texels with a filled 8-neighbour, in row-major order,
-    /// marked QUEUED, into `frontier`. By rows: a texel's neighbourhood
-    /// holds a filled texel when a column of three beside it or under it
-    /// does, which the compiler turns into byte-wide vector work.
+    /// marked QUEUED, into `frontier`. By rows, in byte-wide vector work:
+    /// a texel's neighbourhood holds a filled texel when a column of three
+    /// beside it or under it does; the row's frontier texels are flagged,
+    /// and the flags read eight at a time, most of them none.
     fn first_frontier(&mut self) {
         let (stride, state) = (self.stride, &mut self.state);
         let rows = state.len() / stride;
         self.frontier.clear();
         let mut column = vec![0u8; stride];
+        // Flags for the texels 1..stride - 1 of a row, and room to read
+        // them eight at a time.
+        let inner = stride - 2;
+        let mut flags = vec![0u8; inner.next_multiple_of(8)];
         for y in 1..rows.saturating_sub(1) {
             let [above, row, below] =
                 [y - 1, y, y + 1].map(|r| &state[r * stride..(r + 1) * stride]);
@@ -207,10 +212,18 @@ impl Scratch {
                     | (row[x] == FILLED) as u8
                     | (below[x] == FILLED) as u8;
             }
-            for x in 1..stride - 1 {
-                let near = column[x - 1] | column[x] | column[x + 1];
-                if near != 0 && row[x] == EMPTY {
-                    self.frontier.push((y * stride + x) as u32);
+            let (left, centre, right) = (&column[..inner], &column[1..=inner], &column[2..]);
+            for (x, flag) in flags[..inner].iter_mut().enumerate() {
+                *flag = (left[x] | centre[x] | right[x]) & u8::from(row[x + 1] == EMPTY);
+            }
+            for (k, word) in flags.chunks_exact(8).enumerate() {
+                if u64::from_le_bytes(word.try_into().unwrap()) == 0 {
+                    continue;
+                }
+                for (j, &flag) in word.iter().enumerate() {
+                    if flag != 0 {
+                        self.frontier.push((y * stride + 1 + 8 * k + j) as u32);
+                    }
                 }
             }
         }
