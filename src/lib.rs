@@ -45,6 +45,7 @@ mod map;
 mod output;
 mod owner;
 mod page;
+mod png16;
 mod projection;
 mod quality;
 mod raster;

@@ -640,12 +640,40 @@ fn output_buffer(raw: usize) -> Vec<u8> {
 /// # Errors
 /// When the encoder fails.
 pub fn encode_png16(width: u32, height: u32, data: &[u16]) -> Result<Vec<u8>, String> {
-    let samples: Vec<u8> = data.iter().flat_map(|v| v.to_ne_bytes()).collect();
-    encode_png16_samples(width, height, &samples)
+    if data.len() != width as usize * height as usize {
+        return Err("buffer size does not match the image".into());
+    }
+    let row = (width as usize).max(1);
+    encode_png16_rows(width, height, |y, out| {
+        for (o, v) in out.chunks_exact_mut(2).zip(&data[y * row..(y + 1) * row]) {
+            o.copy_from_slice(&v.to_be_bytes());
+        }
+    })
 }
 
-/// [`encode_png16`] of samples already as native-endian bytes (what the
-/// encoder takes; it writes them big-endian).
+/// A 16-bit greyscale PNG whose row `y` of big-endian samples
+/// `row_at(y, out)` writes: in parallel by bands of rows (`png16.rs`), the
+/// same file as the crate's encoder, which is left the cases that one does
+/// not cover.
+fn encode_png16_rows<F>(width: u32, height: u32, row_at: F) -> Result<Vec<u8>, String>
+where
+    F: Fn(usize, &mut [u8]) + Sync,
+{
+    if let Some(bytes) = crate::png16::encode(width, height, &row_at) {
+        return Ok(bytes);
+    }
+    let row = 2 * width as usize;
+    let mut native = vec![0u8; row * height as usize];
+    for (y, out) in native.chunks_exact_mut(row.max(1)).enumerate() {
+        row_at(y, out);
+        for pair in out.chunks_exact_mut(2) {
+            let v = u16::from_be_bytes([pair[0], pair[1]]);
+            pair.copy_from_slice(&v.to_ne_bytes());
+        }
+    }
+    encode_png16_samples(width, height, &native)
+}
+
 fn encode_png16_samples(width: u32, height: u32, samples: &[u8]) -> Result<Vec<u8>, String> {
     use image::ImageEncoder;
     if samples.len() != 2 * width as usize * height as usize {
@@ -894,17 +922,14 @@ pub fn bake_outputs(
         (
             "displacement.png",
             Box::new(move || {
-                let mut samples = vec![0u8; 2 * padded.len()];
-                let row = 2 * (w as usize).max(1);
-                samples
-                    .par_chunks_mut(row)
-                    .zip(padded.par_chunks(row / 2))
-                    .for_each(|(out, row)| {
-                        for (o, &d) in out.chunks_exact_mut(2).zip(row) {
-                            o.copy_from_slice(&png16_value(d, map.max_dist).to_ne_bytes());
-                        }
-                    });
-                encode_png16_samples(w, h, &samples)
+                // Each row's samples are made where the row is coded.
+                let row = (w as usize).max(1);
+                encode_png16_rows(w, h, |y, out| {
+                    let values = &padded[y * row..(y + 1) * row];
+                    for (o, &d) in out.chunks_exact_mut(2).zip(values) {
+                        o.copy_from_slice(&png16_value(d, map.max_dist).to_be_bytes());
+                    }
+                })
             }),
         ),
     ];
