@@ -345,25 +345,15 @@ mod tests {
         bytes
     }
 
-    struct Rng(u64);
-
-    impl Rng {
-        fn next(&mut self) -> u64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            self.0
-        }
-    }
-
     /// Smooth fields with flat stretches (long zero runs after the filter,
-    /// across words and rows), noise, and sizes around the band's rows.
+    /// across words and rows), noise, a noisy gradient (the Paeth filter's
+    /// ties), and sizes around the band's rows.
     #[test]
     fn encodes_as_the_crates_do() {
-        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let mut rng = crate::samples::Rng::new(0x2545_f491_4f6c_dd1d);
         let mut coded = 0;
         for (w, h) in [(1, 1), (3, 2), (7, 65), (64, 64), (130, 129), (257, 200)] {
-            for kind in 0..4 {
+            for kind in 0..5 {
                 let samples: Vec<u8> = (0..w * h)
                     .flat_map(|i| {
                         let (x, y) = (i % w, i / w);
@@ -372,7 +362,10 @@ mod tests {
                             1 => ((x * 37 + y * 11) % 65536) as u16,
                             2 if (x / 9 + y / 5) % 3 == 0 => 40000,
                             2 => (x * y % 700) as u16,
-                            _ => rng.next() as u16 >> (rng.next() % 16),
+                            3 => rng.next_u64() as u16 >> (rng.next_u64() % 16),
+                            // A gradient with a little noise: small
+                            // residuals, and the filter's ties.
+                            _ => ((x * 37 + y * 11) % 60000 + rng.next_u64() as usize % 7) as u16,
                         };
                         v.to_be_bytes()
                     })
@@ -393,7 +386,7 @@ mod tests {
                 }
             }
         }
-        assert!(coded >= 12, "only {coded} images were coded");
+        assert!(coded >= 16, "only {coded} images were coded");
     }
 
     #[test]
