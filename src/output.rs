@@ -326,6 +326,29 @@ mod tests {
         );
     }
 
+    /// Every PNG16 reads back as its samples: those `png16.rs` codes and
+    /// those it leaves to the crate (a tiny image, noise).
+    #[test]
+    fn png16_files_read_back_as_their_samples() {
+        let mut rng = crate::samples::Rng::new(7);
+        for (w, h, noise) in [(1u32, 1u32, false), (70, 130, false), (70, 130, true)] {
+            let data: Vec<u16> = (0..w * h)
+                .map(|i| {
+                    if noise {
+                        rng.next_u64() as u16
+                    } else {
+                        (i * 41 % 65536) as u16
+                    }
+                })
+                .collect();
+            let png = encode_png16(w, h, &data).unwrap();
+            let back = image::load_from_memory(&png).unwrap().into_luma16();
+            assert_eq!(back.dimensions(), (w, h));
+            assert!(back.as_raw() == &data, "{w}x{h}, noise {noise}");
+        }
+        assert!(encode_png16(3, 3, &[0; 8]).is_err());
+    }
+
     #[test]
     fn png16_value_rounds_as_the_formula_does() {
         let formula = |d: f32, m: f64| {
