@@ -699,7 +699,11 @@ where
 
 /// The crate's encoder on samples as native-endian bytes (what it takes;
 /// it writes them big-endian): the cases `png16.rs` leaves to it.
-fn encode_png16_samples(width: u32, height: u32, samples: &[u8]) -> Result<Vec<u8>, String> {
+pub(crate) fn encode_png16_samples(
+    width: u32,
+    height: u32,
+    samples: &[u8],
+) -> Result<Vec<u8>, String> {
     use image::ImageEncoder;
     if samples.len() != 2 * width as usize * height as usize {
         return Err("buffer size does not match the image".into());

@@ -231,11 +231,12 @@ fn adler_join(first: u32, second: u32, len: usize) -> u32 {
     ((b << 16) | a) as u32
 }
 
-/// The zlib stream of the Paeth-filtered rows of a `width` x `height`
-/// grey image whose row `y` of big-endian 16-bit samples `row_at(y, out)`
-/// writes, as `fdeflate` writes it; `None` where that would be larger than
-/// storing the rows, where the crate's encoder stores them instead.
-fn zlib_rows<F>(width: usize, height: usize, row_at: &F) -> Option<Vec<u8>>
+/// `out` and after it the zlib stream of the Paeth-filtered rows of a
+/// `width` x `height` grey image whose row `y` of big-endian 16-bit
+/// samples `row_at(y, out)` writes, as `fdeflate` writes it; `None` where
+/// that would be larger than storing the rows, where the crate's encoder
+/// stores them instead.
+fn zlib_rows<F>(width: usize, height: usize, row_at: &F, out: Vec<u8>) -> Option<Vec<u8>>
 where
     F: Fn(usize, &mut [u8]) + Sync,
 {
@@ -263,7 +264,11 @@ where
             (bits, adler.finish())
         })
         .collect();
-    let mut stream = Bits::default();
+    let start = out.len();
+    let mut stream = Bits {
+        bytes: out,
+        ..Bits::default()
+    };
     stream
         .bytes
         .reserve(bands.iter().map(|(b, _)| b.bytes.len() + 8).sum::<usize>() + 64);
@@ -280,18 +285,25 @@ where
     bytes.extend_from_slice(&adler.to_be_bytes());
     let raw = (row + 1) * height;
     let stored = raw.saturating_sub(1) / 65535 * (65535 + 5) + (raw % 65535 + 5) + 6;
-    (bytes.len() <= stored).then_some(bytes)
+    (bytes.len() - start <= stored).then_some(bytes)
 }
 
 /// A PNG chunk: length, type, data and CRC.
 fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
-    out.extend_from_slice(&(data.len() as u32).to_be_bytes());
+    let start = out.len();
+    out.extend_from_slice(&[0; 4]);
     out.extend_from_slice(kind);
     out.extend_from_slice(data);
-    let mut crc = crc32fast::Hasher::new();
-    crc.update(kind);
-    crc.update(data);
-    out.extend_from_slice(&crc.finalize().to_be_bytes());
+    close_chunk(out, start);
+}
+
+/// Ends the chunk begun at `start` (its length's place, its type, and its
+/// data written after them): its length, and its CRC after it.
+fn close_chunk(out: &mut Vec<u8>, start: usize) {
+    let len = (out.len() - start - 8) as u32;
+    out[start..start + 4].copy_from_slice(&len.to_be_bytes());
+    let crc = crc32fast::hash(&out[start + 4..]);
+    out.extend_from_slice(&crc.to_be_bytes());
 }
 
 /// The PNG of a `width` x `height` grey image whose row `y` of big-endian
@@ -307,18 +319,21 @@ where
     if w == 0 || h == 0 {
         return None;
     }
-    let idat = zlib_rows(w, h, &row_at)?;
-    if idat.len() > (u32::MAX >> 1) as usize {
-        return None;
-    }
     let mut ihdr = Vec::with_capacity(13);
     ihdr.extend_from_slice(&width.to_be_bytes());
     ihdr.extend_from_slice(&height.to_be_bytes());
     ihdr.extend_from_slice(&[16, 0, 0, 0, 0]);
-    let mut out = Vec::with_capacity(idat.len() + 64);
-    out.extend_from_slice(b"\x89PNG\r\n\x1a\n");
+    let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
     chunk(&mut out, b"IHDR", &ihdr);
-    chunk(&mut out, b"IDAT", &idat);
+    // The zlib stream is coded in place, as the IDAT chunk's data.
+    let start = out.len();
+    out.extend_from_slice(&[0, 0, 0, 0]);
+    out.extend_from_slice(b"IDAT");
+    let mut out = zlib_rows(w, h, &row_at, out)?;
+    if out.len() - start - 8 > (u32::MAX >> 1) as usize {
+        return None;
+    }
+    close_chunk(&mut out, start);
     chunk(&mut out, b"IEND", &[]);
     Some(out)
 }
@@ -327,22 +342,14 @@ where
 mod tests {
     use super::*;
 
-    /// The crate's file for the same samples.
+    /// The crate's file for the same samples, with the settings the
+    /// program gives it.
     fn crates_png(width: u32, height: u32, samples_be: &[u8]) -> Vec<u8> {
-        use image::ImageEncoder;
         let native: Vec<u8> = samples_be
             .chunks_exact(2)
             .flat_map(|b| u16::from_be_bytes([b[0], b[1]]).to_ne_bytes())
             .collect();
-        let mut bytes = Vec::new();
-        image::codecs::png::PngEncoder::new_with_quality(
-            &mut bytes,
-            image::codecs::png::CompressionType::Fast,
-            image::codecs::png::FilterType::Paeth,
-        )
-        .write_image(&native, width, height, image::ExtendedColorType::L16)
-        .unwrap();
-        bytes
+        crate::output::encode_png16_samples(width, height, &native).unwrap()
     }
 
     /// Smooth fields with flat stretches (long zero runs after the filter,
