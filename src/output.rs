@@ -18,12 +18,12 @@ impl TexelMap {
     /// its filled 8-neighbours. Owned texels are never changed; misses keep
     /// 0 and are not spread.
     ///
-    /// Each pass visits only its frontier (see `Scratch::pad`). The map is
-    /// padded in bands of rows, in parallel: each band pads a
-    /// copy of itself and of `passes` rows on either side (a pass reaches
-    /// one row further, so what the copy lacks beyond its edge reaches no
-    /// row of the band), read from the map and small enough to stay in a
-    /// core's cache, in buffers each thread reuses.
+    /// Each pass finds its frontier in bit masks, 64 texels a word (see
+    /// `Scratch::pad`). The map is padded in bands of rows, in parallel:
+    /// each band pads a copy of itself and of `passes` rows on either side
+    /// (a pass reaches one row further, so what the copy lacks beyond its
+    /// edge reaches no row of the band), read from the map and small enough
+    /// to stay in cache (about 3 MB at 2048), in buffers each thread reuses.
     #[must_use]
     pub fn padded(&self, passes: u32) -> Vec<f32> {
         let (w, h) = (self.width as usize, self.height as usize);
@@ -45,7 +45,7 @@ impl TexelMap {
                 let stride = w + 2;
                 for (k, row) in out.chunks_mut(w).enumerate() {
                     let at = (y0 - l0 + k + 1) * stride + 1;
-                    for (o, &v) in row.iter_mut().zip(&scratch.img[at..at + w]) {
+                    for (o, &v) in row.iter_mut().zip(&scratch.vals[at..at + w]) {
                         o.write(v);
                     }
                 }
@@ -55,182 +55,295 @@ impl TexelMap {
         out
     }
 
-    /// Rows `rows` of the unpadded displacement image and their padding
-    /// states into `scratch`, with a border of one [`OUTSIDE`] texel all
-    /// round, so that every texel of the copy has its eight neighbours.
+    /// Rows `rows` of the unpadded displacement image into `scratch`, with
+    /// a border of one unfilled, never empty texel all round, so that every
+    /// texel of the copy has its eight neighbours; and which of its texels
+    /// are filled (hit) and empty (unowned).
     fn band_into(&self, scratch: &mut Scratch, rows: std::ops::Range<usize>) {
         let w = self.width as usize;
         let stride = w + 2;
+        let words = stride / 64 + 2;
         let n = stride * (rows.len() + 2);
         scratch.stride = stride;
-        // Every texel of the copy is written below, the border included, so
-        // what the buffers held from the last band is left to be overwritten.
-        scratch.img.resize(n, 0.0);
-        scratch.state.resize(n, OUTSIDE);
+        scratch.words = words;
+        // Every value and flag of the copy is written below, the border
+        // included, so what the buffers held from the last band is left to
+        // be overwritten; the masks are cleared (a few kB).
+        scratch.vals.resize(n, 0.0);
+        // Room to read any texel's three neighbours of a row as a `u32`.
+        scratch.hit.resize(n + 4, 0);
         for edge in [0..stride, n - stride..n] {
-            scratch.img[edge.clone()].fill(0.0);
-            scratch.state[edge].fill(OUTSIDE);
+            scratch.vals[edge.clone()].fill(0.0);
+            scratch.hit[edge].fill(0);
         }
+        let masks = words * (rows.len() + 2);
+        for mask in [&mut scratch.filled, &mut scratch.empty, &mut scratch.fresh] {
+            mask.clear();
+            mask.resize(masks, 0);
+        }
+        // A row's empty flags, a byte a column of the copy, in 64-byte
+        // words; the columns outside the map stay 0.
+        let mut empty = vec![0u8; 64 * words];
+        let max_dist = self.max_dist;
         for (k, y) in rows.enumerate() {
-            let at = (k + 1) * stride + 1;
-            for side in [at - 1, at + w] {
-                scratch.img[side] = 0.0;
-                scratch.state[side] = OUTSIDE;
-            }
+            let at = (k + 1) * stride;
             let span = y * w..(y + 1) * w;
-            let (winner, owner) = (&self.winner[span.clone()], &self.owner[span.clone()]);
-            let depth = &self.depth[span];
-            let img = &mut scratch.img[at..at + w];
-            let state = &mut scratch.state[at..at + w];
-            for x in 0..w {
-                // Selects, not branches: hits and misses interleave.
-                let hit = winner[x] != NONE;
-                let d = displacement(depth[x], self.max_dist) as f32;
-                img[x] = if hit { d } else { 0.0 };
-                let owned = if owner[x] != NONE { OWNED } else { EMPTY };
-                state[x] = if hit { FILLED } else { owned };
-            }
+            let vals = &mut scratch.vals[at..at + stride];
+            let hit = &mut scratch.hit[at..at + stride];
+            (vals[0], vals[w + 1], hit[0], hit[w + 1]) = (0.0, 0.0, 0, 0);
+            band_row(
+                Row {
+                    winner: &self.winner[span.clone()],
+                    owner: &self.owner[span.clone()],
+                    depth: &self.depth[span],
+                    max_dist,
+                },
+                &mut vals[1..=w],
+                &mut hit[1..=w],
+                &mut empty[1..=w],
+            );
+            let row = (k + 1) * words..(k + 2) * words;
+            pack_bits(
+                &scratch.hit[at..at + stride],
+                &mut scratch.filled[row.clone()],
+            );
+            pack_bits(&empty, &mut scratch.empty[row]);
         }
     }
 }
 
-/// A band of [`TexelMap::padded`] and the frontiers of its passes, kept
-/// by a thread from one band to the next.
+/// One row of a map, as [`TexelMap::band_into`] reads it.
+#[derive(Clone, Copy)]
+struct Row<'a> {
+    winner: &'a [u32],
+    owner: &'a [u32],
+    depth: &'a [f64],
+    max_dist: f64,
+}
+
+/// A row's values (0 where not filled) and its filled and empty flags.
+fn band_row(row: Row<'_>, vals: &mut [f32], hit: &mut [u8], empty: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2.
+        return unsafe { band_row_avx2(row, vals, hit, empty) };
+    }
+    band_row_with(row, vals, hit, empty);
+}
+
+/// [`band_row`] in 256-bit vectors: the same operations on each texel, so
+/// the same bits (no contraction into fused multiply-adds).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn band_row_avx2(row: Row<'_>, vals: &mut [f32], hit: &mut [u8], empty: &mut [u8]) {
+    band_row_with(row, vals, hit, empty);
+}
+
+#[inline(always)]
+fn band_row_with(row: Row<'_>, vals: &mut [f32], hit: &mut [u8], empty: &mut [u8]) {
+    let n = vals.len();
+    let (winner, owner, depth) = (&row.winner[..n], &row.owner[..n], &row.depth[..n]);
+    let (hit, empty) = (&mut hit[..n], &mut empty[..n]);
+    for x in 0..n {
+        // Masks, not branches: hits and misses interleave.
+        let filled = winner[x] != NONE;
+        let d = displacement(depth[x], row.max_dist) as f32;
+        vals[x] = f32::from_bits(d.to_bits() & u32::from(filled).wrapping_neg());
+        hit[x] = u8::from(filled);
+        empty[x] = u8::from(!filled & (owner[x] == NONE));
+    }
+}
+
+/// Bytes of 0 or 1 into bits, the first byte the lowest bit; a last
+/// partial word is packed as if 0 followed.
+fn pack_bits(bytes: &[u8], words: &mut [u64]) {
+    let whole = bytes.len() / 64;
+    for (word, chunk) in words.iter_mut().zip(bytes.chunks_exact(64)) {
+        *word = pack_64(chunk.try_into().unwrap());
+    }
+    let rest = &bytes[64 * whole..];
+    if !rest.is_empty() {
+        let mut last = [0u8; 64];
+        last[..rest.len()].copy_from_slice(rest);
+        words[whole] = pack_64(&last);
+    }
+}
+
+/// 64 bytes of 0 or 1 as the bits of a word.
+#[inline]
+fn pack_64(bytes: &[u8; 64]) -> u64 {
+    let mut bits = 0u64;
+    for (k, eight) in bytes.chunks_exact(8).enumerate() {
+        let v = u64::from_le_bytes(eight.try_into().unwrap());
+        // Byte i's low bit lands at bit 56 + i; the other products fall
+        // below bit 56 without carries, or beyond bit 63.
+        bits |= (v.wrapping_mul(0x0102_0408_1020_4080) >> 56) << (8 * k);
+    }
+    bits
+}
+
+/// A band of [`TexelMap::padded`] and its masks, kept by a thread from one
+/// band to the next. Column `j` of a row of the copy is bit `j % 64` of
+/// word `j / 64` of the row's `words` in each mask.
 #[derive(Default)]
 struct Scratch {
     stride: usize,
-    img: Vec<f32>,
-    state: Vec<u8>,
+    words: usize,
+    /// The values, 0 where not filled.
+    vals: Vec<f32>,
+    /// 1 where filled before the pass under way, else 0: a byte a texel.
+    hit: Vec<u8>,
+    /// The same as bits.
+    filled: Vec<u64>,
+    /// Neither owned nor filled yet: what padding may fill.
+    empty: Vec<u64>,
+    /// The frontier of the pass under way, as bits
+    fresh: Vec<u64>,
+    /// and as texels.
     frontier: Vec<u32>,
-    next: Vec<u32>,
+    /// The frontier's means.
+    means: Vec<f32>,
 }
 
-const EMPTY: u8 = 0;
-const FILLED: u8 = 1;
-const OWNED: u8 = 2;
-const QUEUED: u8 = 3;
-/// Beyond the map: never filled, never queued.
-const OUTSIDE: u8 = 4;
-/// Filled by the pass under way: not yet a neighbour to take the mean of.
-const NEW: u8 = 5;
-
 /// Rows of a band of [`TexelMap::padded`], at least: with 16 passes a
-/// band and its copied neighbours are 96 rows, under 1 MB at 2048.
+/// band and its copied neighbours are 288 rows, about 3 MB at 2048.
 const PAD_BAND_ROWS: usize = 256;
 
 impl Scratch {
-    /// `passes` rings of padding on the band, one frontier at a time: the
-    /// empty texels next to a filled one are exactly those the pass fills,
-    /// and the next frontier is the empty neighbours of what it filled, so
-    /// the work is the rings' area, not the map's. Each mean sums the
-    /// neighbours filled before the pass in a fixed order, so the values
-    /// do not depend on the order texels are visited in. The inner loops
-    /// select rather than branch: whether a neighbour is filled is a coin
-    /// toss along a ring.
+    /// `passes` rings of padding on the band. A pass's frontier, the empty
+    /// texels with a filled 8-neighbour, is the filled mask spread by one
+    /// texel each way and kept where empty, 64 texels a word; each of its
+    /// texels takes the mean of its neighbours filled before the pass, in
+    /// a fixed order (rows above first, left to right), so the values do
+    /// not depend on the order texels are visited in. The means are written
+    /// and the masks moved on after the whole pass.
     fn pad(&mut self, passes: u32) {
-        let stride = self.stride;
-        // The eight neighbours in a window from the texel above-left of a
-        // texel to the one below-right: rows above first, left to right,
-        // the order the means sum in.
-        let offsets = [
-            0,
-            1,
-            2,
-            stride,
-            stride + 2,
-            2 * stride,
-            2 * stride + 1,
-            2 * stride + 2,
-        ];
-        self.first_frontier();
-        let Scratch {
-            img,
-            state,
-            frontier,
-            next,
-            ..
-        } = self;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("popcnt") {
+            // SAFETY: the processor counts bits in one instruction.
+            return unsafe { self.pad_popcnt(passes) };
+        }
+        self.pad_with(passes);
+    }
+
+    /// [`Scratch::pad`] with the bit count in one instruction (the
+    /// baseline x86-64 has none, and counts in a dozen): the same bits.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "popcnt")]
+    unsafe fn pad_popcnt(&mut self, passes: u32) {
+        self.pad_with(passes);
+    }
+
+    #[inline(always)]
+    fn pad_with(&mut self, passes: u32) {
+        let (stride, words) = (self.stride, self.words);
+        let rows = self.vals.len() / stride;
+        // Rows of the copy that can hold a frontier: those beside a row
+        // that changed in the last pass (at first, every row).
+        let (mut lo, mut hi) = (1, rows - 1);
         for _ in 0..passes {
-            if frontier.is_empty() {
+            self.frontier.clear();
+            let (mut first, mut last) = (usize::MAX, 0);
+            for y in lo..hi {
+                if self.frontier_row(y) {
+                    first = first.min(y);
+                    last = y;
+                }
+            }
+            if self.frontier.is_empty() {
                 break;
             }
-            // Room for eight neighbours a texel, not cleared: each slot is
-            // written before `len` passes it.
-            next.clear();
-            next.reserve(8 * frontier.len());
-            let slots = next.spare_capacity_mut();
-            let mut len = 0;
-            for &t in frontier.iter() {
-                let corner = t as usize - stride - 1;
-                let window = corner..=corner + 2 * stride + 2;
-                let (values, seen) = (&img[window.clone()], &mut state[window]);
-                let (mut sum, mut n) = (0.0f64, 0u32);
-                for o in offsets {
-                    // Filled before this pass: this pass's texels are NEW.
-                    let filled = seen[o] == FILLED;
-                    let more = sum + values[o] as f64;
-                    sum = if filled { more } else { sum };
-                    n += filled as u32;
-                }
-                seen[stride + 1] = NEW;
-                for o in offsets {
-                    let empty = seen[o] == EMPTY;
-                    slots[len].write((corner + o) as u32);
-                    len += empty as usize;
-                    seen[o] = if empty { QUEUED } else { seen[o] };
-                }
-                img[t as usize] = (sum / n as f64) as f32;
+            let (vals, hit) = (&self.vals, &self.hit);
+            self.means.resize(self.frontier.len(), 0.0);
+            for (mean, &t) in self.means.iter_mut().zip(&self.frontier) {
+                let t = t as usize;
+                let n = neighbour_count(hit, t, stride);
+                *mean = (neighbour_sum(vals, t, stride) / f64::from(n)) as f32;
             }
-            for &t in frontier.iter() {
-                state[t as usize] = FILLED;
+            for (&t, &v) in self.frontier.iter().zip(&self.means) {
+                self.vals[t as usize] = v;
+                self.hit[t as usize] = 1;
             }
-            // SAFETY: the first `len` slots were written above.
-            unsafe { next.set_len(len) };
-            std::mem::swap(frontier, next);
+            let changed = first * words..(last + 1) * words;
+            for ((f, e), new) in self.filled[changed.clone()]
+                .iter_mut()
+                .zip(&mut self.empty[changed.clone()])
+                .zip(&self.fresh[changed])
+            {
+                *f |= *new;
+                *e &= !*new;
+            }
+            (lo, hi) = (first.max(2) - 1, (last + 2).min(rows - 1));
         }
     }
 
-    /// The empty texels with a filled 8-neighbour, in row-major order,
-    /// marked QUEUED, into `frontier`. By rows, in byte-wide vector work:
-    /// a texel's neighbourhood holds a filled texel when a column of three
-    /// beside it or under it does; the row's frontier texels are flagged,
-    /// and the flags read eight at a time, most of them none.
-    fn first_frontier(&mut self) {
-        let (stride, state) = (self.stride, &mut self.state);
-        let rows = state.len() / stride;
-        self.frontier.clear();
-        let mut column = vec![0u8; stride];
-        // Flags for the texels 1..stride - 1 of a row, and room to read
-        // them eight at a time.
-        let inner = stride - 2;
-        let mut flags = vec![0u8; inner.next_multiple_of(8)];
-        for y in 1..rows.saturating_sub(1) {
-            let [above, row, below] =
-                [y - 1, y, y + 1].map(|r| &state[r * stride..(r + 1) * stride]);
-            for x in 0..stride {
-                column[x] = (above[x] == FILLED) as u8
-                    | (row[x] == FILLED) as u8
-                    | (below[x] == FILLED) as u8;
-            }
-            let (left, centre, right) = (&column[..inner], &column[1..=inner], &column[2..]);
-            for (x, flag) in flags[..inner].iter_mut().enumerate() {
-                *flag = (left[x] | centre[x] | right[x]) & u8::from(row[x + 1] == EMPTY);
-            }
-            for (k, word) in flags.chunks_exact(8).enumerate() {
-                if u64::from_le_bytes(word.try_into().unwrap()) == 0 {
-                    continue;
+    /// Row `y`'s frontier into `fresh` and onto `frontier`; whether it has
+    /// any.
+    #[inline(always)]
+    fn frontier_row(&mut self, y: usize) -> bool {
+        let (stride, words) = (self.stride, self.words);
+        let row = |r: usize| r * words..(r + 1) * words;
+        let filled = &self.filled;
+        let (up, mid, down) = (&filled[row(y - 1)], &filled[row(y)], &filled[row(y + 1)]);
+        let empty = &self.empty[row(y)];
+        let fresh = &mut self.fresh[row(y)];
+        let spread = |i: usize| up[i] | mid[i] | down[i];
+        // A row's texels, and eight slots beyond them: the texels of a word
+        // are written eight at a time whether there are so many or not.
+        self.frontier.reserve(64 * words + 8);
+        let start = self.frontier.len();
+        let slots = &mut self.frontier.spare_capacity_mut()[..64 * words + 8];
+        let mut len = 0;
+        let (mut before, mut here) = (0u64, spread(0));
+        for i in 0..words {
+            let after = if i + 1 < words { spread(i + 1) } else { 0 };
+            let near = here | here << 1 | here >> 1 | before >> 63 | after << 63;
+            let mut bits = near & empty[i];
+            fresh[i] = bits;
+            let (count, base) = (bits.count_ones() as usize, (y * stride + 64 * i) as u32);
+            let mut k = 0;
+            while k < count {
+                for slot in &mut slots[len + k..len + k + 8] {
+                    slot.write(base + bits.trailing_zeros());
+                    bits &= bits.wrapping_sub(1);
                 }
-                for (j, &flag) in word.iter().enumerate() {
-                    if flag != 0 {
-                        self.frontier.push((y * stride + 1 + 8 * k + j) as u32);
-                    }
-                }
+                k += 8;
             }
+            len += count;
+            (before, here) = (here, after);
         }
-        for &t in &self.frontier {
-            state[t as usize] = QUEUED;
-        }
+        // SAFETY: the first `len` slots were written above.
+        unsafe { self.frontier.set_len(start + len) };
+        len != 0
     }
+}
+
+/// How many of texel `t`'s eight neighbours are filled, from the bytes of
+/// 0 or 1 `hit`, three of a row at a time.
+#[inline(always)]
+fn neighbour_count(hit: &[u8], t: usize, stride: usize) -> u32 {
+    let three = |at: usize| u32::from_le_bytes(hit[at..at + 4].try_into().unwrap());
+    (three(t - stride - 1) & 0x01_01_01).count_ones()
+        + (three(t - 1) & 0x01_00_01).count_ones()
+        + (three(t + stride - 1) & 0x01_01_01).count_ones()
+}
+
+/// The sum of texel `t`'s eight neighbours in `vals`, rows above first,
+/// left to right. The unfilled hold +0.0, and adding +0.0 changes no sum
+/// that starts at +0.0 (such a sum is never -0.0), so this is the sum of
+/// the filled neighbours alone, bit for bit.
+#[inline(always)]
+fn neighbour_sum(vals: &[f32], t: usize, stride: usize) -> f64 {
+    let up: [f32; 3] = vals[t - stride - 1..t - stride + 2].try_into().unwrap();
+    let mid: [f32; 3] = vals[t - 1..t + 2].try_into().unwrap();
+    let down: [f32; 3] = vals[t + stride - 1..t + stride + 2].try_into().unwrap();
+    let mut sum = 0.0f64;
+    for v in [
+        up[0], up[1], up[2], mid[0], mid[2], down[0], down[1], down[2],
+    ] {
+        sum += f64::from(v);
+    }
+    sum
 }
 
 #[cfg(test)]
@@ -425,8 +538,13 @@ mod tests {
         let (high, low) = crate::samples::random_pair(9, 12, 300);
         let pair = crate::Pair::new(&high, &low).unwrap();
         let baker = crate::Baker::new(pair, crate::TreeKind::Octree);
-        // Several bands (64 rows, or 4 x passes), one band, thin maps.
+        // Several bands (64 rows, or 4 x passes), one band, thin maps, rows
+        // of the copy (the map's and two) at and around 64 and 128 texels.
         for (w, h, passes) in [
+            (62, 20, 5),
+            (63, 90, 7),
+            (126, 9, 16),
+            (127, 70, 4),
             (64, 48, 16),
             (33, 70, 3),
             (8, 8, 40),
@@ -438,6 +556,129 @@ mod tests {
             let mut p = crate::BakeParams::new(w, h, 0.3);
             p.allow_empty = true;
             let m = baker.bake(&p).unwrap().map;
+            let (a, b) = (m.padded(passes), padded_by_definition(&m, passes));
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a), bits(&b), "{w}x{h}, {passes} passes");
+        }
+    }
+
+    /// A map of scattered rectangles of hits, owned misses and empty
+    /// texels, with depths of every magnitude: frontiers of every shape,
+    /// across words of the masks and bands.
+    fn scattered_map(seed: u64, w: u32, h: u32) -> TexelMap {
+        let mut rng = crate::samples::Rng::new(seed);
+        let n = (w * h) as usize;
+        let (mut owner, mut winner, mut depth) = (vec![NONE; n], vec![NONE; n], vec![f64::NAN; n]);
+        for _ in 0..(w * h / 40).max(3) {
+            let (x0, y0) = (rng.next_u64() % u64::from(w), rng.next_u64() % u64::from(h));
+            let (rw, rh) = (1 + rng.next_u64() % 9, 1 + rng.next_u64() % 5);
+            let kind = rng.next_u64() % 4;
+            for y in y0..(y0 + rh).min(u64::from(h)) {
+                for x in x0..(x0 + rw).min(u64::from(w)) {
+                    let t = (y * u64::from(w) + x) as usize;
+                    owner[t] = if kind == 0 { NONE } else { 1 };
+                    let hit = kind >= 2;
+                    winner[t] = if hit { 7 } else { NONE };
+                    // Depths near 1/2 give displacements near 0: sums of
+                    // magnitudes 52 octaves apart, whose rounding shows
+                    // the order they are added in.
+                    let scale = 0.5f64.powi((rng.next_u64() % 52) as i32);
+                    let z = 0.5 + rng.range(-0.5, 0.5) * scale;
+                    depth[t] = if hit { z } else { f64::NAN };
+                }
+            }
+        }
+        TexelMap {
+            width: w,
+            height: h,
+            max_dist: 0.37,
+            owner: std::sync::Arc::new(owner),
+            winner,
+            depth,
+        }
+    }
+
+    /// Each mean adds its neighbours in one order: an empty texel beside
+    /// 1, -1 and 2^-53 (lost beside 1, kept beside 0) takes 0 or 2^-53 / 3
+    /// by the order they come in. Every three of the eight neighbours, in
+    /// every arrangement of those values, each in a block of its own.
+    #[test]
+    fn padding_adds_neighbours_in_the_fixed_order() {
+        let around = [
+            (0, 0),
+            (1, 0),
+            (2, 0),
+            (0, 1),
+            (2, 1),
+            (0, 2),
+            (1, 2),
+            (2, 2),
+        ];
+        // The depths of 1, -1 and 2^-53 at D = 1 (displacement 1 - 2z).
+        let depths = [0.0, 1.0, 0.5 - 0.5f64.powi(54)];
+        let mut blocks = Vec::new();
+        for p in 0..8 {
+            for q in p + 1..8 {
+                for r in q + 1..8 {
+                    for order in [
+                        [0, 1, 2],
+                        [0, 2, 1],
+                        [1, 0, 2],
+                        [1, 2, 0],
+                        [2, 0, 1],
+                        [2, 1, 0],
+                    ] {
+                        blocks.push([(p, order[0]), (q, order[1]), (r, order[2])]);
+                    }
+                }
+            }
+        }
+        let (w, h) = (4 * 19u32, 4 * blocks.len().div_ceil(19) as u32);
+        let n = (w * h) as usize;
+        // Owned misses between the blocks: never filled, never spread.
+        let (mut owner, mut winner, mut depth) = (vec![1; n], vec![NONE; n], vec![f64::NAN; n]);
+        for (b, block) in blocks.iter().enumerate() {
+            let (x0, y0) = (4 * (b % 19), 4 * (b / 19));
+            owner[(y0 + 1) * w as usize + x0 + 1] = NONE;
+            for &(at, value) in block {
+                let (dx, dy) = around[at];
+                let t = (y0 + dy) * w as usize + x0 + dx;
+                (winner[t], depth[t]) = (3, depths[value]);
+            }
+        }
+        let m = TexelMap {
+            width: w,
+            height: h,
+            max_dist: 1.0,
+            owner: std::sync::Arc::new(owner),
+            winner,
+            depth,
+        };
+        let (a, b) = (m.padded(1), padded_by_definition(&m, 1));
+        let tiny = (0.5f64.powi(53) / 3.0) as f32;
+        let both = |v: &[f32]| v.contains(&0.0) && v.contains(&tiny);
+        let centres: Vec<f32> = (0..blocks.len())
+            .map(|k| b[(4 * (k / 19) + 1) * w as usize + 4 * (k % 19) + 1])
+            .collect();
+        assert!(both(&centres), "the order shows in the definition's means");
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&b));
+    }
+
+    #[test]
+    fn padding_of_scattered_maps_is_the_definition() {
+        for (seed, (w, h, passes)) in [
+            (63, 40, 6),
+            (64, 70, 16),
+            (126, 33, 3),
+            (200, 300, 9),
+            (129, 520, 16),
+            (1, 50, 4),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let m = scattered_map(seed as u64, w, h);
             let (a, b) = (m.padded(passes), padded_by_definition(&m, passes));
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&a), bits(&b), "{w}x{h}, {passes} passes");
