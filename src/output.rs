@@ -257,8 +257,15 @@ impl Scratch {
             self.means.resize(self.frontier.len(), 0.0);
             for (mean, &t) in self.means.iter_mut().zip(&self.frontier) {
                 let t = t as usize;
-                let n = neighbour_count(hit, t, stride);
-                *mean = (neighbour_sum(vals, t, stride) / f64::from(n)) as f32;
+                // SAFETY: a frontier texel is empty, and the border of the
+                // copy never is.
+                let (sum, n) = unsafe {
+                    (
+                        neighbour_sum(vals, t, stride),
+                        neighbour_count(hit, t, stride),
+                    )
+                };
+                *mean = (sum / f64::from(n)) as f32;
             }
             for (&t, &v) in self.frontier.iter().zip(&self.means) {
                 self.vals[t as usize] = v;
@@ -320,28 +327,44 @@ impl Scratch {
 
 /// How many of texel `t`'s eight neighbours are filled, from the bytes of
 /// 0 or 1 `hit`, three of a row at a time.
+///
+/// # Safety
+/// `t` is a texel of the copy off its border, and `hit` has four bytes
+/// beyond the copy's texels.
 #[inline(always)]
-fn neighbour_count(hit: &[u8], t: usize, stride: usize) -> u32 {
-    let three = |at: usize| u32::from_le_bytes(hit[at..at + 4].try_into().unwrap());
-    (three(t - stride - 1) & 0x01_01_01).count_ones()
-        + (three(t - 1) & 0x01_00_01).count_ones()
-        + (three(t + stride - 1) & 0x01_01_01).count_ones()
+unsafe fn neighbour_count(hit: &[u8], t: usize, stride: usize) -> u32 {
+    debug_assert!(t > stride && t + stride + 3 < hit.len());
+    // SAFETY: the four bytes from `at` lie within `hit` (see above).
+    let three = |at: usize| unsafe { hit.as_ptr().add(at).cast::<u32>().read_unaligned() };
+    (u32::from_le(three(t - stride - 1)) & 0x01_01_01).count_ones()
+        + (u32::from_le(three(t - 1)) & 0x01_00_01).count_ones()
+        + (u32::from_le(three(t + stride - 1)) & 0x01_01_01).count_ones()
 }
 
 /// The sum of texel `t`'s eight neighbours in `vals`, rows above first,
 /// left to right. The unfilled hold +0.0, and adding +0.0 changes no sum
 /// that starts at +0.0 (such a sum is never -0.0), so this is the sum of
 /// the filled neighbours alone, bit for bit.
+///
+/// # Safety
+/// `t` is a texel of the copy off its border.
 #[inline(always)]
-fn neighbour_sum(vals: &[f32], t: usize, stride: usize) -> f64 {
-    let up: [f32; 3] = vals[t - stride - 1..t - stride + 2].try_into().unwrap();
-    let mid: [f32; 3] = vals[t - 1..t + 2].try_into().unwrap();
-    let down: [f32; 3] = vals[t + stride - 1..t + stride + 2].try_into().unwrap();
+unsafe fn neighbour_sum(vals: &[f32], t: usize, stride: usize) -> f64 {
+    debug_assert!(t > stride && t + stride + 1 < vals.len());
+    let order = [
+        t - stride - 1,
+        t - stride,
+        t - stride + 1,
+        t - 1,
+        t + 1,
+        t + stride - 1,
+        t + stride,
+        t + stride + 1,
+    ];
     let mut sum = 0.0f64;
-    for v in [
-        up[0], up[1], up[2], mid[0], mid[2], down[0], down[1], down[2],
-    ] {
-        sum += f64::from(v);
+    for k in order {
+        // SAFETY: the neighbours of a texel off the border are in the copy.
+        sum += f64::from(unsafe { *vals.get_unchecked(k) });
     }
     sum
 }
