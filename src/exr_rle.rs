@@ -51,25 +51,63 @@ fn runs(d: &[u8]) -> Vec<u8> {
     while start < n {
         let b = d[start];
         let limit = (start + MAX_RUN + 1).min(n);
-        let run = d[start..limit].iter().take_while(|&&c| c == b).count();
+        let run = run_length(d, start, limit);
         if run >= MIN_RUN {
             out.push((run - 1) as u8);
             out.push(b);
             start += run;
             continue;
         }
-        // Literals up to where a run of three begins (one within the last
-        // two bytes does not count), at most MAX_RUN of them.
-        let mut end = start + 1;
-        let stop = (start + MAX_RUN).min(n);
-        while end < stop && !(end + 2 < n && d[end] == d[end + 1] && d[end + 1] == d[end + 2]) {
-            end += 1;
-        }
+        // Literals up to where a run of three begins, at most MAX_RUN of
+        // them.
+        let end = run_start(d, start + 1, (start + MAX_RUN).min(n));
         out.push((start as i64 - end as i64) as u8);
         out.extend_from_slice(&d[start..end]);
         start = end;
     }
     out
+}
+
+/// How many bytes from `start` on, up to `limit`, equal `d[start]`:
+/// sixteen at a time, as [`run_start`] looks.
+fn run_length(d: &[u8], start: usize, limit: usize) -> usize {
+    let b = d[start];
+    let mut k = start;
+    while k + 16 <= limit {
+        let w: &[u8; 16] = d[k..k + 16].try_into().unwrap();
+        let mut differ = 0u32;
+        for (j, &c) in w.iter().enumerate() {
+            differ |= u32::from(c != b) << j;
+        }
+        if differ != 0 {
+            return k - start + differ.trailing_zeros() as usize;
+        }
+        k += 16;
+    }
+    k - start + d[k..limit].iter().take_while(|&&c| c == b).count()
+}
+
+/// The first `k` in `from..stop` where three equal bytes begin, or `stop`;
+/// one within the last two bytes of `d` does not count. Sixteen places at
+/// a time, as a mask with no branch within (vector compares): in a float
+/// map's bytes runs are rare.
+fn run_start(d: &[u8], from: usize, stop: usize) -> usize {
+    let last = stop.min(d.len().saturating_sub(2));
+    let mut k = from;
+    while k + 16 <= last {
+        let w: &[u8; 18] = d[k..k + 18].try_into().unwrap();
+        let mut mask = 0u32;
+        for j in 0..16 {
+            mask |= u32::from((w[j] == w[j + 1]) & (w[j + 1] == w[j + 2])) << j;
+        }
+        if mask != 0 {
+            return k + mask.trailing_zeros() as usize;
+        }
+        k += 16;
+    }
+    (k..last)
+        .find(|&k| d[k] == d[k + 1] && d[k + 1] == d[k + 2])
+        .unwrap_or(stop)
 }
 
 #[cfg(test)]
