@@ -84,6 +84,7 @@ struct Bits {
 }
 
 impl Bits {
+    #[inline(always)]
     fn write(&mut self, bits: u64, nbits: u8) {
         debug_assert!(nbits <= 64);
         self.buffer |= bits.checked_shl(u32::from(self.nbits)).unwrap_or(0);
@@ -95,6 +96,7 @@ impl Bits {
         }
     }
 
+    #[inline(always)]
     fn literal(&mut self, b: u8) {
         self.write(u64::from(CODES[b as usize]), LENGTHS[b as usize]);
     }
@@ -115,6 +117,7 @@ impl Bits {
 
     /// A run of `run` zeros after a zero: matches at distance 1 (the
     /// distance's code is one 0 bit), or zero literals when short.
+    #[inline(always)]
     fn run(&mut self, mut run: u32) {
         self.literal(0);
         run -= 1;
@@ -135,6 +138,7 @@ impl Bits {
     }
 
     /// `data` coded as `fdeflate`'s `write_data` codes it.
+    #[inline(always)]
     fn data(&mut self, data: &[u8]) {
         let mut run = 0;
         let mut chunks = data.chunks_exact(8);
@@ -193,6 +197,7 @@ impl Bits {
 }
 
 /// PNG's Paeth filter of `row` (2 bytes a pixel) over `prior` into `out`.
+#[inline(always)]
 fn paeth(row: &[u8], prior: &[u8], out: &mut [u8]) {
     const BPP: usize = 2;
     for i in 0..row.len() {
@@ -243,26 +248,7 @@ where
     let row = 2 * width;
     let bands: Vec<(Bits, u32)> = (0..height.div_ceil(BAND_ROWS))
         .into_par_iter()
-        .map(|k| {
-            let mut bits = Bits::default();
-            bits.bytes.reserve(BAND_ROWS * row / 2);
-            let mut adler = simd_adler32::Adler32::new();
-            let mut filtered = vec![0u8; row + 1];
-            filtered[0] = 4;
-            // The row above the band's first (zeros above the image's).
-            let (mut prior, mut line) = (vec![0u8; row], vec![0u8; row]);
-            if k > 0 {
-                row_at(k * BAND_ROWS - 1, &mut prior);
-            }
-            for y in k * BAND_ROWS..((k + 1) * BAND_ROWS).min(height) {
-                row_at(y, &mut line);
-                paeth(&line, &prior, &mut filtered[1..]);
-                adler.write(&filtered);
-                bits.data(&filtered);
-                std::mem::swap(&mut prior, &mut line);
-            }
-            (bits, adler.finish())
-        })
+        .map(|k| band(k, width, height, row_at))
         .collect();
     let start = out.len();
     let mut stream = Bits {
@@ -286,6 +272,57 @@ where
     let raw = (row + 1) * height;
     let stored = raw.saturating_sub(1) / 65535 * (65535 + 5) + (raw % 65535 + 5) + 6;
     (bytes.len() - start <= stored).then_some(bytes)
+}
+
+/// Band `k` of [`zlib_rows`]: its rows filtered and coded, and their
+/// Adler-32.
+fn band<F>(k: usize, width: usize, height: usize, row_at: &F) -> (Bits, u32)
+where
+    F: Fn(usize, &mut [u8]) + Sync,
+{
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("bmi2") {
+        // SAFETY: the processor has AVX2 and BMI2.
+        return unsafe { band_bmi2(k, width, height, row_at) };
+    }
+    band_with(k, width, height, row_at)
+}
+
+/// [`band`] compiled for AVX2 and BMI2 (shifts by a register without
+/// flags, three-operand instructions): the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
+unsafe fn band_bmi2<F>(k: usize, width: usize, height: usize, row_at: &F) -> (Bits, u32)
+where
+    F: Fn(usize, &mut [u8]) + Sync,
+{
+    band_with(k, width, height, row_at)
+}
+
+#[inline(always)]
+fn band_with<F>(k: usize, width: usize, height: usize, row_at: &F) -> (Bits, u32)
+where
+    F: Fn(usize, &mut [u8]) + Sync,
+{
+    let row = 2 * width;
+    let mut bits = Bits::default();
+    bits.bytes.reserve(BAND_ROWS * row / 2);
+    let mut adler = simd_adler32::Adler32::new();
+    let mut filtered = vec![0u8; row + 1];
+    filtered[0] = 4;
+    // The row above the band's first (zeros above the image's).
+    let (mut prior, mut line) = (vec![0u8; row], vec![0u8; row]);
+    if k > 0 {
+        row_at(k * BAND_ROWS - 1, &mut prior);
+    }
+    for y in k * BAND_ROWS..((k + 1) * BAND_ROWS).min(height) {
+        row_at(y, &mut line);
+        paeth(&line, &prior, &mut filtered[1..]);
+        adler.write(&filtered);
+        bits.data(&filtered);
+        std::mem::swap(&mut prior, &mut line);
+    }
+    (bits, adler.finish())
 }
 
 /// A PNG chunk: length, type, data and CRC.
