@@ -413,6 +413,14 @@ mod tests {
         img
     }
 
+    /// `m.padded(passes)` is the definition's image, bit for bit.
+    fn assert_pads_as_defined(m: &TexelMap, passes: u32) {
+        let (a, b) = (m.padded(passes), padded_by_definition(m, passes));
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (w, h) = (m.width, m.height);
+        assert_eq!(bits(&a), bits(&b), "{w}x{h}, {passes} passes");
+    }
+
     /// The one channel an EXR of ours holds, read back.
     fn read_back(bytes: &[u8]) -> exr::prelude::FlatSamples {
         use exr::prelude::{read, ReadChannels, ReadLayers};
@@ -579,9 +587,7 @@ mod tests {
             let mut p = crate::BakeParams::new(w, h, 0.3);
             p.allow_empty = true;
             let m = baker.bake(&p).unwrap().map;
-            let (a, b) = (m.padded(passes), padded_by_definition(&m, passes));
-            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&a), bits(&b), "{w}x{h}, {passes} passes");
+            assert_pads_as_defined(&m, passes);
         }
     }
 
@@ -677,15 +683,14 @@ mod tests {
             winner,
             depth,
         };
-        let (a, b) = (m.padded(1), padded_by_definition(&m, 1));
+        let b = padded_by_definition(&m, 1);
         let tiny = (0.5f64.powi(53) / 3.0) as f32;
         let both = |v: &[f32]| v.contains(&0.0) && v.contains(&tiny);
         let centres: Vec<f32> = (0..blocks.len())
             .map(|k| b[(4 * (k / 19) + 1) * w as usize + 4 * (k % 19) + 1])
             .collect();
         assert!(both(&centres), "the order shows in the definition's means");
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&a), bits(&b));
+        assert_pads_as_defined(&m, 1);
     }
 
     #[test]
@@ -701,10 +706,7 @@ mod tests {
         .into_iter()
         .enumerate()
         {
-            let m = scattered_map(seed as u64, w, h);
-            let (a, b) = (m.padded(passes), padded_by_definition(&m, passes));
-            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&a), bits(&b), "{w}x{h}, {passes} passes");
+            assert_pads_as_defined(&scattered_map(seed as u64, w, h), passes);
         }
     }
 }
