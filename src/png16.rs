@@ -291,7 +291,7 @@ where
 /// [`band`] compiled for AVX2 and BMI2 (shifts by a register without
 /// flags, three-operand instructions): the same bits.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,bmi1,bmi2,lzcnt,popcnt")]
+#[target_feature(enable = "avx2,bmi2")]
 unsafe fn band_bmi2<F>(k: usize, width: usize, height: usize, row_at: &F) -> (Bits, u32)
 where
     F: Fn(usize, &mut [u8]) + Sync,
