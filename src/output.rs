@@ -68,7 +68,7 @@ impl TexelMap {
         scratch.words = words;
         // Every value and flag of the copy is written below, the border
         // included, so what the buffers held from the last band is left to
-        // be overwritten; the masks are cleared (a few kB).
+        // be overwritten; the masks are cleared (about 240 kB at 2048).
         scratch.vals.resize(n, 0.0);
         // Room to read any texel's three neighbours of a row as a `u32`.
         scratch.hit.resize(n + 4, 0);
