@@ -327,11 +327,18 @@ where
 
 /// A PNG chunk: length, type, data and CRC.
 fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
+    let start = open_chunk(out, kind);
+    out.extend_from_slice(data);
+    close_chunk(out, start);
+}
+
+/// Begins a chunk of type `kind` (its length's place, then its type);
+/// where it starts, for [`close_chunk`] once its data is written.
+fn open_chunk(out: &mut Vec<u8>, kind: &[u8; 4]) -> usize {
     let start = out.len();
     out.extend_from_slice(&[0; 4]);
     out.extend_from_slice(kind);
-    out.extend_from_slice(data);
-    close_chunk(out, start);
+    start
 }
 
 /// Ends the chunk begun at `start` (its length's place, its type, and its
@@ -363,9 +370,7 @@ where
     let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
     chunk(&mut out, b"IHDR", &ihdr);
     // The zlib stream is coded in place, as the IDAT chunk's data.
-    let start = out.len();
-    out.extend_from_slice(&[0, 0, 0, 0]);
-    out.extend_from_slice(b"IDAT");
+    let start = open_chunk(&mut out, b"IDAT");
     let mut out = zlib_rows(w, h, &row_at, out)?;
     if out.len() - start - 8 > (u32::MAX >> 1) as usize {
         return None;
