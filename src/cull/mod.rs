@@ -60,6 +60,9 @@ pub enum Side {
     Partial,
 }
 
+/// A set of a prism's planes, a bit each (at most five).
+pub(crate) type PlaneMask = u8;
+
 /// The five culling planes of one low triangle for a given `D`.
 #[derive(Clone, Debug)]
 pub struct Prism {
@@ -117,22 +120,10 @@ impl Prism {
     #[inline]
     #[must_use]
     pub fn classify(&self, c: [f64; 3], h: [f64; 3]) -> Side {
-        let (c, h) = (DVec3::from(c), DVec3::from(h));
-        let mut inside = true;
-        for p in &self.planes {
-            let mid = p.g.dot(c) + p.g0;
-            let reach = p.g_abs.dot(h);
-            if mid + reach < -p.margin {
-                return Side::Outside;
-            }
-            if mid - reach < p.margin {
-                inside = false;
-            }
-        }
-        if inside {
-            Side::Inside
-        } else {
-            Side::Partial
+        match self.straddled(c, h, self.all_planes()) {
+            None => Side::Outside,
+            Some(0) => Side::Inside,
+            Some(_) => Side::Partial,
         }
     }
 
@@ -141,9 +132,58 @@ impl Prism {
     #[inline]
     #[must_use]
     pub fn may_touch(&self, t: &[[f32; 3]; 3]) -> bool {
-        self.planes.iter().all(|p| {
+        self.may_touch_within(t, self.all_planes())
+    }
+
+    /// Every plane, a bit each: bit `k` for plane `k`.
+    #[inline]
+    pub(crate) fn all_planes(&self) -> PlaneMask {
+        (1 << self.planes.len()) - 1
+    }
+
+    /// The box of centre `c` and half extent `h` against the planes in
+    /// `mask`: `None` when it lies wholly outside one of them, else those
+    /// of them it is not wholly inside. A box inside a plane holds boxes
+    /// and triangles inside it too, so a walk down a tree tests at each
+    /// node only the planes its parent straddled (0: none left, everything
+    /// below is inside).
+    #[inline]
+    #[must_use]
+    pub(crate) fn straddled(&self, c: [f64; 3], h: [f64; 3], mask: PlaneMask) -> Option<PlaneMask> {
+        let (c, h) = (DVec3::from(c), DVec3::from(h));
+        let mut left = mask;
+        let mut out = 0;
+        while left != 0 {
+            let k = left.trailing_zeros() as usize;
+            left &= left - 1;
+            let p = &self.planes[k];
+            let mid = p.g.dot(c) + p.g0;
+            let reach = p.g_abs.dot(h);
+            if mid + reach < -p.margin {
+                return None;
+            }
+            if mid - reach < p.margin {
+                out |= 1 << k;
+            }
+        }
+        Some(out)
+    }
+
+    /// [`Prism::may_touch`] against the planes in `mask` only: those a
+    /// triangle's node straddles (it lies inside the others).
+    #[inline]
+    #[must_use]
+    pub(crate) fn may_touch_within(&self, t: &[[f32; 3]; 3], mask: PlaneMask) -> bool {
+        let mut left = mask;
+        while left != 0 {
+            let k = left.trailing_zeros() as usize;
+            left &= left - 1;
+            let p = &self.planes[k];
             let m = -p.margin;
-            !(p.eval(t[0]) < m && p.eval(t[1]) < m && p.eval(t[2]) < m)
-        })
+            if p.eval(t[0]) < m && p.eval(t[1]) < m && p.eval(t[2]) < m {
+                return false;
+            }
+        }
+        true
     }
 }

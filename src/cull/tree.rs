@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use super::{Prism, Side};
+use super::Prism;
 use crate::input::HighMesh;
 
 /// Which culling structure to build.
@@ -112,26 +112,28 @@ impl Tree {
         if self.nodes.is_empty() {
             return;
         }
+        // Each node with the planes its parent straddled: those it lies
+        // inside need no test below it (see `Prism::straddled`).
         let mut stack = Vec::with_capacity(64);
-        stack.push(0u32);
-        while let Some(n) = stack.pop() {
+        stack.push((0u32, prism.all_planes()));
+        while let Some((n, mask)) = stack.pop() {
             let node = &self.nodes[n as usize];
-            match prism.classify(node.centre, node.half) {
-                Side::Outside => {}
-                Side::Inside => {
+            match prism.straddled(node.centre, node.half, mask) {
+                None => {}
+                Some(0) => {
                     for t in node.run() {
                         f(&self.tris[t], self.index[t]);
                     }
                 }
-                Side::Partial if node.is_leaf() => {
+                Some(mask) if node.is_leaf() => {
                     for t in node.run() {
-                        if prism.may_touch(&self.tris[t]) {
+                        if prism.may_touch_within(&self.tris[t], mask) {
                             f(&self.tris[t], self.index[t]);
                         }
                     }
                 }
                 // The first child is popped first.
-                Side::Partial => stack.extend(node.children().rev()),
+                Some(mask) => stack.extend(node.children().rev().map(|c| (c, mask))),
             }
         }
     }
@@ -302,5 +304,55 @@ mod tests {
             bad.nodes[inner].end -= 1;
             assert!(bad.validate(&high).is_err());
         }
+    }
+
+    /// The walk as it reads without plane masks: every plane at every
+    /// node, every plane for each triangle of a straddling leaf.
+    fn query_every_plane(tree: &Tree, prism: &Prism) -> Vec<u32> {
+        use super::super::Side;
+        let mut out = Vec::new();
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let node = &tree.nodes[n as usize];
+            match prism.classify(node.centre, node.half) {
+                Side::Outside => {}
+                Side::Inside => out.extend(node.run().map(|t| tree.index[t])),
+                Side::Partial if node.is_leaf() => out.extend(
+                    node.run()
+                        .filter(|&t| prism.may_touch(&tree.tris[t]))
+                        .map(|t| tree.index[t]),
+                ),
+                Side::Partial => stack.extend(node.children().rev()),
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn plane_masks_deliver_what_every_plane_would() {
+        let (high, low) = samples::random_pair(5, 40, 3000);
+        let pair = crate::Pair::new(&high, &low).unwrap();
+        let (mut delivered, mut culled) = (0, 0);
+        for kind in [TreeKind::Octree, TreeKind::Bvh] {
+            let tree = Tree::build(&pair.high, kind).unwrap();
+            for (i, tri) in pair.low.iter().enumerate() {
+                let Ok(lp) = crate::projection::LowProjection::new(tri, 256, 256) else {
+                    continue;
+                };
+                // Thin and thick prisms: the caps cut some nodes, not others.
+                let d = pair.default_max_dist() * [0.05, 1.0, 20.0][i % 3];
+                let prism = Prism::new(&lp, d, pair.high.coordinate_bound());
+                let mut got = Vec::new();
+                tree.query(&prism, |_, k| got.push(k));
+                let want = query_every_plane(&tree, &prism);
+                assert_eq!(got, want, "{kind:?}, low triangle {i}");
+                delivered += got.len();
+                culled += pair.high.tris.len() - got.len();
+            }
+        }
+        assert!(
+            delivered > 1000 && culled > 10 * delivered,
+            "{delivered} {culled}"
+        );
     }
 }
