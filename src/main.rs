@@ -115,7 +115,7 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
     let padded = baked.map.padded(args.padding);
     let padding_ms = ms(start);
     let encode = Instant::now();
-    let mut files = OutputSet::new();
+    let mut files = OutputSet::in_folder(&args.out);
     let compression = args.exr_compression.into();
     dispbake::bake_outputs(
         &baked.map,

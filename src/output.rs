@@ -627,6 +627,69 @@ mod tests {
         }
     }
 
+    fn folder(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("dispbake-set-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    fn listing(dir: &Path) -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+
+    /// A set that writes as files are added: the files land whole, in the
+    /// jobs' order whatever order they were encoded in; one dropped
+    /// unwritten, or whose writing fails, leaves no temporary behind.
+    #[test]
+    fn sets_written_as_files_are_added_leave_whole_files_or_nothing() {
+        let dir = folder("streamed");
+        let map = scattered_map(5, 70, 40);
+        let padded = map.padded(3);
+        let mut set = OutputSet::in_folder(&dir);
+        set.add("first.txt", b"first".to_vec());
+        bake_outputs(&map, &padded, true, ExrCompression::Rle, &dir, &mut set).unwrap();
+        let want = [
+            "first.txt",
+            "displacement.exr",
+            "displacement.png",
+            "owner.exr",
+            "winner.exr",
+            "hit.png",
+        ];
+        assert_eq!(set.names(), want);
+        set.write(&dir).unwrap();
+        let mut sorted = want.map(String::from).to_vec();
+        sorted.sort();
+        assert_eq!(listing(&dir), sorted);
+        assert_eq!(std::fs::read(dir.join("first.txt")).unwrap(), b"first");
+        let exr = encode_exr_with(70, 40, &padded, ExrCompression::Rle).unwrap();
+        assert_eq!(std::fs::read(dir.join("displacement.exr")).unwrap(), exr);
+
+        let mut set = OutputSet::in_folder(&dir);
+        set.add("first.txt", b"second".to_vec());
+        set.add("more.txt", b"more".to_vec());
+        drop(set);
+        assert_eq!(
+            listing(&dir),
+            sorted,
+            "a dropped set leaves the folder as it was"
+        );
+        assert_eq!(std::fs::read(dir.join("first.txt")).unwrap(), b"first");
+
+        let mut set = OutputSet::in_folder(&dir.join("missing"));
+        set.add("first.txt", b"third".to_vec());
+        let e = set.write(&dir.join("missing")).unwrap_err().to_string();
+        assert!(e.contains("missing"), "{e}");
+        assert_eq!(listing(&dir), sorted);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     /// Each mean adds its neighbours in one order: an empty texel beside
     /// 1, -1 and 2^-53 (lost beside 1, kept beside 0) takes 0 or 2^-53 / 3
     /// by the order they come in. Every three of the eight neighbours, in
@@ -1048,25 +1111,59 @@ pub fn json_bytes(path: &Path, value: &impl serde::Serialize) -> Result<Vec<u8>>
     })
 }
 
-/// The files of one run, encoded in memory and written together: each to
-/// a temporary name first, then every destination checked replaceable,
-/// then the old files moved aside and the new ones renamed in; a failure
-/// at any step puts the old set back and leaves no temporary file.
+/// The files of one run, written together: each to a temporary name
+/// first, then every destination checked replaceable, then the old files
+/// moved aside and the new ones renamed in; a failure at any step puts the
+/// old set back and leaves no temporary file.
+///
+/// A set made [`OutputSet::in_folder`] starts each temporary file (written
+/// and synced by a thread of its own) as the file is added, so that the
+/// disk works while the program encodes the rest; one made
+/// [`OutputSet::new`] keeps its files in memory until
+/// [`OutputSet::write`].
 #[derive(Debug, Default)]
 pub struct OutputSet {
-    files: Vec<(String, Vec<u8>)>,
+    folder: Option<PathBuf>,
+    files: Vec<(String, Body)>,
+}
+
+/// A file of an [`OutputSet`] before the set is written.
+#[derive(Debug)]
+enum Body {
+    /// Held in memory.
+    Bytes(Vec<u8>),
+    /// Being written to its temporary name.
+    Writing(std::thread::JoinHandle<std::io::Result<()>>),
 }
 
 impl OutputSet {
-    /// An empty set.
+    /// An empty set, held in memory until written.
     #[must_use]
     pub fn new() -> OutputSet {
         OutputSet::default()
     }
 
+    /// An empty set for the folder `dir`, each file's temporary begun as
+    /// it is added; write it into `dir`.
+    #[must_use]
+    pub fn in_folder(dir: &Path) -> OutputSet {
+        OutputSet {
+            folder: Some(dir.into()),
+            files: Vec::new(),
+        }
+    }
+
     /// Adds a file, by its name in the output folder.
     pub fn add(&mut self, name: impl Into<String>, bytes: Vec<u8>) {
-        self.files.push((name.into(), bytes));
+        let name = name.into();
+        let body = match &self.folder {
+            Some(dir) => {
+                let tmp = temp_name(&dir.join(&name));
+                Body::Writing(std::thread::spawn(move || write_synced(&tmp, &bytes)))
+            }
+            None => Body::Bytes(bytes),
+        };
+        self.files.push((name, body));
     }
 
     /// Adds a file whose encoder may fail, naming it in the error.
@@ -1093,12 +1190,20 @@ impl OutputSet {
         self.files.iter().map(|(n, _)| n.clone()).collect()
     }
 
+    /// Puts the files from the `start`-th on in the order of `names`
+    /// (files added in parallel, in the order they were ready).
+    fn order_from(&mut self, start: usize, names: &[&str]) {
+        let rank = |n: &str| names.iter().position(|m| *m == n);
+        self.files[start..].sort_by_key(|(n, _)| rank(n));
+    }
+
     /// Writes every file into `dir` as one set.
     ///
     /// # Errors
     /// [`Error::Output`] naming the file at fault; the folder then holds
     /// what it held before.
-    pub fn write(&self, dir: &Path) -> Result<()> {
+    pub fn write(mut self, dir: &Path) -> Result<()> {
+        debug_assert!(self.folder.as_deref().is_none_or(|f| f == dir));
         let dests: Vec<PathBuf> = self.files.iter().map(|(n, _)| dir.join(n)).collect();
         let temps: Vec<PathBuf> = dests.iter().map(|d| temp_name(d)).collect();
         let olds: Vec<PathBuf> = dests.iter().map(|d| backup_name(d)).collect();
@@ -1112,13 +1217,18 @@ impl OutputSet {
             path: path.into(),
             message: e.to_string(),
         };
-        // The temporary files are written (and synced) in parallel; the
-        // first failure in the set's order is the one reported.
-        let written: Vec<std::io::Result<()>> = self
-            .files
-            .par_iter()
+        // The temporary files are written (and synced) in parallel, or
+        // waited for; the first failure in the set's order is the one
+        // reported.
+        let written: Vec<std::io::Result<()>> = std::mem::take(&mut self.files)
+            .into_par_iter()
             .zip(&temps)
-            .map(|((_, bytes), tmp)| write_synced(tmp, bytes))
+            .map(|((_, body), tmp)| match body {
+                Body::Bytes(bytes) => write_synced(tmp, &bytes),
+                Body::Writing(thread) => thread
+                    .join()
+                    .unwrap_or_else(|_| Err(std::io::Error::other("the writing thread failed"))),
+            })
             .collect();
         if let Some((k, Err(e))) = written.iter().enumerate().find(|(_, r)| r.is_err()) {
             clean(&temps);
@@ -1163,6 +1273,19 @@ impl OutputSet {
         clean(&temps);
         clean(&olds);
         result
+    }
+}
+
+impl Drop for OutputSet {
+    /// A set dropped unwritten (an error on the way) leaves no temporary
+    /// file behind.
+    fn drop(&mut self) {
+        for (name, body) in self.files.drain(..) {
+            if let (Body::Writing(thread), Some(dir)) = (body, &self.folder) {
+                let _ = thread.join();
+                let _ = std::fs::remove_file(temp_name(&dir.join(name)));
+            }
+        }
     }
 }
 
@@ -1242,14 +1365,23 @@ pub fn bake_outputs(
             Box::new(move || encode_png_rgb(w, h, &hit_picture(map))),
         ));
     }
-    let encoded: Vec<(&str, std::result::Result<Vec<u8>, String>)> = jobs
+    // Each file joins the set as soon as it is encoded (its writing may
+    // begin while the others encode), then the set's order is the jobs'.
+    let names: Vec<&str> = jobs.iter().map(|(name, _)| *name).collect();
+    let start = set.files.len();
+    let shared = std::sync::Mutex::new(&mut *set);
+    let failures: Vec<Option<Error>> = jobs
         .into_par_iter()
-        .map(|(name, job)| (name, job()))
+        .map(|(name, job)| {
+            let bytes = job();
+            let mut set = shared
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            set.encode(dir, name, bytes).err()
+        })
         .collect();
-    for (name, bytes) in encoded {
-        set.encode(dir, name, bytes)?;
-    }
-    Ok(())
+    set.order_from(start, &names);
+    failures.into_iter().flatten().next().map_or(Ok(()), Err)
 }
 
 /// The hit map as RGB: black empty, grey a miss, white a hit.
