@@ -58,6 +58,7 @@ pub(crate) fn owner_map(
             y1: (y0 + BAND_ROWS).min(height),
         };
         let mut counts = Vec::new();
+        let mut twice = 0u64;
         for &i in &binned[b] {
             let (Ok(p), Some(r)) = (&projections[i as usize], rects[i as usize]) else {
                 continue;
@@ -72,20 +73,21 @@ pub(crate) fn owner_map(
                 if band[t] == NONE {
                     band[t] = i;
                     owned += 1;
-                } else {
+                } else if band[t] & TWICE == 0 {
                     band[t] |= TWICE;
+                    twice += 1;
                 }
             });
             if covered > 0 {
                 counts.push([i, covered, owned]);
             }
         }
-        // Count and clear the marks.
-        let mut twice = 0u64;
-        for o in band.iter_mut() {
-            if *o != NONE && *o & TWICE != 0 {
-                twice += 1;
-                *o &= !TWICE;
+        // Clear the marks, where there are any (overlapping UVs).
+        if twice > 0 {
+            for o in band.iter_mut() {
+                if *o != NONE {
+                    *o &= !TWICE;
+                }
             }
         }
         (twice, counts)
