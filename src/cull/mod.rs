@@ -169,6 +169,70 @@ impl Prism {
         Some(out)
     }
 
+    /// [`Prism::may_touch_within`] for the `len` (at most 32) triangles
+    /// from `start` of corner arrays laid out as `tree::Corners`, a bit
+    /// each, four triangles a step: the same products and sums on each
+    /// corner, so the same answers.
+    ///
+    /// # Safety
+    /// The processor has AVX2; every array holds `start + len + 3`
+    /// elements or more.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    pub(crate) unsafe fn touches_avx2(
+        &self,
+        axes: &[Vec<f32>; 9],
+        mask: PlaneMask,
+        start: usize,
+        len: usize,
+    ) -> u32 {
+        use std::arch::x86_64::*;
+        debug_assert!(len <= 32 && axes.iter().all(|a| a.len() >= start + len + 3));
+        let mut touch = 0u32;
+        let mut k = 0;
+        while k < len {
+            let mut xyz = [[_mm256_setzero_pd(); 3]; 3];
+            for (a, v) in axes.iter().enumerate() {
+                // SAFETY: elements `start + k .. + 4` exist (the caller's
+                // promise).
+                xyz[a / 3][a % 3] =
+                    _mm256_cvtps_pd(unsafe { _mm_loadu_ps(v.as_ptr().add(start + k)) });
+            }
+            let mut outside = _mm256_setzero_pd();
+            let mut left = mask;
+            while left != 0 {
+                let p = &self.planes[left.trailing_zeros() as usize];
+                left &= left - 1;
+                let (gx, gy, gz) = (
+                    _mm256_set1_pd(p.g.x),
+                    _mm256_set1_pd(p.g.y),
+                    _mm256_set1_pd(p.g.z),
+                );
+                let (g0, m) = (_mm256_set1_pd(p.g0), _mm256_set1_pd(-p.margin));
+                let mut all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+                for v in &xyz {
+                    // ((gx x + gy y) + gz z) + g0: `Plane::eval`'s order.
+                    let f = _mm256_add_pd(
+                        _mm256_add_pd(
+                            _mm256_add_pd(_mm256_mul_pd(gx, v[0]), _mm256_mul_pd(gy, v[1])),
+                            _mm256_mul_pd(gz, v[2]),
+                        ),
+                        g0,
+                    );
+                    all = _mm256_and_pd(all, _mm256_cmp_pd::<_CMP_LT_OQ>(f, m));
+                }
+                outside = _mm256_or_pd(outside, all);
+            }
+            let bits = !_mm256_movemask_pd(outside) as u32 & 0xf;
+            touch |= bits << k;
+            k += 4;
+        }
+        if len < 32 {
+            touch &= (1u32 << len) - 1;
+        }
+        touch
+    }
+
     /// [`Prism::may_touch`] against the planes in `mask` only: those a
     /// triangle's node straddles (it lies inside the others).
     #[inline]

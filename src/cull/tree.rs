@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use super::Prism;
+use super::{PlaneMask, Prism};
 use crate::input::HighMesh;
 
 /// Which culling structure to build.
@@ -68,6 +68,30 @@ pub struct Tree {
     pub(crate) tris: Vec<[[f32; 3]; 3]>,
     /// Index in the `HighMesh` arrays of each triangle in tree order.
     pub(crate) index: Vec<u32>,
+    /// The corners again, an array per corner and axis, for leaf tests
+    /// four triangles at a time.
+    pub(crate) corners: Corners,
+}
+
+/// Triangle corners as nine arrays (`[3 * corner + axis][triangle]`),
+/// each with three elements beyond the last triangle so that four
+/// triangles can be read from any of them.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Corners {
+    axes: [Vec<f32>; 9],
+}
+
+impl Corners {
+    fn new(tris: &[[[f32; 3]; 3]]) -> Corners {
+        Corners {
+            axes: std::array::from_fn(|k| {
+                let (c, a) = (k / 3, k % 3);
+                let mut v: Vec<f32> = tris.iter().map(|t| t[c][a]).collect();
+                v.extend([0.0; 3]);
+                v
+            }),
+        }
+    }
 }
 
 /// Sizes of a built tree, for reports.
@@ -95,6 +119,10 @@ impl Tree {
             TreeKind::Bvh => Some(super::bvh::build(high)),
             TreeKind::None => None,
         }
+        .map(|mut tree| {
+            tree.corners = Corners::new(&tree.tris);
+            tree
+        })
     }
 
     /// Which builder made it.
@@ -126,8 +154,12 @@ impl Tree {
                     }
                 }
                 Some(mask) if node.is_leaf() => {
-                    for t in node.run() {
-                        if prism.may_touch_within(&self.tris[t], mask) {
+                    for start in node.run().step_by(32) {
+                        let len = (node.end as usize - start).min(32);
+                        let mut touch = self.leaf_touches(prism, mask, start, len);
+                        while touch != 0 {
+                            let t = start + touch.trailing_zeros() as usize;
+                            touch &= touch - 1;
                             f(&self.tris[t], self.index[t]);
                         }
                     }
@@ -136,6 +168,28 @@ impl Tree {
                 Some(mask) => stack.extend(node.children().rev().map(|c| (c, mask))),
             }
         }
+    }
+
+    /// Which of the `len` (at most 32) triangles from `start` in tree
+    /// order [`Prism::may_touch_within`] `mask`, a bit each.
+    #[inline]
+    fn leaf_touches(&self, prism: &Prism, mask: PlaneMask, start: usize, len: usize) -> u32 {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2")
+            && self.corners.axes[0].len() == self.tris.len() + 3
+        {
+            // SAFETY: the processor has AVX2, and the corners are the
+            // triangles' (built with the tree, three beyond the last).
+            return unsafe { prism.touches_avx2(&self.corners.axes, mask, start, len) };
+        }
+        self.leaf_touches_plain(prism, mask, start, len)
+    }
+
+    /// [`Tree::leaf_touches`] one triangle at a time.
+    fn leaf_touches_plain(&self, prism: &Prism, mask: PlaneMask, start: usize, len: usize) -> u32 {
+        (0..len).fold(0, |bits, k| {
+            bits | u32::from(prism.may_touch_within(&self.tris[start + k], mask)) << k
+        })
     }
 
     /// Node, leaf and triangle counts.
@@ -344,6 +398,17 @@ mod tests {
                 let prism = Prism::new(&lp, d, pair.high.coordinate_bound());
                 let mut got = Vec::new();
                 tree.query(&prism, |_, k| got.push(k));
+                // Four triangles a step and one at a time, on runs of every
+                // length and start, with every plane.
+                let all = prism.all_planes();
+                for (start, len) in [(0, 32), (i % 29, 1 + i % 32), (7, 3), (1, 4)] {
+                    if start + len <= tree.tris.len() {
+                        assert_eq!(
+                            tree.leaf_touches(&prism, all, start, len),
+                            tree.leaf_touches_plain(&prism, all, start, len)
+                        );
+                    }
+                }
                 let want = query_every_plane(&tree, &prism);
                 assert_eq!(got, want, "{kind:?}, low triangle {i}");
                 delivered += got.len();
