@@ -25,6 +25,31 @@ pub(crate) struct OwnerMap {
     pub(crate) covered: Vec<u32>,
     /// Per low triangle: the texels it owns.
     pub(crate) owned: Vec<u32>,
+    /// Per low triangle: the texels it owns in each row, as runs.
+    pub(crate) runs: OwnedRuns,
+}
+
+/// Per low triangle whose owned texels form one run in every row of its
+/// rectangle (every triangle, but where lower-indexed ones take texels
+/// from the middle of a row): those runs, so that a bake can scan just
+/// them instead of testing the owner of each texel it covers.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct OwnedRuns {
+    /// Per low triangle: where its rows start in `runs`, or [`NONE`].
+    start: Vec<u32>,
+    /// Per row of each rectangle, the owned texels `x0..x1` (`x0 >= x1`
+    /// where there are none).
+    runs: Vec<[u32; 2]>,
+}
+
+impl OwnedRuns {
+    /// Low triangle `i`'s runs, a row of its rectangle each, where they
+    /// are runs.
+    #[inline]
+    pub(crate) fn of(&self, i: usize, rect: &Rect) -> Option<&[[u32; 2]]> {
+        let start = *self.start.get(i)?;
+        (start != NONE).then(|| &self.runs[start as usize..][..(rect.y1 - rect.y0) as usize])
+    }
 }
 
 /// The owner of every texel, and the texels each low triangle covers and
@@ -58,6 +83,7 @@ pub(crate) fn owner_map(
             y1: (y0 + BAND_ROWS).min(height),
         };
         let mut counts = Vec::new();
+        let (mut runs, mut rows) = (Vec::new(), Vec::new());
         let mut twice = 0u64;
         for &i in &binned[b] {
             let (Ok(p), Some(r)) = (&projections[i as usize], rects[i as usize]) else {
@@ -67,20 +93,37 @@ pub(crate) fn owner_map(
                 continue;
             };
             let (mut covered, mut owned) = (0u32, 0u32);
-            p.setup.scan(&r, |x, y, _| {
-                let t = ((y - y0) * width + x) as usize;
-                covered += 1;
-                if band[t] == NONE {
-                    band[t] = i;
-                    owned += 1;
-                } else if band[t] & TWICE == 0 {
-                    band[t] |= TWICE;
-                    twice += 1;
-                }
-            });
+            // At most a band's rows, in an array: no call in the scan.
+            let mut band_rows = [[0u32; 2]; BAND_ROWS as usize];
+            p.setup.scan_rows(
+                &r,
+                |x, y, _| {
+                    let t = ((y - y0) * width + x) as usize;
+                    if band[t] == NONE {
+                        band[t] = i;
+                        owned += 1;
+                    } else if band[t] & TWICE == 0 {
+                        band[t] |= TWICE;
+                        twice += 1;
+                    }
+                },
+                |y, run| {
+                    covered += run[1] - run[0];
+                    band_rows[(y - y0) as usize] = run;
+                },
+            );
+            let first = rows.len();
+            rows.extend(
+                (r.y0..r.y1)
+                    .zip(&band_rows[(r.y0 - y0) as usize..])
+                    .map(|(y, &[x0, x1])| [y, x0, x1]),
+            );
             if covered > 0 {
                 counts.push([i, covered, owned]);
             }
+            // Where the triangle owns every centre it covers (no lower
+            // triangle overlaps it here), its owned texels are its runs.
+            runs.push((i, owned == covered, first..rows.len()));
         }
         // Clear the marks, where there are any (overlapping UVs).
         if twice > 0 {
@@ -90,19 +133,43 @@ pub(crate) fn owner_map(
                 }
             }
         }
-        (twice, counts)
+        (twice, counts, runs, rows)
     });
     let mut map = OwnerMap {
         owner,
         overlap: 0,
         covered: vec![0; projections.len()],
         owned: vec![0; projections.len()],
+        runs: OwnedRuns::default(),
     };
-    for (twice, counts) in per_band {
+    // Each rectangle's rows, one after another.
+    let mut next = 0u32;
+    map.runs.start = rects
+        .iter()
+        .map(|r| {
+            r.map_or(NONE, |r| {
+                next += r.y1 - r.y0;
+                next - (r.y1 - r.y0)
+            })
+        })
+        .collect();
+    map.runs.runs = vec![[0, 0]; next as usize];
+    for (twice, counts, runs, rows) in per_band {
         map.overlap += twice;
         for [i, covered, owned] in counts {
             map.covered[i as usize] += covered;
             map.owned[i as usize] += owned;
+        }
+        for (i, whole, range) in runs {
+            let (i, y0) = (i as usize, rects[i as usize].map_or(0, |r| r.y0));
+            if !whole {
+                map.runs.start[i] = NONE;
+            } else if map.runs.start[i] != NONE {
+                let start = map.runs.start[i] as usize;
+                for &[y, x0, x1] in &rows[range] {
+                    map.runs.runs[start + (y - y0) as usize] = [x0, x1];
+                }
+            }
         }
     }
     map

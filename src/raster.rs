@@ -172,15 +172,49 @@ impl Setup {
     /// converted to `f64`.
     #[inline]
     pub fn scan(&self, rect: &Rect, f: impl FnMut(u32, u32, [f64; 3])) {
+        self.scan_rows(rect, f, |_, _| ());
+    }
+
+    /// [`Setup::scan`], and `row(y, [x0, x1])` after each row `y` that has
+    /// covered centres, those being `x0..x1`.
+    #[inline]
+    pub fn scan_rows(
+        &self,
+        rect: &Rect,
+        f: impl FnMut(u32, u32, [f64; 3]),
+        row: impl FnMut(u32, [u32; 2]),
+    ) {
         if self.wide {
-            self.scan_with::<i128>(rect, f);
+            self.scan_with::<i128>(rect, |_| [rect.x0, rect.x1], f, row);
         } else {
-            self.scan_with::<i64>(rect, f);
+            self.scan_with::<i64>(rect, |_| [rect.x0, rect.x1], f, row);
+        }
+    }
+
+    /// [`Setup::scan`] over the texels `run(y)` (`x0..x1`, within
+    /// `rect`'s columns) of each row `y` only.
+    #[inline]
+    pub fn scan_runs(
+        &self,
+        rect: &Rect,
+        run: impl Fn(u32) -> [u32; 2],
+        f: impl FnMut(u32, u32, [f64; 3]),
+    ) {
+        if self.wide {
+            self.scan_with::<i128>(rect, run, f, |_, _| ());
+        } else {
+            self.scan_with::<i64>(rect, run, f, |_, _| ());
         }
     }
 
     #[inline(always)]
-    fn scan_with<T: EdgeInt>(&self, rect: &Rect, mut f: impl FnMut(u32, u32, [f64; 3])) {
+    fn scan_with<T: EdgeInt>(
+        &self,
+        rect: &Rect,
+        run: impl Fn(u32) -> [u32; 2],
+        mut f: impl FnMut(u32, u32, [f64; 3]),
+        mut row_done: impl FnMut(u32, [u32; 2]),
+    ) {
         let v = self.v;
         let px0 = rect.x0 as i64 * ONE + HALF;
         let py0 = rect.y0 as i64 * ONE + HALF;
@@ -201,20 +235,30 @@ impl Setup {
             bias[k] = if top || left { T::ZERO } else { T::MINUS_ONE };
         }
         for y in rect.y0..rect.y1 {
-            let mut e = row;
+            let [x0, x1] = run(y);
+            let x0 = x0.max(rect.x0);
+            let x1 = x1.min(rect.x1).max(x0);
+            let skip = T::from(i64::from(x0 - rect.x0));
+            let mut e = [0, 1, 2].map(|k| row[k] + skip * step_x[k]);
             // A triangle is convex: the centres it covers in a row are one
             // run, so the row ends where the run does.
             let mut inside = false;
-            for x in rect.x0..rect.x1 {
+            let (mut covered, mut end) = (0, x1);
+            for x in x0..x1 {
                 if ((e[0] + bias[0]) | (e[1] + bias[1]) | (e[2] + bias[2])) >= T::ZERO {
                     inside = true;
+                    covered += 1;
                     f(x, y, [e[0].to_f64(), e[1].to_f64(), e[2].to_f64()]);
                 } else if inside {
+                    end = x;
                     break;
                 }
                 for k in 0..3 {
                     e[k] += step_x[k];
                 }
+            }
+            if inside {
+                row_done(y, [end - covered, end]);
             }
             for k in 0..3 {
                 row[k] += step_y[k];
@@ -392,11 +436,22 @@ mod tests {
             let want = reference(tri, 16);
             let s = Setup::new(tri).unwrap();
             let mut wide = Vec::new();
-            s.scan_with::<i128>(&Rect::full(16, 16), |x, y, _| wide.push((x, y)));
+            let all = |_| [0, 16];
+            s.scan_with::<i128>(
+                &Rect::full(16, 16),
+                all,
+                |x, y, _| wide.push((x, y)),
+                |_, _| (),
+            );
             assert_eq!(wide, want, "{tri:?}");
             if !s.wide {
                 let mut fast = Vec::new();
-                s.scan_with::<i64>(&Rect::full(16, 16), |x, y, _| fast.push((x, y)));
+                s.scan_with::<i64>(
+                    &Rect::full(16, 16),
+                    all,
+                    |x, y, _| fast.push((x, y)),
+                    |_, _| (),
+                );
                 assert_eq!(fast, want, "{tri:?}");
             }
             assert_eq!(covered(tri, 16), want);

@@ -6,7 +6,7 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use crate::input::LowTri;
-use crate::owner::owner_map;
+use crate::owner::{owner_map, OwnedRuns};
 use crate::projection::{LowProjection, Skip};
 use crate::raster::Rect;
 
@@ -31,6 +31,8 @@ pub struct LowSetup {
     pub(crate) covered: Vec<u32>,
     /// Per low triangle: the texels it owns.
     pub(crate) owned: Vec<u32>,
+    /// Per low triangle: its owned texels as a run a row, where they are.
+    pub(crate) runs: OwnedRuns,
     /// The low triangles in the order of their rectangles along a
     /// Z-order curve over the map, so that triangles baked one after
     /// another meet texels near each other.
@@ -152,6 +154,7 @@ impl LowSetup {
             overlap: map.overlap,
             covered: map.covered,
             owned: map.owned,
+            runs: map.runs,
         }
     }
 
@@ -221,5 +224,40 @@ mod tests {
         let mut sorted = order.clone();
         sorted.sort_unstable();
         assert_eq!(sorted, (0..rects.len() as u32).collect::<Vec<_>>());
+    }
+
+    /// Where a triangle's owned texels are given as runs, they are exactly
+    /// its texels in the owner map; the hard pairs' overlapping triangles
+    /// have none.
+    #[test]
+    fn owned_runs_are_the_owned_texels() {
+        let (mut with_runs, mut without) = (0, 0);
+        for seed in 0..20 {
+            let (high, low) = crate::samples::adversarial_pair(seed, 10);
+            let pair = crate::Pair::new(&high, &low).unwrap();
+            for (w, h) in [(64, 64), (37, 23)] {
+                let setup = LowSetup::new(&pair.low, w, h);
+                for (i, rect) in setup.rects.iter().enumerate() {
+                    let Some(rect) = rect else { continue };
+                    let Some(runs) = setup.runs.of(i, rect) else {
+                        without += usize::from(setup.owned[i] < setup.covered[i]);
+                        continue;
+                    };
+                    with_runs += 1;
+                    for y in rect.y0..rect.y1 {
+                        let [x0, x1] = runs[(y - rect.y0) as usize];
+                        for x in rect.x0..rect.x1 {
+                            let owns = setup.owner[(y * w + x) as usize] == i as u32;
+                            assert_eq!(
+                                owns,
+                                (x0..x1).contains(&x),
+                                "seed {seed}, {i} at ({x}, {y})"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        assert!(with_runs > 100 && without > 10, "{with_runs} {without}");
     }
 }

@@ -41,6 +41,9 @@ pub(crate) struct Target<'a> {
     pub(crate) rect: Rect,
     pub(crate) width: u32,
     pub(crate) owner: &'a [u32],
+    /// The texels `i` owns in each row of `rect`, where they are one run a
+    /// row: then a texel in its row's run needs no owner test.
+    pub(crate) runs: Option<&'a [[u32; 2]]>,
     pub(crate) max_dist: f64,
     pub(crate) cull_backfaces: bool,
 }
@@ -63,6 +66,7 @@ pub(crate) fn bake_pair(
         ref rect,
         width,
         owner,
+        runs,
         max_dist,
         cull_backfaces,
     } = *target;
@@ -91,16 +95,25 @@ pub(crate) fn bake_pair(
     };
     let zs = setup.order.map(|k| z[k]);
     let area = setup.area2() as f64;
-    setup.scan(&r, |x, y, e| {
-        let t = (y * width + x) as usize;
-        if owner[t] != i {
-            return;
-        }
+    let mut owned = |t: usize, e: [f64; 3]| {
         let zt = (e[0] * zs[0] + e[1] * zs[1] + e[2] * zs[2]) / area;
         if (0.0..=1.0).contains(&zt) {
             sample(t, zt);
         }
-    });
+    };
+    match runs {
+        Some(runs) => setup.scan_runs(
+            &r,
+            |y| runs[(y - rect.y0) as usize],
+            |x, y, e| owned((y * width + x) as usize, e),
+        ),
+        None => setup.scan(&r, |x, y, e| {
+            let t = (y * width + x) as usize;
+            if owner[t] == i {
+                owned(t, e);
+            }
+        }),
+    }
 }
 
 /// Depths beyond this, at every corner, reject a pair.
@@ -234,6 +247,7 @@ pub(crate) fn bake(job: &Job<'_>) -> TexelMap {
                 rect,
                 width,
                 owner: &setup.owner,
+                runs: setup.runs.of(i, &rect),
                 max_dist: job.max_dist,
                 cull_backfaces: job.cull_backfaces,
             };
@@ -319,6 +333,7 @@ mod tests {
                 rect,
                 width,
                 owner: &owner,
+                runs: None,
                 max_dist,
                 cull_backfaces: false,
             };
@@ -374,5 +389,46 @@ mod tests {
         let ix = Indexed::new(&[[a, b, z], [b, a, a]]);
         assert_eq!(ix.tris, vec![[0, 1, 2], [1, 0, 0]]);
         assert_eq!(ix.xyz[2], vec![2.0, 2.5, 2.0]);
+    }
+
+    /// A triangle's owned runs give the samples its owner test gives.
+    #[test]
+    fn owned_runs_bake_as_the_owner_test() {
+        let (mut pairs, mut samples) = (0, 0);
+        for seed in 0..6 {
+            let (high, low) = crate::samples::adversarial_pair(seed, 300);
+            let pair = crate::Pair::new(&high, &low).unwrap();
+            let setup = crate::LowSetup::new(&pair.low, 48, 48);
+            for (i, lp) in setup.projections.iter().enumerate() {
+                let (Ok(lp), Some(rect)) = (lp, setup.rects[i]) else {
+                    continue;
+                };
+                let Some(runs) = setup.runs.of(i, &rect) else {
+                    continue;
+                };
+                let mut target = Target {
+                    lp,
+                    i: i as u32,
+                    rect,
+                    width: 48,
+                    owner: &setup.owner,
+                    runs: Some(runs),
+                    max_dist: pair.default_max_dist(),
+                    cull_backfaces: false,
+                };
+                for tri in &pair.high.tris {
+                    let mut by_runs = Vec::new();
+                    bake_pair(&target, tri, |t, z| by_runs.push((t, z.to_bits())));
+                    target.runs = None;
+                    let mut by_owner = Vec::new();
+                    bake_pair(&target, tri, |t, z| by_owner.push((t, z.to_bits())));
+                    target.runs = Some(runs);
+                    assert_eq!(by_runs, by_owner, "seed {seed}, low {i}");
+                    pairs += 1;
+                    samples += by_runs.len();
+                }
+            }
+        }
+        assert!(pairs > 10_000 && samples > 1000, "{pairs} {samples}");
     }
 }

@@ -52,6 +52,7 @@ pub(crate) fn bake_pairs(
                 rect,
                 width: setup.width,
                 owner,
+                runs: None,
                 max_dist: job.max_dist,
                 cull_backfaces: job.cull_backfaces,
             };
