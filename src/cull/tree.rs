@@ -83,14 +83,15 @@ pub(crate) struct Corners {
 
 impl Corners {
     fn new(tris: &[[[f32; 3]; 3]]) -> Corners {
-        Corners {
-            axes: std::array::from_fn(|k| {
-                let (c, a) = (k / 3, k % 3);
-                let mut v: Vec<f32> = tris.iter().map(|t| t[c][a]).collect();
-                v.extend([0.0; 3]);
-                v
-            }),
-        }
+        use rayon::prelude::*;
+        let mut axes: [Vec<f32>; 9] = Default::default();
+        axes.par_iter_mut().enumerate().for_each(|(k, v)| {
+            let (c, a) = (k / 3, k % 3);
+            v.reserve_exact(tris.len() + 3);
+            v.extend(tris.iter().map(|t| t[c][a]));
+            v.extend([0.0; 3]);
+        });
+        Corners { axes }
     }
 }
 
