@@ -85,8 +85,13 @@ impl TexelMap {
     /// map's set-up and is filled in by the caller.
     #[must_use]
     pub fn counts(&self) -> TexelCounts {
-        let owned = self.owner.iter().filter(|&&o| o != NONE).count() as u64;
-        let hit = self.winner.iter().filter(|&&w| w != NONE).count() as u64;
+        // In parallel, by blocks: two passes over tens of megabytes at 2048.
+        let count = |v: &[u32]| -> u64 {
+            v.par_chunks(1 << 16)
+                .map(|c| c.iter().filter(|&&x| x != NONE).count() as u64)
+                .sum()
+        };
+        let (owned, hit) = rayon::join(|| count(&self.owner), || count(&self.winner));
         TexelCounts {
             total: self.owner.len() as u64,
             owned,
