@@ -95,23 +95,21 @@ pub(crate) fn owner_map(
             let (mut covered, mut owned) = (0u32, 0u32);
             // At most a band's rows, in an array: no call in the scan.
             let mut band_rows = [[0u32; 2]; BAND_ROWS as usize];
-            p.setup.scan_rows(
-                &r,
-                |x, y, _| {
-                    let t = ((y - y0) * width + x) as usize;
-                    if band[t] == NONE {
-                        band[t] = i;
+            p.setup.row_spans(&r, |y, run| {
+                let [x0, x1] = run.map(|x| x as usize);
+                let at = (y - y0) as usize * width as usize;
+                for o in &mut band[at + x0..at + x1] {
+                    if *o == NONE {
+                        *o = i;
                         owned += 1;
-                    } else if band[t] & TWICE == 0 {
-                        band[t] |= TWICE;
+                    } else if *o & TWICE == 0 {
+                        *o |= TWICE;
                         twice += 1;
                     }
-                },
-                |y, run| {
-                    covered += run[1] - run[0];
-                    band_rows[(y - y0) as usize] = run;
-                },
-            );
+                }
+                covered += run[1] - run[0];
+                band_rows[(y - y0) as usize] = run;
+            });
             let first = rows.len();
             rows.extend(
                 (r.y0..r.y1)

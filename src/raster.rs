@@ -1,17 +1,20 @@
 //! The rasterization rule of SPEC 6: fixed point with 8 fractional bits,
 //! exact integer edge functions, the top-left rule, both windings.
 //!
-//! One routine serves the owner map (low triangles) and the CPU bake (high
-//! triangles projected onto a low triangle), so the two can never disagree
-//! about which texel centres a triangle covers. `shaders/exact_*.wgsl` follow
-//! the same steps in the same order.
+//! One set of edge functions serves the owner map (low triangles) and the
+//! CPU bake (high triangles projected onto a low triangle), so the two can
+//! never disagree about which texel centres a triangle covers: the bake
+//! tests them texel by texel ([`Setup::scan`]), the owner map takes each
+//! row's run straight from them ([`Setup::row_spans`], the scan's rows, by
+//! a test on random triangles). `shaders/exact_*.wgsl` follow the scan's
+//! steps in the same order.
 //!
 //! Edge functions are exact: in `i64` when every snapped coordinate is
 //! within `±2^29` (2^21 texels), else in `i128` up to [`COORD_LIMIT`]. A
 //! triangle with a vertex beyond that (more than 2^53 texels from the map)
 //! covers nothing; see ARCHITECTURE.md.
 
-use std::ops::{Add, AddAssign, BitOr, Mul, Sub};
+use std::ops::{Add, AddAssign, BitOr, Mul, Sub, SubAssign};
 
 /// Fractional bits of the fixed-point screen positions.
 pub const SUBPIXEL_BITS: u32 = 8;
@@ -207,14 +210,71 @@ impl Setup {
         }
     }
 
+    /// Calls `f(y, [x0, x1])` for every row `y` of `rect` in which the
+    /// triangle covers centres, those being `x0..x1`: [`Setup::scan`]'s
+    /// texels a row at a time, found from the edge functions without a
+    /// test per texel (for long rows, as the owner map's are).
+    #[inline]
+    pub fn row_spans(&self, rect: &Rect, f: impl FnMut(u32, [u32; 2])) {
+        if self.wide {
+            self.spans_with::<i128>(rect, f);
+        } else {
+            self.spans_with::<i64>(rect, f);
+        }
+    }
+
     #[inline(always)]
-    fn scan_with<T: EdgeInt>(
-        &self,
-        rect: &Rect,
-        run: impl Fn(u32) -> [u32; 2],
-        mut f: impl FnMut(u32, u32, [f64; 3]),
-        mut row_done: impl FnMut(u32, [u32; 2]),
-    ) {
+    fn spans_with<T: EdgeInt>(&self, rect: &Rect, mut f: impl FnMut(u32, [u32; 2])) {
+        let [row, step_x, step_y, bias] = self.edges::<T>(rect);
+        // Centre `j` of a row (counted from the rectangle's first column)
+        // passes edge `k` where `n + j sx >= 0`, `n` the edge function at
+        // `j = 0` plus its bias; with `s = |sx|` and `q = floor(n / s)`
+        // that is `j >= -q` (`sx > 0`) or `j <= q` (`sx < 0`), and a
+        // level edge (`sx = 0`) passes the whole row or none of it. `q`
+        // and `n mod s` move on by constant steps from row to row.
+        let last = T::from(i64::from(rect.x1 - rect.x0) - 1);
+        let mut n = [T::ZERO; 3];
+        let (mut q, mut r, mut s) = ([T::ZERO; 3], [T::ZERO; 3], [T::ONE; 3]);
+        let (mut dq, mut dr) = ([T::ZERO; 3], [T::ZERO; 3]);
+        for k in 0..3 {
+            n[k] = row[k] + bias[k];
+            if step_x[k] != T::ZERO {
+                s[k] = step_x[k].abs();
+                (q[k], r[k]) = n[k].floor_div(s[k]);
+                (dq[k], dr[k]) = step_y[k].floor_div(s[k]);
+            }
+        }
+        for y in rect.y0..rect.y1 {
+            let (mut lo, mut hi) = (T::ZERO, last);
+            for k in 0..3 {
+                if step_x[k] > T::ZERO {
+                    lo = lo.max(T::ZERO - q[k]);
+                } else if step_x[k] < T::ZERO {
+                    hi = hi.min(q[k]);
+                } else if n[k] < T::ZERO {
+                    hi = T::MINUS_ONE;
+                }
+            }
+            if lo <= hi {
+                f(y, [rect.x0 + lo.to_u32(), rect.x0 + hi.to_u32() + 1]);
+            }
+            for k in 0..3 {
+                n[k] += step_y[k];
+                q[k] += dq[k];
+                r[k] += dr[k];
+                if r[k] >= s[k] {
+                    r[k] -= s[k];
+                    q[k] += T::ONE;
+                }
+            }
+        }
+    }
+
+    /// The edge functions at the centre of `rect`'s first texel, their
+    /// steps one texel right and one down, and the top-left rule's bias
+    /// (0, or -1 where a zero value is outside).
+    #[inline(always)]
+    fn edges<T: EdgeInt>(&self, rect: &Rect) -> [[T; 3]; 4] {
         let v = self.v;
         let px0 = rect.x0 as i64 * ONE + HALF;
         let py0 = rect.y0 as i64 * ONE + HALF;
@@ -234,6 +294,18 @@ impl Setup {
             let left = b[1] < a[1];
             bias[k] = if top || left { T::ZERO } else { T::MINUS_ONE };
         }
+        [row, step_x, step_y, bias]
+    }
+
+    #[inline(always)]
+    fn scan_with<T: EdgeInt>(
+        &self,
+        rect: &Rect,
+        run: impl Fn(u32) -> [u32; 2],
+        mut f: impl FnMut(u32, u32, [f64; 3]),
+        mut row_done: impl FnMut(u32, [u32; 2]),
+    ) {
+        let [mut row, step_x, step_y, bias] = self.edges::<T>(rect);
         for y in rect.y0..rect.y1 {
             let [x0, x1] = run(y);
             let x0 = x0.max(rect.x0);
@@ -275,17 +347,38 @@ trait EdgeInt:
     + Sub<Output = Self>
     + Mul<Output = Self>
     + AddAssign
+    + SubAssign
     + BitOr<Output = Self>
     + From<i64>
+    + Ord
 {
     const ZERO: Self;
+    const ONE: Self;
     const MINUS_ONE: Self;
     fn to_f64(self) -> f64;
+    fn abs(self) -> Self;
+    /// `(floor(self / d), self - d floor(self / d))`, for `d > 0`.
+    fn floor_div(self, d: Self) -> (Self, Self);
+    /// The value, known to lie in `0..=u32::MAX`.
+    fn to_u32(self) -> u32;
 }
 
 impl EdgeInt for i64 {
     const ZERO: Self = 0;
+    const ONE: Self = 1;
     const MINUS_ONE: Self = -1;
+    #[inline(always)]
+    fn abs(self) -> Self {
+        self.abs()
+    }
+    #[inline(always)]
+    fn floor_div(self, d: Self) -> (Self, Self) {
+        (self.div_euclid(d), self.rem_euclid(d))
+    }
+    #[inline(always)]
+    fn to_u32(self) -> u32 {
+        self as u32
+    }
     #[inline(always)]
     fn to_f64(self) -> f64 {
         self as f64
@@ -294,7 +387,20 @@ impl EdgeInt for i64 {
 
 impl EdgeInt for i128 {
     const ZERO: Self = 0;
+    const ONE: Self = 1;
     const MINUS_ONE: Self = -1;
+    #[inline(always)]
+    fn abs(self) -> Self {
+        self.abs()
+    }
+    #[inline(always)]
+    fn floor_div(self, d: Self) -> (Self, Self) {
+        (self.div_euclid(d), self.rem_euclid(d))
+    }
+    #[inline(always)]
+    fn to_u32(self) -> u32 {
+        self as u32
+    }
     #[inline(always)]
     fn to_f64(self) -> f64 {
         self as f64
@@ -455,6 +561,55 @@ mod tests {
                 assert_eq!(fast, want, "{tri:?}");
             }
             assert_eq!(covered(tri, 16), want);
+            // By rows, in both integer widths.
+            fn by_rows(spans: impl FnOnce(&mut dyn FnMut(u32, [u32; 2]))) -> Vec<(u32, u32)> {
+                let mut out = Vec::new();
+                spans(&mut |y, [x0, x1]| out.extend((x0..x1).map(|x| (x, y))));
+                out
+            }
+            let full = Rect::full(16, 16);
+            assert_eq!(by_rows(|f| s.spans_with::<i128>(&full, f)), want, "{tri:?}");
+            assert_eq!(by_rows(|f| s.row_spans(&full, f)), want, "{tri:?}");
+            if !s.wide {
+                assert_eq!(by_rows(|f| s.spans_with::<i64>(&full, f)), want, "{tri:?}");
+            }
         }
+    }
+
+    /// Rows found from the edges are the scan's rows, for random triangles
+    /// (many with edges through centres, level or upright) in random
+    /// rectangles.
+    #[test]
+    fn row_spans_are_the_scans_rows() {
+        let mut rng = crate::samples::Rng::new(11);
+        let mut rows = 0;
+        for k in 0..20_000 {
+            // Half of them on the half-texel grid: edges through centres.
+            let grid = if k % 2 == 0 { HALF } else { 1 };
+            let mut c =
+                || (rng.next_u64() % (80 * ONE as u64 / grid as u64)) as i64 * grid - 20 * ONE;
+            let v = [[c(), c()], [c(), c()], [c(), c()]];
+            let Some(s) = Setup::new(v) else { continue };
+            let (x0, y0) = ((rng.next_u64() % 30) as u32, (rng.next_u64() % 30) as u32);
+            let clip = Rect {
+                x0,
+                y0,
+                x1: x0 + 1 + (rng.next_u64() % 30) as u32,
+                y1: y0 + 1 + (rng.next_u64() % 30) as u32,
+            };
+            let Some(r) = s.texel_bounds(&clip) else {
+                continue;
+            };
+            let mut want = Vec::new();
+            s.scan(&r, |x, y, _| want.push((x, y)));
+            let mut got = Vec::new();
+            s.row_spans(&r, |y, [a, b]| {
+                assert!(a < b);
+                got.extend((a..b).map(|x| (x, y)));
+                rows += 1;
+            });
+            assert_eq!(got, want, "{v:?} in {r:?}");
+        }
+        assert!(rows > 50_000, "{rows}");
     }
 }
