@@ -69,7 +69,7 @@ fn advise_huge_pages<T>(v: &mut Vec<T>) {
 }
 
 /// Asks for huge pages over the whole 2 MiB pages within `bytes` from
-/// `start`, when there are at least [`ADVISE_BYTES`].
+/// `start`, when there are at least `ADVISE_BYTES` (4 MiB).
 ///
 /// # Safety
 /// `start..start + bytes` must lie within one live allocation.
@@ -95,7 +95,7 @@ unsafe fn advise(start: *mut u8, bytes: usize) {
 }
 
 /// The system allocator, with huge pages asked for every block of
-/// [`ADVISE_BYTES`] or more (and for a block grown to that size). A bake
+/// `ADVISE_BYTES` (4 MiB) or more (and for a block grown to that size). A bake
 /// at 2048 allocates over 100 MB that it touches once; in 4 KiB pages the
 /// kernel's page faults took a quarter of the whole process's CPU time on
 /// the benchmark machine, in 2 MiB pages a fifth of that. Install it with
