@@ -29,28 +29,101 @@ pub(crate) struct OwnerMap {
     pub(crate) runs: OwnedRuns,
 }
 
-/// Per low triangle whose owned texels form one run in every row of its
-/// rectangle (every triangle, but where lower-indexed ones take texels
-/// from the middle of a row): those runs, so that a bake can scan just
-/// them instead of testing the owner of each texel it covers.
+/// Per low triangle that owns texels and every centre it covers (all but
+/// those overlapped by lower-indexed ones), its covered run in each row,
+/// which is then the run of texels it owns, so that a bake can scan just
+/// those instead of testing the owner of each texel. Only rows with owned
+/// texels are kept: never more rows than owned texels.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct OwnedRuns {
-    /// Per low triangle: where its rows start in `runs`, or [`NONE`].
-    start: Vec<u32>,
-    /// Per row of each rectangle, the owned texels `x0..x1` (`x0 >= x1`
-    /// where there are none).
+    /// Per low triangle: where its rows start in `runs` ([`NONE`]: no
+    /// runs), its first row, and how many rows.
+    at: Vec<[u32; 3]>,
+    /// The rows' owned texels `x0..x1`.
     runs: Vec<[u32; 2]>,
 }
 
-impl OwnedRuns {
-    /// Low triangle `i`'s runs, a row of its rectangle each, where they
-    /// are runs.
+/// One low triangle's [`OwnedRuns`].
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Runs<'a> {
+    y0: u32,
+    rows: &'a [[u32; 2]],
+}
+
+impl Runs<'_> {
+    /// The texels `x0..x1` owned in row `y` (an empty run outside the
+    /// rows with any).
     #[inline]
-    pub(crate) fn of(&self, i: usize, rect: &Rect) -> Option<&[[u32; 2]]> {
-        let start = *self.start.get(i)?;
-        (start != NONE).then(|| &self.runs[start as usize..][..(rect.y1 - rect.y0) as usize])
+    pub(crate) fn row(&self, y: u32) -> [u32; 2] {
+        let k = y.wrapping_sub(self.y0) as usize;
+        self.rows.get(k).copied().unwrap_or([0, 0])
     }
 }
+
+impl OwnedRuns {
+    /// Low triangle `i`'s runs, where it has them.
+    #[inline]
+    pub(crate) fn of(&self, i: usize) -> Option<Runs<'_>> {
+        let [start, y0, len] = *self.at.get(i)?;
+        (start != NONE).then(|| Runs {
+            y0,
+            rows: &self.runs[start as usize..][..len as usize],
+        })
+    }
+
+    /// How many rows are kept, for all triangles.
+    #[cfg(test)]
+    pub(crate) fn stored_rows(&self) -> usize {
+        self.runs.len()
+    }
+
+    /// The runs from each band's `(triangle, whole, rows)` lists (`whole`:
+    /// it owns every centre it covers there; `rows` as `[y, x0, x1]`,
+    /// those with covered centres), for the triangles whole in every band
+    /// and owning texels.
+    fn gather(per_band: &[BandRuns], owned: &[u32]) -> OwnedRuns {
+        let n = owned.len();
+        let mut span = vec![[u32::MAX, 0u32]; n];
+        let mut whole: Vec<bool> = owned.iter().map(|&o| o > 0).collect();
+        for (runs, rows) in per_band {
+            for (i, is_whole, range) in runs {
+                let i = *i as usize;
+                whole[i] &= is_whole;
+                for &[y, _, _] in &rows[range.clone()] {
+                    span[i] = [span[i][0].min(y), span[i][1].max(y + 1)];
+                }
+            }
+        }
+        let mut next = 0u32;
+        let at: Vec<[u32; 3]> = (0..n)
+            .map(|i| {
+                let [y0, y1] = span[i];
+                if !whole[i] || y0 >= y1 {
+                    return [NONE, 0, 0];
+                }
+                next += y1 - y0;
+                [next - (y1 - y0), y0, y1 - y0]
+            })
+            .collect();
+        let mut runs = vec![[0, 0]; next as usize];
+        for (band_runs, rows) in per_band {
+            for (i, _, range) in band_runs {
+                let [start, y0, _] = at[*i as usize];
+                if start != NONE {
+                    for &[y, x0, x1] in &rows[range.clone()] {
+                        runs[(start + y - y0) as usize] = [x0, x1];
+                    }
+                }
+            }
+        }
+        OwnedRuns { at, runs }
+    }
+}
+
+/// One band's runs for [`OwnedRuns::gather`]: per low triangle scanned in
+/// it, whether it owns every centre it covers there and its rows' range
+/// in the list of `[y, x0, x1]` that follows.
+type BandRuns = (Vec<(u32, bool, std::ops::Range<usize>)>, Vec<[u32; 3]>);
 
 /// The owner of every texel, and the texels each low triangle covers and
 /// owns.
@@ -94,7 +167,8 @@ pub(crate) fn owner_map(
             };
             let (mut covered, mut owned) = (0u32, 0u32);
             // At most a band's rows, in an array: no call in the scan.
-            let mut band_rows = [[0u32; 2]; BAND_ROWS as usize];
+            let mut band_rows = [[0u32; 3]; BAND_ROWS as usize];
+            let mut n_rows = 0;
             p.setup.row_spans(&r, |y, run| {
                 let [x0, x1] = run.map(|x| x as usize);
                 let at = (y - y0) as usize * width as usize;
@@ -108,20 +182,20 @@ pub(crate) fn owner_map(
                     }
                 }
                 covered += run[1] - run[0];
-                band_rows[(y - y0) as usize] = run;
+                band_rows[n_rows] = [y, run[0], run[1]];
+                n_rows += 1;
             });
-            let first = rows.len();
-            rows.extend(
-                (r.y0..r.y1)
-                    .zip(&band_rows[(r.y0 - y0) as usize..])
-                    .map(|(y, &[x0, x1])| [y, x0, x1]),
-            );
             if covered > 0 {
                 counts.push([i, covered, owned]);
             }
             // Where the triangle owns every centre it covers (no lower
             // triangle overlaps it here), its owned texels are its runs.
-            runs.push((i, owned == covered, first..rows.len()));
+            let whole = owned == covered;
+            let first = rows.len();
+            if whole {
+                rows.extend_from_slice(&band_rows[..n_rows]);
+            }
+            runs.push((i, whole, first..rows.len()));
         }
         // Clear the marks, where there are any (overlapping UVs).
         if twice > 0 {
@@ -140,35 +214,15 @@ pub(crate) fn owner_map(
         owned: vec![0; projections.len()],
         runs: OwnedRuns::default(),
     };
-    // Each rectangle's rows, one after another.
-    let mut next = 0u32;
-    map.runs.start = rects
-        .iter()
-        .map(|r| {
-            r.map_or(NONE, |r| {
-                next += r.y1 - r.y0;
-                next - (r.y1 - r.y0)
-            })
-        })
-        .collect();
-    map.runs.runs = vec![[0, 0]; next as usize];
+    let mut band_runs = Vec::with_capacity(per_band.len());
     for (twice, counts, runs, rows) in per_band {
         map.overlap += twice;
         for [i, covered, owned] in counts {
             map.covered[i as usize] += covered;
             map.owned[i as usize] += owned;
         }
-        for (i, whole, range) in runs {
-            let (i, y0) = (i as usize, rects[i as usize].map_or(0, |r| r.y0));
-            if !whole {
-                map.runs.start[i] = NONE;
-            } else if map.runs.start[i] != NONE {
-                let start = map.runs.start[i] as usize;
-                for &[y, x0, x1] in &rows[range] {
-                    map.runs.runs[start + (y - y0) as usize] = [x0, x1];
-                }
-            }
-        }
+        band_runs.push((runs, rows));
     }
+    map.runs = OwnedRuns::gather(&band_runs, &map.owned);
     map
 }

@@ -228,7 +228,7 @@ mod tests {
 
     /// Where a triangle's owned texels are given as runs, they are exactly
     /// its texels in the owner map; the hard pairs' overlapping triangles
-    /// have none.
+    /// have none, and no more rows are kept than texels owned.
     #[test]
     fn owned_runs_are_the_owned_texels() {
         let (mut with_runs, mut without) = (0, 0);
@@ -237,15 +237,17 @@ mod tests {
             let pair = crate::Pair::new(&high, &low).unwrap();
             for (w, h) in [(64, 64), (37, 23)] {
                 let setup = LowSetup::new(&pair.low, w, h);
+                // Never more rows kept than texels owned.
+                assert!(setup.runs.stored_rows() as u64 <= setup.owned_texels());
                 for (i, rect) in setup.rects.iter().enumerate() {
                     let Some(rect) = rect else { continue };
-                    let Some(runs) = setup.runs.of(i, rect) else {
+                    let Some(runs) = setup.runs.of(i) else {
                         without += usize::from(setup.owned[i] < setup.covered[i]);
                         continue;
                     };
                     with_runs += 1;
                     for y in rect.y0..rect.y1 {
-                        let [x0, x1] = runs[(y - rect.y0) as usize];
+                        let [x0, x1] = runs.row(y);
                         for x in rect.x0..rect.x1 {
                             let owns = setup.owner[(y * w + x) as usize] == i as u32;
                             assert_eq!(
@@ -259,5 +261,23 @@ mod tests {
             }
         }
         assert!(with_runs > 100 && without > 10, "{with_runs} {without}");
+    }
+
+    /// Hundreds of low triangles stacked on one UV island keep the rows of
+    /// the one that owns them only (a bound on memory for such files).
+    #[test]
+    fn stacked_triangles_keep_no_rows() {
+        let big = LowTri {
+            p: [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            uv: [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]],
+        };
+        let setup = LowSetup::new(&vec![big; 300], 256, 256);
+        assert!(setup.runs.of(0).is_some() && setup.runs.of(1).is_none());
+        assert!(setup.owned_texels() > 30_000);
+        assert!(
+            setup.runs.stored_rows() <= 256,
+            "{}",
+            setup.runs.stored_rows()
+        );
     }
 }

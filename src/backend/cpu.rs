@@ -19,6 +19,7 @@ use super::{candidates, Job};
 use crate::input::area_vector;
 use crate::limits::NONE;
 use crate::map::TexelMap;
+use crate::owner::Runs;
 use crate::projection::{depth, LowProjection};
 use crate::raster::{snap2, Rect, Setup};
 
@@ -43,7 +44,7 @@ pub(crate) struct Target<'a> {
     pub(crate) owner: &'a [u32],
     /// The texels `i` owns in each row of `rect`, where they are one run a
     /// row: then a texel in its row's run needs no owner test.
-    pub(crate) runs: Option<&'a [[u32; 2]]>,
+    pub(crate) runs: Option<Runs<'a>>,
     pub(crate) max_dist: f64,
     pub(crate) cull_backfaces: bool,
 }
@@ -104,7 +105,7 @@ pub(crate) fn bake_pair(
     match runs {
         Some(runs) => setup.scan_runs(
             &r,
-            |y| runs[(y - rect.y0) as usize],
+            |y| runs.row(y),
             |x, y, e| owned((y * width + x) as usize, e),
         ),
         None => setup.scan(&r, |x, y, e| {
@@ -247,7 +248,7 @@ pub(crate) fn bake(job: &Job<'_>) -> TexelMap {
                 rect,
                 width,
                 owner: &setup.owner,
-                runs: setup.runs.of(i, &rect),
+                runs: setup.runs.of(i),
                 max_dist: job.max_dist,
                 cull_backfaces: job.cull_backfaces,
             };
@@ -403,7 +404,7 @@ mod tests {
                 let (Ok(lp), Some(rect)) = (lp, setup.rects[i]) else {
                     continue;
                 };
-                let Some(runs) = setup.runs.of(i, &rect) else {
+                let Some(runs) = setup.runs.of(i) else {
                     continue;
                 };
                 let mut target = Target {
