@@ -175,23 +175,7 @@ impl Setup {
     /// converted to `f64`.
     #[inline]
     pub fn scan(&self, rect: &Rect, f: impl FnMut(u32, u32, [f64; 3])) {
-        self.scan_rows(rect, f, |_, _| ());
-    }
-
-    /// [`Setup::scan`], and `row(y, [x0, x1])` after each row `y` that has
-    /// covered centres, those being `x0..x1`.
-    #[inline]
-    pub fn scan_rows(
-        &self,
-        rect: &Rect,
-        f: impl FnMut(u32, u32, [f64; 3]),
-        row: impl FnMut(u32, [u32; 2]),
-    ) {
-        if self.wide {
-            self.scan_with::<i128>(rect, |_| [rect.x0, rect.x1], f, row);
-        } else {
-            self.scan_with::<i64>(rect, |_| [rect.x0, rect.x1], f, row);
-        }
+        self.scan_runs(rect, |_| [rect.x0, rect.x1], f);
     }
 
     /// [`Setup::scan`] over the texels `run(y)` (`x0..x1`, within
@@ -204,9 +188,9 @@ impl Setup {
         f: impl FnMut(u32, u32, [f64; 3]),
     ) {
         if self.wide {
-            self.scan_with::<i128>(rect, run, f, |_, _| ());
+            self.scan_with::<i128>(rect, run, f);
         } else {
-            self.scan_with::<i64>(rect, run, f, |_, _| ());
+            self.scan_with::<i64>(rect, run, f);
         }
     }
 
@@ -303,7 +287,6 @@ impl Setup {
         rect: &Rect,
         run: impl Fn(u32) -> [u32; 2],
         mut f: impl FnMut(u32, u32, [f64; 3]),
-        mut row_done: impl FnMut(u32, [u32; 2]),
     ) {
         let [mut row, step_x, step_y, bias] = self.edges::<T>(rect);
         for y in rect.y0..rect.y1 {
@@ -315,22 +298,16 @@ impl Setup {
             // A triangle is convex: the centres it covers in a row are one
             // run, so the row ends where the run does.
             let mut inside = false;
-            let (mut covered, mut end) = (0, x1);
             for x in x0..x1 {
                 if ((e[0] + bias[0]) | (e[1] + bias[1]) | (e[2] + bias[2])) >= T::ZERO {
                     inside = true;
-                    covered += 1;
                     f(x, y, [e[0].to_f64(), e[1].to_f64(), e[2].to_f64()]);
                 } else if inside {
-                    end = x;
                     break;
                 }
                 for k in 0..3 {
                     e[k] += step_x[k];
                 }
-            }
-            if inside {
-                row_done(y, [end - covered, end]);
             }
             for k in 0..3 {
                 row[k] += step_y[k];
@@ -363,49 +340,34 @@ trait EdgeInt:
     fn to_u32(self) -> u32;
 }
 
-impl EdgeInt for i64 {
-    const ZERO: Self = 0;
-    const ONE: Self = 1;
-    const MINUS_ONE: Self = -1;
-    #[inline(always)]
-    fn abs(self) -> Self {
-        self.abs()
-    }
-    #[inline(always)]
-    fn floor_div(self, d: Self) -> (Self, Self) {
-        (self.div_euclid(d), self.rem_euclid(d))
-    }
-    #[inline(always)]
-    fn to_u32(self) -> u32 {
-        self as u32
-    }
-    #[inline(always)]
-    fn to_f64(self) -> f64 {
-        self as f64
-    }
+/// The same methods for both widths.
+macro_rules! edge_int {
+    ($($t:ty),*) => {$(
+        impl EdgeInt for $t {
+            const ZERO: Self = 0;
+            const ONE: Self = 1;
+            const MINUS_ONE: Self = -1;
+            #[inline(always)]
+            fn abs(self) -> Self {
+                self.abs()
+            }
+            #[inline(always)]
+            fn floor_div(self, d: Self) -> (Self, Self) {
+                (self.div_euclid(d), self.rem_euclid(d))
+            }
+            #[inline(always)]
+            fn to_u32(self) -> u32 {
+                self as u32
+            }
+            #[inline(always)]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+        }
+    )*};
 }
 
-impl EdgeInt for i128 {
-    const ZERO: Self = 0;
-    const ONE: Self = 1;
-    const MINUS_ONE: Self = -1;
-    #[inline(always)]
-    fn abs(self) -> Self {
-        self.abs()
-    }
-    #[inline(always)]
-    fn floor_div(self, d: Self) -> (Self, Self) {
-        (self.div_euclid(d), self.rem_euclid(d))
-    }
-    #[inline(always)]
-    fn to_u32(self) -> u32 {
-        self as u32
-    }
-    #[inline(always)]
-    fn to_f64(self) -> f64 {
-        self as f64
-    }
-}
+edge_int!(i64, i128);
 
 #[cfg(test)]
 mod tests {
@@ -543,21 +505,11 @@ mod tests {
             let s = Setup::new(tri).unwrap();
             let mut wide = Vec::new();
             let all = |_| [0, 16];
-            s.scan_with::<i128>(
-                &Rect::full(16, 16),
-                all,
-                |x, y, _| wide.push((x, y)),
-                |_, _| (),
-            );
+            s.scan_with::<i128>(&Rect::full(16, 16), all, |x, y, _| wide.push((x, y)));
             assert_eq!(wide, want, "{tri:?}");
             if !s.wide {
                 let mut fast = Vec::new();
-                s.scan_with::<i64>(
-                    &Rect::full(16, 16),
-                    all,
-                    |x, y, _| fast.push((x, y)),
-                    |_, _| (),
-                );
+                s.scan_with::<i64>(&Rect::full(16, 16), all, |x, y, _| fast.push((x, y)));
                 assert_eq!(fast, want, "{tri:?}");
             }
             assert_eq!(covered(tri, 16), want);
