@@ -33,6 +33,22 @@ fn depth(c: f64) -> f64 {
     return (params.max_dist - c) / (2.0lf * params.max_dist);
 }
 
+// raster::round_ties_even: to the nearest integer, ties to even. Built on
+// floor, since WGSL's round on f64 breaks ties toward zero on some drivers
+// (llvmpipe 22.3: 1.5 -> 1). Exact: a - f loses nothing (Sterbenz for
+// a >= 1), and from 2^52 on every value is an integer. NaN stays NaN.
+fn round_even(v: f64) -> f64 {
+    let a = abs(v);
+    let f = floor(a);
+    let d = a - f;
+    let odd = f - 2.0lf * floor(f * 0.5lf) == 1.0lf;
+    var r = f;
+    if d > 0.5lf || (d == 0.5lf && odd) {
+        r = f + 1.0lf;
+    }
+    return select(r, -r, v < 0.0lf);
+}
+
 fn outside_guard(v: f64) -> bool {
     return !(abs(v) <= f64(params.guard));
 }
@@ -72,11 +88,11 @@ fn setup(@builtin(global_invocation_id) gid: vec3<u32>) {
             return;
         }
     }
-    // raster::snap: round to nearest, ties to even (WGSL's round).
+    // raster::snap
     let s = array<f64, 6>(
-        round(q0.x * 256.0lf), round(q0.y * 256.0lf),
-        round(q1.x * 256.0lf), round(q1.y * 256.0lf),
-        round(q2.x * 256.0lf), round(q2.y * 256.0lf),
+        round_even(q0.x * 256.0lf), round_even(q0.y * 256.0lf),
+        round_even(q1.x * 256.0lf), round_even(q1.y * 256.0lf),
+        round_even(q2.x * 256.0lf), round_even(q2.y * 256.0lf),
     );
     for (var j = 0u; j < 6u; j++) {
         if outside_guard(s[j]) {

@@ -38,6 +38,83 @@ pub fn exact_mode_matches_the_cpu_on_random_pairs(g: &Arc<Gpu>) {
     }
 }
 
+/// A grid of high triangles whose projected corners all lie on ties of the
+/// snapping grid (`k + 1/2` units of 1/256 texel, `k` odd and even), over a
+/// square low mesh that maps world `x, y` to the texels exactly.
+fn tie_grid(seed: u64, n: u32, size: u32) -> (Mesh, Mesh) {
+    let mut rng = dispbake::samples::Rng::new(seed);
+    let units = 256.0 * size as f64;
+    let at = |i: u32, rng: &mut dispbake::samples::Rng| {
+        let k =
+            (units * (i as f64 / n as f64 * 1.1 - 0.05)).floor() + rng.range(-40.0, 40.0).floor();
+        ((k + 0.5) / units) as f32
+    };
+    let mut positions = Vec::new();
+    for j in 0..=n {
+        for i in 0..=n {
+            let (x, y) = (at(i, &mut rng), at(j, &mut rng));
+            positions.push([x, y, rng.range(0.0, 0.2) as f32]);
+        }
+    }
+    let id = |i: u32, j: u32| j * (n + 1) + i;
+    let mut triangles = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let (p, q, r, s) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            triangles.extend([[p, s, r], [p, r, q]]);
+        }
+    }
+    let high = Mesh {
+        source: "tie grid".into(),
+        positions,
+        uvs: None,
+        triangles,
+    };
+    let low = Mesh {
+        source: "unit square".into(),
+        positions: vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 1.0, 0.0],
+        ],
+        uvs: Some(vec![[0.0, 1.0], [1.0, 1.0], [0.0, 0.0], [1.0, 0.0]]),
+        triangles: vec![[0, 2, 1], [1, 2, 3]],
+    };
+    (high, low)
+}
+
+/// The exact mode snaps a corner on a tie as the CPU does, to even (a fuzz
+/// find: llvmpipe's `f64` `round` breaks ties toward zero).
+pub fn exact_mode_snaps_ties_to_even(g: &Arc<Gpu>) {
+    let size = 128;
+    let (high, low) = tie_grid(5, 24, size);
+    let b = baker(g, Pair::new(&high, &low).unwrap(), TreeKind::Octree);
+    // Every projected corner is a tie, half of them on odd units.
+    let setup = b.low_setup(size, size);
+    let lp = setup.projection(0).unwrap();
+    let (mut ties, mut odd) = (0, 0);
+    for t in &b.pair().high.tris {
+        for c in t {
+            let (x, y, _) = lp.project(*c);
+            for v in [x * 256.0, y * 256.0] {
+                ties += (v.fract().abs() == 0.5) as u32;
+                odd += (v.fract().abs() == 0.5 && v.floor().rem_euclid(2.0) == 1.0) as u32;
+            }
+        }
+    }
+    let corners = 6 * b.pair().high.tris.len() as u32;
+    assert_eq!(ties, corners, "every coordinate a tie");
+    assert!(
+        odd > corners / 4 && odd < 3 * corners / 4,
+        "{odd} odd of {corners}"
+    );
+    let c = bake_with(&b, Backend::Cpu, size, 0.3, false);
+    assert!(c.counts.hit > c.counts.owned / 2, "{:?}", c.counts);
+    let gb = bake_with(&b, Backend::GPU_EXACT, size, 0.3, false);
+    assert_same_bits(&c.map, &gb.map, "ties");
+}
+
 /// Bakes one random pair on the CPU and the GPU and checks the bounds of
 /// `mode`; returns `(owned texels, owner texels from the CPU fallback,
 /// pairs, pairs from the CPU fallback)`, so that a run can say how much of

@@ -27,6 +27,10 @@ const TESTS: &[(&str, GpuTest)] = &[
         bakes::exact_mode_matches_the_cpu_on_random_pairs,
     ),
     (
+        "exact_mode_snaps_ties_to_even",
+        bakes::exact_mode_snaps_ties_to_even,
+    ),
+    (
         "portable_owner_of_low_triangles_far_outside_the_map",
         bakes::portable_owner_of_low_triangles_far_outside_the_map,
     ),
