@@ -36,9 +36,28 @@ pub type Fixed = [i64; 2];
 #[inline]
 #[must_use]
 pub fn snap(v: f64) -> Option<i64> {
-    let r = round_ties_even(v * ONE as f64);
+    snapped(snap_round(v))
+}
+
+/// [`snap`]'s first step: `v` in units of 1/256 texel, rounded to an
+/// integer value (as `f64`, so that many can be rounded in vector
+/// registers).
+#[inline(always)]
+#[must_use]
+pub fn snap_round(v: f64) -> f64 {
+    round_ties_even(v * ONE as f64)
+}
+
+/// [`snap`]'s second step: a rounded value as fixed point, `None` where
+/// it is not finite or lies beyond [`COORD_LIMIT`].
+#[inline(always)]
+#[must_use]
+pub fn snapped(r: f64) -> Option<i64> {
     if r.abs() <= COORD_LIMIT as f64 {
-        Some(r as i64)
+        // SAFETY: `r` is finite and within ±2^61 (an integer value), so
+        // the conversion is exact; unchecked, it needs none of the fixes
+        // a saturating `as` adds for values beyond `i64`.
+        Some(unsafe { r.to_int_unchecked::<i64>() })
     } else {
         None
     }
@@ -110,7 +129,10 @@ impl Rect {
 #[derive(Clone, Copy, Debug)]
 pub struct Setup {
     v: [Fixed; 3],
-    area: i128,
+    /// Twice the area, positive, rounded to `f64` when set up: from an
+    /// `i64` where it fits, without the library call of a 128-bit
+    /// conversion.
+    area_f64: f64,
     /// `order[k]` is the input index of setup vertex `k`: `[0, 1, 2]`, or
     /// `[0, 2, 1]` when the input was wound the other way.
     pub order: [usize; 3],
@@ -123,34 +145,52 @@ fn orient(a: Fixed, b: Fixed, p: Fixed) -> i128 {
     (w(b[0]) - w(a[0])) * (w(p[1]) - w(a[1])) - (w(b[1]) - w(a[1])) * (w(p[0]) - w(a[0]))
 }
 
+/// [`orient`] for coordinates within [`FAST_LIMIT`], where the differences
+/// are below `2^30` and their products below `2^60`.
+#[inline]
+fn orient_i64(a: Fixed, b: Fixed, p: Fixed) -> i64 {
+    (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
+}
+
 impl Setup {
     /// Sets up a snapped triangle; `None` when its snapped area is zero.
     /// Vertices must come from [`snap`] (within [`COORD_LIMIT`]).
+    #[inline(always)]
     #[must_use]
     pub fn new(v: [Fixed; 3]) -> Option<Setup> {
-        let area = orient(v[0], v[1], v[2]);
-        let (v, area, order) = match area.signum() {
-            0 => return None,
-            1 => (v, area, [0, 1, 2]),
-            _ => ([v[0], v[2], v[1]], -area, [0, 2, 1]),
-        };
         let wide = v.iter().flatten().any(|c| c.abs() > FAST_LIMIT);
+        // Within the fast limit every product fits an `i64`: the same
+        // value without 128-bit multiplies.
+        let (sign, area_f64) = if wide {
+            let a = orient(v[0], v[1], v[2]);
+            (a.signum() as i8, a.abs() as f64)
+        } else {
+            let a = orient_i64(v[0], v[1], v[2]);
+            (a.signum() as i8, a.abs() as f64)
+        };
+        let (v, order) = match sign {
+            0 => return None,
+            1 => (v, [0, 1, 2]),
+            _ => ([v[0], v[2], v[1]], [0, 2, 1]),
+        };
         Some(Setup {
             v,
-            area,
+            area_f64,
             order,
             wide,
         })
     }
 
-    /// Twice the area in fixed point (positive).
+    /// Twice the area as `f64` (positive), rounded once.
+    #[inline]
     #[must_use]
-    pub fn area2(&self) -> i128 {
-        self.area
+    pub fn area2_f64(&self) -> f64 {
+        self.area_f64
     }
 
     /// The texels whose centres lie in the triangle's bounding box, within
     /// `clip`; `None` if there are none.
+    #[inline]
     #[must_use]
     pub fn texel_bounds(&self, clip: &Rect) -> Option<Rect> {
         let lo = |k: usize| self.v.iter().map(|p| p[k]).min().unwrap_or(0);
@@ -171,7 +211,7 @@ impl Setup {
 
     /// Calls `f(x, y, e)` for every texel in `rect` whose centre the
     /// triangle covers, in row order; `e[k]` is the edge function opposite
-    /// setup vertex `k` (its barycentric weight times [`Setup::area2`]),
+    /// setup vertex `k` (its barycentric weight times twice the area, [`Setup::area2_f64`]),
     /// converted to `f64`.
     #[inline]
     pub fn scan(&self, rect: &Rect, f: impl FnMut(u32, u32, [f64; 3])) {

@@ -21,7 +21,7 @@ use crate::limits::NONE;
 use crate::map::TexelMap;
 use crate::owner::Runs;
 use crate::projection::{depth, LowProjection};
-use crate::raster::{snap2, Rect, Setup};
+use crate::raster::{snap_round, snapped, Fixed, Rect, Setup};
 
 /// The output buffers, shared by the tasks. Each texel is written only by
 /// the task of its owner.
@@ -51,51 +51,170 @@ pub(crate) struct Target<'a> {
 
 /// The bake of low triangle `i` against one high triangle: project, reject,
 /// snap, scan the texels it covers within `rect`, and call `sample(t, z)`
-/// at each that `i` owns with a depth in `[0, 1]`.
-///
-/// The ordering of steps matches `shaders/exact_setup.wgsl` and
-/// `shaders/exact_raster.wgsl`.
+/// at each that `i` owns with a depth in `[0, 1]`. A [`Batch`] of one.
 #[inline(always)]
 pub(crate) fn bake_pair(
     target: &Target<'_>,
     tri: &[[f32; 3]; 3],
     mut sample: impl FnMut(usize, f64),
 ) {
+    let mut one = Batch::<1>::new();
+    one.push(tri, 0);
+    one.flush(target, |t, z, _| sample(t, z));
+}
+
+/// The candidate high triangles of one low triangle, gathered to be baked
+/// `N` at a time: their corners' projections, depths and snapping are
+/// independent of each other, so they run in vector registers and
+/// overlap, where one pair at a time waits on each step in turn.
+///
+/// The steps and their order within a pair match
+/// `shaders/exact_setup.wgsl` and `shaders/exact_raster.wgsl`; the
+/// rejections (depth range, back face, snapping, area, texels) leave a
+/// pair without samples in any order.
+pub(crate) struct Batch<const N: usize> {
+    len: usize,
+    /// Each pair's high index.
+    h: [u32; N],
+    /// The corners, `[corner][axis][pair]`.
+    corners: [[[f32; N]; 3]; 3],
+    /// Each corner's screen position in 1/256 texel, rounded (`snap_round`),
+    /// `[corner][x or y][pair]`,
+    snapped: [[[f64; N]; 2]; 3],
+    /// and its depth.
+    z: [[f64; N]; 3],
+}
+
+impl<const N: usize> Batch<N> {
+    /// An empty batch.
+    pub(crate) fn new() -> Batch<N> {
+        Batch {
+            len: 0,
+            h: [0; N],
+            corners: [[[0.0; N]; 3]; 3],
+            snapped: [[[0.0; N]; 2]; 3],
+            z: [[0.0; N]; 3],
+        }
+    }
+
+    /// Adds a pair; whether the batch is now full.
+    #[inline(always)]
+    pub(crate) fn push(&mut self, tri: &[[f32; 3]; 3], h: u32) -> bool {
+        let k = self.len;
+        for (c, corner) in tri.iter().enumerate() {
+            for (a, &v) in corner.iter().enumerate() {
+                self.corners[c][a][k] = v;
+            }
+        }
+        self.h[k] = h;
+        self.len += 1;
+        self.len == N
+    }
+
+    /// Projects the first `n` pairs' corners: their snapped positions,
+    /// not yet fixed point, and their depths.
+    #[inline(always)]
+    fn project(&mut self, target: &Target<'_>, n: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2.
+            return unsafe { self.project_avx2(target, n) };
+        }
+        self.project_with(target, n);
+    }
+
+    /// [`Batch::project`] in 256-bit vectors: the same operations on each
+    /// corner, so the same bits (no contraction into fused multiply-adds).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn project_avx2(&mut self, target: &Target<'_>, n: usize) {
+        self.project_with(target, n);
+    }
+
+    #[inline(always)]
+    fn project_with(&mut self, target: &Target<'_>, n: usize) {
+        let (lp, max_dist) = (target.lp, target.max_dist);
+        for c in 0..3 {
+            let [xs, ys, hs] = &self.corners[c];
+            let [sx, sy] = &mut self.snapped[c];
+            let out = sx[..n]
+                .iter_mut()
+                .zip(&mut sy[..n])
+                .zip(&mut self.z[c][..n]);
+            let corners = xs[..n].iter().zip(&ys[..n]).zip(&hs[..n]);
+            for (((sx, sy), z), ((&x, &y), &h)) in out.zip(corners) {
+                let (x, y, h) = lp.project([x, y, h]);
+                (*sx, *sy, *z) = (snap_round(x), snap_round(y), depth(h, max_dist));
+            }
+        }
+    }
+
+    /// Bakes and empties the batch, calling `sample(t, z, h)` at each
+    /// owned texel a pair covers with a depth in `[0, 1]`.
+    #[inline(always)]
+    pub(crate) fn flush(&mut self, target: &Target<'_>, sample: impl FnMut(usize, f64, u32)) {
+        self.project(target, self.len);
+        self.bake_projected(target, sample);
+    }
+
+    /// [`Batch::flush`] once the pairs are projected.
+    #[inline(always)]
+    fn bake_projected(&mut self, target: &Target<'_>, mut sample: impl FnMut(usize, f64, u32)) {
+        let n = self.len;
+        self.len = 0;
+        let lp = target.lp;
+        for k in 0..n {
+            let z = [self.z[0][k], self.z[1][k], self.z[2][k]];
+            // All corners in front of the near plane, or all clearly behind
+            // the far one: no covered sample can have a depth in [0, 1]
+            // (see ARCHITECTURE.md).
+            if (z[0] < 0.0 && z[1] < 0.0 && z[2] < 0.0) || (z[0] > FAR && z[1] > FAR && z[2] > FAR)
+            {
+                continue;
+            }
+            if target.cull_backfaces {
+                let tri = [0, 1, 2].map(|c| [0, 1, 2].map(|a| self.corners[c][a][k]));
+                if area_vector(&tri).dot(lp.n) <= 0.0 {
+                    continue;
+                }
+            }
+            let fixed = |c: usize| {
+                Some([
+                    snapped(self.snapped[c][0][k])?,
+                    snapped(self.snapped[c][1][k])?,
+                ])
+            };
+            let (Some(a), Some(b), Some(c)) = (fixed(0), fixed(1), fixed(2)) else {
+                continue;
+            };
+            let h = self.h[k];
+            scan_pair(target, [a, b, c], z, |t, z| sample(t, z, h));
+        }
+    }
+}
+
+/// The texels of a pair with snapped corners `v` and corner depths `z`:
+/// set up, bounded, scanned within the target's rectangle (and its owned
+/// runs, or with the owner test), `sample(t, z)` at each owned texel with
+/// a depth in `[0, 1]`.
+#[inline(always)]
+fn scan_pair(target: &Target<'_>, v: [Fixed; 3], z: [f64; 3], mut sample: impl FnMut(usize, f64)) {
     let Target {
-        lp,
         i,
         ref rect,
         width,
         owner,
         runs,
-        max_dist,
-        cull_backfaces,
+        ..
     } = *target;
-    let p = tri.map(|v| lp.project(v));
-    let z = p.map(|q| depth(q.2, max_dist));
-    // All corners in front of the near plane, or all clearly behind the far
-    // one: no covered sample can have a depth in [0, 1] (see ARCHITECTURE.md).
-    if (z[0] < 0.0 && z[1] < 0.0 && z[2] < 0.0) || (z[0] > FAR && z[1] > FAR && z[2] > FAR) {
-        return;
-    }
-    if cull_backfaces && area_vector(tri).dot(lp.n) <= 0.0 {
-        return;
-    }
-    let (Some(a), Some(b), Some(c)) = (
-        snap2([p[0].0, p[0].1]),
-        snap2([p[1].0, p[1].1]),
-        snap2([p[2].0, p[2].1]),
-    ) else {
-        return;
-    };
-    let Some(setup) = Setup::new([a, b, c]) else {
+    let Some(setup) = Setup::new(v) else {
         return;
     };
     let Some(r) = setup.texel_bounds(rect) else {
         return;
     };
     let zs = setup.order.map(|k| z[k]);
-    let area = setup.area2() as f64;
+    let area = setup.area2_f64();
     let mut owned = |t: usize, e: [f64; 3]| {
         let zt = (e[0] * zs[0] + e[1] * zs[1] + e[2] * zs[2]) / area;
         if (0.0..=1.0).contains(&zt) {
@@ -217,6 +336,61 @@ pub(crate) fn keep_min(depth: &mut f64, winner: &mut u32, z: f64, h: u32) {
     }
 }
 
+/// A task's buffers, kept from one low triangle to the next.
+struct Scratch {
+    codes: Vec<u8>,
+    batch: Box<Batch<BATCH>>,
+}
+
+/// Pairs baked together (see [`Batch`]).
+const BATCH: usize = 64;
+
+impl Scratch {
+    fn new() -> Scratch {
+        Scratch {
+            codes: Vec::new(),
+            batch: Box::new(Batch::new()),
+        }
+    }
+}
+
+/// Bakes one low triangle's texels against its candidates (the tree's, or
+/// those the corners' codes leave of every high triangle).
+fn bake_low(
+    job: &Job<'_>,
+    target: &Target<'_>,
+    indexed: Option<&Indexed>,
+    scratch: &mut Scratch,
+    out: &Out,
+) {
+    let Scratch { codes, batch } = scratch;
+    let keep = |t: usize, z: f64, h: u32| {
+        // SAFETY: texel t is owned by the target, and only its task
+        // touches it.
+        unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) }
+    };
+    let mut pair = |tri: &[[f32; 3]; 3], h: u32| {
+        if batch.push(tri, h) {
+            batch.flush(target, keep);
+        }
+    };
+    match indexed {
+        Some(ix) => {
+            outcodes(target, &ix.xyz, codes);
+            for (k, c) in ix.tris.iter().enumerate() {
+                // SAFETY: every index `Indexed::new` made is below the
+                // count of its vertices, one code each.
+                let code = |v: u32| unsafe { *codes.get_unchecked(v as usize) };
+                if code(c[0]) & code(c[1]) & code(c[2]) == 0 {
+                    pair(&job.high.tris[k], job.high.ids[k]);
+                }
+            }
+        }
+        None => candidates(job, target.lp, pair),
+    }
+    batch.flush(target, keep);
+}
+
 /// Bakes every owned texel on the CPU.
 #[must_use]
 pub(crate) fn bake(job: &Job<'_>) -> TexelMap {
@@ -237,7 +411,7 @@ pub(crate) fn bake(job: &Job<'_>) -> TexelMap {
     let indexed = job.tree.is_none().then(|| Indexed::new(&job.high.tris));
     (0..setup.projections.len())
         .into_par_iter()
-        .for_each_init(Vec::new, |codes, k| {
+        .for_each_init(Scratch::new, |scratch, k| {
             let i = setup.order[k] as usize;
             let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) else {
                 return;
@@ -252,28 +426,7 @@ pub(crate) fn bake(job: &Job<'_>) -> TexelMap {
                 max_dist: job.max_dist,
                 cull_backfaces: job.cull_backfaces,
             };
-            let pair = |tri: &[[f32; 3]; 3], k: u32| {
-                let h = job.high.ids[k as usize];
-                bake_pair(&target, tri, |t, z| {
-                    // SAFETY: texel t is owned by i, and only the task of i
-                    // touches it.
-                    unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) }
-                });
-            };
-            match &indexed {
-                Some(ix) => {
-                    outcodes(&target, &ix.xyz, codes);
-                    for (k, c) in ix.tris.iter().enumerate() {
-                        // SAFETY: every index `Indexed::new` made is below the
-                        // count of its vertices, one code each.
-                        let code = |v: u32| unsafe { *codes.get_unchecked(v as usize) };
-                        if code(c[0]) & code(c[1]) & code(c[2]) == 0 {
-                            pair(&job.high.tris[k], k as u32);
-                        }
-                    }
-                }
-                None => candidates(job, lp, pair),
-            }
+            bake_low(job, &target, indexed.as_ref(), scratch, out);
             let d = done.fetch_add(1, Ordering::Relaxed) + 1;
             if d % 64 == 0 {
                 (job.progress)(d);
@@ -305,6 +458,84 @@ mod tests {
             self.0 ^= self.0 << 17;
             (self.0 >> 40) as f32 / (1u64 << 24) as f32
         }
+    }
+
+    /// A batch bakes what its pairs baked one at a time do, with the vector
+    /// projection and the plain one, across every way a pair is rejected:
+    /// beyond the depth range, back faces, corners beyond the snapping's
+    /// limit or not finite, zero snapped area, no texel centre.
+    #[test]
+    fn a_batch_bakes_as_its_pairs_one_at_a_time() {
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let (width, height) = (48u32, 48u32);
+        let owner = vec![0u32; (width * height) as usize];
+        let mut kinds = [0u32; 4];
+        for round in 0..120 {
+            let mut p = || [rng.unit(), rng.unit(), 0.2 * rng.unit()];
+            let low = LowTri {
+                p: [p(), p(), p()],
+                uv: [[0.1, 0.1], [0.9, 0.2], [0.3, 0.8]],
+            };
+            let Ok(lp) = LowProjection::new(&low, width, height) else {
+                continue;
+            };
+            let Some(rect) = lp.texel_rect(width, height) else {
+                continue;
+            };
+            let target = Target {
+                lp: &lp,
+                i: 0,
+                rect,
+                width,
+                owner: &owner,
+                runs: None,
+                max_dist: 0.02 + 0.2 * rng.unit() as f64,
+                cull_backfaces: round % 2 == 1,
+            };
+            let tris: Vec<[[f32; 3]; 3]> = (0..150)
+                .map(|k| {
+                    let base = [rng.unit(), rng.unit(), 0.4 * rng.unit() - 0.2];
+                    let mut t = [0, 1, 2].map(|_| base.map(|b| b + 0.1 * (rng.unit() - 0.5)));
+                    match k % 10 {
+                        0 => t[1][0] = 3e18,
+                        1 => t[2][1] = f32::NAN,
+                        2 => t[2] = t[1],
+                        _ => {}
+                    }
+                    t
+                })
+                .collect();
+            let mut one = Vec::new();
+            for (h, t) in tris.iter().enumerate() {
+                let before = one.len();
+                bake_pair(&target, t, |t, z| one.push((t, z.to_bits(), h as u32)));
+                kinds[(h % 10).min(3)] += (one.len() > before) as u32;
+            }
+            for plain in [false, true] {
+                let mut batch = Box::new(Batch::<16>::new());
+                let mut many = Vec::new();
+                let mut flush = |b: &mut Batch<16>| {
+                    let sample = |t, z: f64, h| many.push((t, z.to_bits(), h));
+                    if plain {
+                        b.project_with(&target, b.len);
+                        b.bake_projected(&target, sample);
+                    } else {
+                        b.flush(&target, sample);
+                    }
+                };
+                for (h, t) in tris.iter().enumerate() {
+                    if batch.push(t, h as u32) {
+                        flush(&mut batch);
+                    }
+                }
+                flush(&mut batch);
+                assert_eq!(one, many, "round {round}, plain projection {plain}");
+            }
+        }
+        // The pairs with a corner far off, not finite or doubled bake
+        // nothing; the others do.
+        assert_eq!(kinds[..3], [0, 0, 0]);
+        assert!(kinds[3] > 500, "{kinds:?}");
     }
 
     /// Every pair the brute force skips by its corners' codes is one that

@@ -139,9 +139,9 @@ pub(crate) struct Job<'a> {
     pub(crate) progress: &'a (dyn Fn(u64) + Sync),
 }
 
-/// Calls `f(corners, k)` for every candidate high triangle of the prism:
-/// the tree's, or every high triangle without one. `k` indexes the
-/// `HighMesh` arrays.
+/// Calls `f(corners, h)` for every candidate high triangle of the prism:
+/// the tree's, or every high triangle without one. `h` is its input index
+/// (`HighMesh::ids`, the winner's number).
 #[inline]
 pub(crate) fn candidates(
     job: &Job<'_>,
@@ -151,11 +151,11 @@ pub(crate) fn candidates(
     match job.tree {
         Some(tree) => {
             let prism = crate::cull::Prism::new(lp, job.max_dist, job.high.coordinate_bound());
-            tree.query(&prism, f);
+            tree.query_ids(&prism, f);
         }
         None => {
-            for (k, tri) in job.high.tris.iter().enumerate() {
-                f(tri, k as u32);
+            for (tri, &h) in job.high.tris.iter().zip(&job.high.ids) {
+                f(tri, h);
             }
         }
     }

@@ -27,6 +27,7 @@ pub(crate) fn build(high: &HighMesh) -> Tree {
         nodes: Vec::new(),
         tris: Vec::with_capacity(high.tris.len()),
         index: Vec::with_capacity(high.tris.len()),
+        ids: Vec::new(),
         corners: Default::default(),
     };
     if high.tris.is_empty() {

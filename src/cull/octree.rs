@@ -96,6 +96,7 @@ pub(crate) fn build(high: &HighMesh) -> Tree {
         nodes,
         tris,
         index,
+        ids: Vec::new(),
         corners: Default::default(),
     }
 }

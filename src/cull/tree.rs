@@ -68,6 +68,10 @@ pub struct Tree {
     pub(crate) tris: Vec<[[f32; 3]; 3]>,
     /// Index in the `HighMesh` arrays of each triangle in tree order.
     pub(crate) index: Vec<u32>,
+    /// The input index (`HighMesh::ids`) of each triangle in tree order,
+    /// so that a bake reads it beside the corners rather than from a
+    /// random place in the mesh's array.
+    pub(crate) ids: Vec<u32>,
     /// The corners again, an array per corner and axis, for leaf tests
     /// four triangles at a time.
     pub(crate) corners: Corners,
@@ -122,6 +126,7 @@ impl Tree {
         }
         .map(|mut tree| {
             tree.corners = Corners::new(&tree.tris);
+            tree.ids = tree.index.iter().map(|&k| high.ids[k as usize]).collect();
             tree
         })
     }
@@ -138,6 +143,20 @@ impl Tree {
     /// input index is `high.ids[k]`.
     #[inline]
     pub fn query(&self, prism: &Prism, mut f: impl FnMut(&[[f32; 3]; 3], u32)) {
+        self.walk(prism, |t| f(&self.tris[t], self.index[t]));
+    }
+
+    /// [`Tree::query`] handing out each triangle's input index
+    /// (`high.ids[k]`, the `h` of SPEC 5) instead of `k`.
+    #[inline]
+    pub(crate) fn query_ids(&self, prism: &Prism, mut f: impl FnMut(&[[f32; 3]; 3], u32)) {
+        self.walk(prism, |t| f(&self.tris[t], self.ids[t]));
+    }
+
+    /// Calls `f(t)` for the tree-order position `t` of every triangle
+    /// [`Tree::query`] hands out.
+    #[inline(always)]
+    fn walk(&self, prism: &Prism, mut f: impl FnMut(usize)) {
         if self.nodes.is_empty() {
             return;
         }
@@ -149,19 +168,14 @@ impl Tree {
             let node = &self.nodes[n as usize];
             match prism.straddled(node.centre, node.half, mask) {
                 None => {}
-                Some(0) => {
-                    for t in node.run() {
-                        f(&self.tris[t], self.index[t]);
-                    }
-                }
+                Some(0) => node.run().for_each(&mut f),
                 Some(mask) if node.is_leaf() => {
                     for start in node.run().step_by(32) {
                         let len = (node.end as usize - start).min(32);
                         let mut touch = self.leaf_touches(prism, mask, start, len);
                         while touch != 0 {
-                            let t = start + touch.trailing_zeros() as usize;
+                            f(start + touch.trailing_zeros() as usize);
                             touch &= touch - 1;
-                            f(&self.tris[t], self.index[t]);
                         }
                     }
                 }
