@@ -150,8 +150,11 @@ impl<const N: usize> Batch<N> {
     }
 
     /// Bakes and empties the batch, calling `sample(t, z, h)` at each
-    /// owned texel a pair covers with a depth in `[0, 1]`.
-    #[inline(always)]
+    /// owned texel a pair covers with a depth in `[0, 1]`. Not inlined: a
+    /// call every `N` pairs costs nothing, and inlined into the loops that
+    /// gather pairs it crowds them (the brute force's loop over every
+    /// high triangle ran 13% slower).
+    #[inline(never)]
     pub(crate) fn flush(&mut self, target: &Target<'_>, sample: impl FnMut(usize, f64, u32)) {
         self.project(target, self.len);
         self.bake_projected(target, sample);
@@ -458,6 +461,19 @@ mod tests {
             self.0 ^= self.0 << 17;
             (self.0 >> 40) as f32 / (1u64 << 24) as f32
         }
+
+        /// A random low triangle over the unit square (a fixed UV
+        /// triangle), projected, and its texels; `None` where it has none.
+        fn low(&mut self, width: u32, height: u32) -> Option<(LowProjection, Rect)> {
+            let mut p = || [self.unit(), self.unit(), 0.2 * self.unit()];
+            let low = LowTri {
+                p: [p(), p(), p()],
+                uv: [[0.1, 0.1], [0.9, 0.2], [0.3, 0.8]],
+            };
+            let lp = LowProjection::new(&low, width, height).ok()?;
+            let rect = lp.texel_rect(width, height)?;
+            Some((lp, rect))
+        }
     }
 
     /// A batch bakes what its pairs baked one at a time do, with the vector
@@ -471,15 +487,7 @@ mod tests {
         let owner = vec![0u32; (width * height) as usize];
         let mut kinds = [0u32; 4];
         for round in 0..120 {
-            let mut p = || [rng.unit(), rng.unit(), 0.2 * rng.unit()];
-            let low = LowTri {
-                p: [p(), p(), p()],
-                uv: [[0.1, 0.1], [0.9, 0.2], [0.3, 0.8]],
-            };
-            let Ok(lp) = LowProjection::new(&low, width, height) else {
-                continue;
-            };
-            let Some(rect) = lp.texel_rect(width, height) else {
+            let Some((lp, rect)) = rng.low(width, height) else {
                 continue;
             };
             let target = Target {
@@ -547,15 +555,7 @@ mod tests {
         let owner = vec![0u32; (width * height) as usize];
         let (mut skipped, mut sampled) = (0, 0);
         for _ in 0..300 {
-            let mut p = || [rng.unit(), rng.unit(), 0.2 * rng.unit()];
-            let low = LowTri {
-                p: [p(), p(), p()],
-                uv: [[0.1, 0.1], [0.9, 0.2], [0.3, 0.8]],
-            };
-            let Ok(lp) = LowProjection::new(&low, width, height) else {
-                continue;
-            };
-            let Some(rect) = lp.texel_rect(width, height) else {
+            let Some((lp, rect)) = rng.low(width, height) else {
                 continue;
             };
             let max_dist = 0.02 + 0.1 * rng.unit() as f64;
