@@ -51,7 +51,9 @@ pub(crate) struct Target<'a> {
 
 /// The bake of low triangle `i` against one high triangle: project, reject,
 /// snap, scan the texels it covers within `rect`, and call `sample(t, z)`
-/// at each that `i` owns with a depth in `[0, 1]`. A [`Batch`] of one.
+/// at each that `i` owns with a depth in `[0, 1]`. A [`Batch`] of one,
+/// for the GPU backend's pairs left to the CPU and for the tests.
+#[cfg_attr(not(feature = "gpu"), allow(dead_code))]
 #[inline(always)]
 pub(crate) fn bake_pair(
     target: &Target<'_>,
@@ -252,6 +254,9 @@ struct Indexed {
     /// them in [`outcodes`] runs in vector registers.
     xyz: [Vec<f32>; 3],
     tris: Vec<[u32; 3]>,
+    /// The largest magnitude of any coordinate, which bounds the rounding
+    /// errors of the vertices' projections in `f32` (see [`Bounds32`]).
+    bound: f64,
 }
 
 impl Indexed {
@@ -271,7 +276,12 @@ impl Indexed {
                 })
             })
             .collect();
-        Indexed { xyz, tris }
+        let bound = xyz.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+        Indexed {
+            xyz,
+            tris,
+            bound: f64::from(bound),
+        }
     }
 }
 
@@ -292,41 +302,135 @@ const BELOW: u8 = 32;
 /// bits) below `-2D * 1e-300` gives a negative quotient that cannot
 /// round to zero, and above `2D (FAR + 1e-12)` one beyond `FAR` whatever
 /// the rounding of the product and the quotient.
-fn outcodes(target: &Target<'_>, xyz: &[Vec<f32>; 3], codes: &mut Vec<u8>) {
+///
+/// The projections are made in `f32`, eight vertices a vector, against
+/// bounds widened by what that rounding can move them ([`Bounds32`]); for
+/// coordinates too large for such bounds, in `bake_pair`'s own `f64`.
+fn outcodes(target: &Target<'_>, ix: &Indexed, codes: &mut Vec<u8>) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor has AVX2.
-        return unsafe { outcodes_avx2(target, xyz, codes) };
+        return unsafe { outcodes_avx2(target, ix, codes) };
     }
-    outcodes_with(target, xyz, codes);
+    outcodes_with(target, ix, codes);
 }
 
 /// [`outcodes`] in 256-bit vectors: the same operations on each vertex,
 /// so the same bits (no contraction into fused multiply-adds).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn outcodes_avx2(target: &Target<'_>, xyz: &[Vec<f32>; 3], codes: &mut Vec<u8>) {
-    outcodes_with(target, xyz, codes);
+unsafe fn outcodes_avx2(target: &Target<'_>, ix: &Indexed, codes: &mut Vec<u8>) {
+    outcodes_with(target, ix, codes);
 }
 
 #[inline(always)]
-fn outcodes_with(target: &Target<'_>, xyz: &[Vec<f32>; 3], codes: &mut Vec<u8>) {
-    let (lp, r, d) = (target.lp, target.rect, target.max_dist);
-    let (x0, x1) = (f64::from(r.x0) - 0.5, f64::from(r.x1) + 0.5);
-    let (y0, y1) = (f64::from(r.y0) - 0.5, f64::from(r.y1) + 0.5);
-    let (near, far) = (-(2.0 * d) * 1e-300, (2.0 * d) * (FAR + 1e-12));
+fn outcodes_with(target: &Target<'_>, ix: &Indexed, codes: &mut Vec<u8>) {
     codes.clear();
-    codes.resize(xyz[0].len(), 0);
-    let vertices = xyz[0].iter().zip(&xyz[1]).zip(&xyz[2]);
-    for (code, ((&px, &py), &pz)) in codes.iter_mut().zip(vertices) {
-        let (x, y, c) = lp.project([px, py, pz]);
-        let t = d - c;
-        *code = (u8::from(t < near) * BEFORE)
-            | (u8::from(t > far) * BEYOND)
-            | (u8::from(x < x0) * LEFT)
-            | (u8::from(x > x1) * RIGHT)
-            | (u8::from(y < y0) * ABOVE)
-            | (u8::from(y > y1) * BELOW);
+    codes.resize(ix.xyz[0].len(), 0);
+    let vertices = ix.xyz[0].iter().zip(&ix.xyz[1]).zip(&ix.xyz[2]);
+    let code = |t: [bool; 6]| {
+        (u8::from(t[0]) * BEFORE)
+            | (u8::from(t[1]) * BEYOND)
+            | (u8::from(t[2]) * LEFT)
+            | (u8::from(t[3]) * RIGHT)
+            | (u8::from(t[4]) * ABOVE)
+            | (u8::from(t[5]) * BELOW)
+    };
+    let Some(b) = Bounds32::new(target, ix.bound) else {
+        let (lp, r, d) = (target.lp, target.rect, target.max_dist);
+        let (x0, x1) = (f64::from(r.x0) - 0.5, f64::from(r.x1) + 0.5);
+        let (y0, y1) = (f64::from(r.y0) - 0.5, f64::from(r.y1) + 0.5);
+        let (near, far) = (-(2.0 * d) * 1e-300, (2.0 * d) * (FAR + 1e-12));
+        for (out, ((&px, &py), &pz)) in codes.iter_mut().zip(vertices) {
+            let (x, y, c) = lp.project([px, py, pz]);
+            let t = d - c;
+            *out = code([t < near, t > far, x < x0, x > x1, y < y0, y > y1]);
+        }
+        return;
+    };
+    for (out, ((&px, &py), &pz)) in codes.iter_mut().zip(vertices) {
+        let d = [px - b.p0[0], py - b.p0[1], pz - b.p0[2]];
+        let dot = |r: [f32; 3]| r[0] * d[0] + r[1] * d[1] + r[2] * d[2];
+        let (x, y, c) = (b.s0[0] + dot(b.rx), b.s0[1] + dot(b.ry), dot(b.n));
+        *out = code([
+            c > b.c[1],
+            c < b.c[0],
+            x < b.x[0],
+            x > b.x[1],
+            y < b.y[0],
+            y > b.y[1],
+        ]);
+    }
+}
+
+/// A target's projection in `f32` and the bounds [`outcodes`] compares its
+/// vertices' projections with. A projection's `f32` rounding moves it by at
+/// most `2^-21 M` from the exact value (and `f64`'s much less), where `M`
+/// is its origin's magnitude plus the row's absolute values times `A + 2
+/// |P0|`, with `A` the largest coordinate: each bound is widened by `2^-18
+/// M`, eight times that, so that a side is marked only where the `f64`
+/// projection is beyond it too; and it is rounded outwards into `f32`.
+struct Bounds32 {
+    p0: [f32; 3],
+    s0: [f32; 2],
+    rx: [f32; 3],
+    ry: [f32; 3],
+    n: [f32; 3],
+    /// Below `x[0]`: left of the texels; above `x[1]`: right of them.
+    x: [f32; 2],
+    y: [f32; 2],
+    /// Heights `c` below `c[0]` are beyond the depth range, above `c[1]`
+    /// before it.
+    c: [f32; 2],
+}
+
+impl Bounds32 {
+    /// `None` where the magnitudes exceed `2^100`, so far from `f32`'s
+    /// largest value that nothing in the loop can overflow below it.
+    fn new(target: &Target<'_>, bound: f64) -> Option<Bounds32> {
+        let (lp, r, d) = (target.lp, target.rect, target.max_dist);
+        let reach = bound + 2.0 * lp.p0.abs().max_element();
+        let m = |origin: f64, row: glam::DVec3| origin.abs() + row.abs().element_sum() * reach;
+        let (mx, my, mc) = (m(lp.s[0].x, lp.rx), m(lp.s[0].y, lp.ry), m(0.0, lp.n));
+        if [mx, my, mc]
+            .iter()
+            .any(|m| m.is_nan() || *m >= 2f64.powi(100))
+        {
+            return None;
+        }
+        let slack = |m: f64| m * 2f64.powi(-18);
+        // Rounded outwards, after a nudge for the rounding of `v` itself.
+        let below = |v: f64| down32(v - v.abs() * 2f64.powi(-40));
+        let above = |v: f64| -down32(-v - v.abs() * 2f64.powi(-40));
+        let (x0, x1) = (f64::from(r.x0) - 0.5, f64::from(r.x1) + 0.5);
+        let (y0, y1) = (f64::from(r.y0) - 0.5, f64::from(r.y1) + 0.5);
+        // Before: c > D makes D - c negative and not tiny. Beyond: D - c
+        // above `far` by a relative 2^-50 stays above it once rounded.
+        let far = (2.0 * d) * (FAR + 1e-12);
+        let f = |v: glam::DVec3| v.to_array().map(|c| c as f32);
+        Some(Bounds32 {
+            p0: f(lp.p0),
+            s0: [lp.s[0].x as f32, lp.s[0].y as f32],
+            rx: f(lp.rx),
+            ry: f(lp.ry),
+            n: f(lp.n),
+            x: [below(x0 - slack(mx)), above(x1 + slack(mx))],
+            y: [below(y0 - slack(my)), above(y1 + slack(my))],
+            c: [
+                below(d - far * (1.0 + 2f64.powi(-50)) - slack(mc)),
+                above(d + slack(mc)),
+            ],
+        })
+    }
+}
+
+/// The largest `f32` at most `v`.
+fn down32(v: f64) -> f32 {
+    let f = v as f32;
+    if f64::from(f) > v {
+        f.next_down()
+    } else {
+        f
     }
 }
 
@@ -379,7 +483,7 @@ fn bake_low(
     };
     match indexed {
         Some(ix) => {
-            outcodes(target, &ix.xyz, codes);
+            outcodes(target, ix, codes);
             for (k, c) in ix.tris.iter().enumerate() {
                 // SAFETY: every index `Indexed::new` made is below the
                 // count of its vertices, one code each.
@@ -554,6 +658,7 @@ mod tests {
         let (width, height) = (64u32, 64u32);
         let owner = vec![0u32; (width * height) as usize];
         let (mut skipped, mut sampled) = (0, 0);
+        let mut differ = 0;
         for _ in 0..300 {
             let Some((lp, rect)) = rng.low(width, height) else {
                 continue;
@@ -575,26 +680,50 @@ mod tests {
                 .map(|k| {
                     let base = [rng.unit(), rng.unit(), 0.3 * rng.unit() - 0.05];
                     let mut corner = |_| {
-                        let mut v = base.map(|b| b + 0.05 * (rng.unit() - 0.5));
-                        if k % 7 < 2 {
-                            // Onto the height D (depth 0) or -D (depth 1).
-                            let c = lp.project(v).2;
-                            let end = if k % 7 == 0 { max_dist } else { -max_dist };
-                            let lift = (end - c) as f32;
-                            v = std::array::from_fn(|a| v[a] + lift * lp.n[a] as f32);
-                        }
-                        v
+                        let v = base.map(|b| b + 0.05 * (rng.unit() - 0.5));
+                        let (x, y, c) = lp.project(v);
+                        // Onto the height D (depth 0) or -D (depth 1), or
+                        // the left or lower bound of the codes.
+                        let (shift, dir) = match k % 7 {
+                            0 => (max_dist - c, lp.n),
+                            1 => (-max_dist - c, lp.n),
+                            2 => (f64::from(rect.x0) - 0.5 - x, lp.rx / lp.rx.length_squared()),
+                            3 => (f64::from(rect.y1) + 0.5 - y, lp.ry / lp.ry.length_squared()),
+                            _ => (0.0, glam::DVec3::ZERO),
+                        };
+                        std::array::from_fn(|a| v[a] + (shift * dir[a]) as f32)
                     };
                     [corner(0), corner(1), corner(2)]
                 })
                 .collect();
             let ix = Indexed::new(&tris);
             let mut codes = Vec::new();
-            outcodes(&target, &ix.xyz, &mut codes);
+            outcodes(&target, &ix, &mut codes);
             // The vector path where the processor has one, and the plain.
             let mut plain = Vec::new();
-            outcodes_with(&target, &ix.xyz, &mut plain);
+            outcodes_with(&target, &ix, &mut plain);
             assert_eq!(codes, plain);
+            // The `f32` codes mark a side only where `bake_pair`'s `f64`
+            // projection (taken for coordinates without a bound) is
+            // beyond it, and miss one only within a hair of it.
+            let exact = Indexed {
+                bound: f64::INFINITY,
+                ..ix
+            };
+            outcodes(&target, &exact, &mut plain);
+            for (v, (c, e)) in codes.iter().zip(&plain).enumerate() {
+                assert_eq!(c & !e, 0, "an f32 code {c:#b} beyond the f64 {e:#b}");
+                if c != e {
+                    let (x, y, h) = lp.project(exact.xyz.each_ref().map(|axis| axis[v]));
+                    let (x0, x1) = (f64::from(rect.x0) - 0.5, f64::from(rect.x1) + 0.5);
+                    let (y0, y1) = (f64::from(rect.y0) - 0.5, f64::from(rect.y1) + 0.5);
+                    let gap =
+                        [x - x0, x - x1, y - y0, y - y1, h - max_dist, h + max_dist].map(f64::abs);
+                    assert!(gap.iter().any(|&g| g < 1e-2), "{c:#b} {e:#b} {gap:?}");
+                    differ += 1;
+                }
+            }
+            let ix = exact;
             for (t, c) in tris.iter().zip(&ix.tris) {
                 let mut n = 0;
                 bake_pair(&target, t, |_, _| n += 1);
@@ -611,6 +740,34 @@ mod tests {
             sampled > 1000 && skipped > 5 * sampled,
             "{skipped} {sampled}"
         );
+        assert!(differ > 1000, "{differ}");
+    }
+
+    /// Coordinates beyond what the `f32` bounds can hold leave the codes
+    /// to `bake_pair`'s `f64`.
+    #[test]
+    fn outcodes_of_huge_coordinates_are_made_in_f64() {
+        let mut rng = Rng(7);
+        let (lp, rect) = std::iter::repeat_with(|| rng.low(64, 64))
+            .flatten()
+            .next()
+            .unwrap();
+        let owner = vec![0u32; 64 * 64];
+        let target = Target {
+            lp: &lp,
+            i: 0,
+            rect,
+            width: 64,
+            owner: &owner,
+            runs: None,
+            max_dist: 0.05,
+            cull_backfaces: false,
+        };
+        assert!(Bounds32::new(&target, 1.0).is_some());
+        assert!(Bounds32::new(&target, 1e20).is_some());
+        assert!(Bounds32::new(&target, 1e35).is_none());
+        assert!(Bounds32::new(&target, f64::INFINITY).is_none());
+        assert!(Indexed::new(&[[[3e34, 0.0, 0.0]; 3]]).bound == 3e34f32 as f64);
     }
 
     #[test]
