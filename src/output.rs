@@ -494,7 +494,7 @@ mod tests {
     }
 
     #[test]
-    fn png16_value_rounds_as_the_formula_does() {
+    fn png16_values_round_as_the_formula_does() {
         let formula = |d: f32, m: f64| {
             ((d as f64 + m) / (2.0 * m) * 65535.0)
                 .round()
@@ -507,9 +507,17 @@ mod tests {
             values.push(((x - 0.5) * 2.2) as f32);
         }
         for m in [1.0, 0.01, 3.7e-3, 1e6] {
-            for &d in &values {
-                let d = d * m as f32;
+            let scaled: Vec<f32> = values.iter().map(|&d| d * m as f32).collect();
+            // A row, in vectors where the processor has them, and the plain.
+            let mut row = vec![0u8; 2 * scaled.len()];
+            png16_row(&scaled, m, &mut row);
+            for (&d, o) in scaled.iter().zip(row.chunks_exact(2)) {
                 assert_eq!(png16_value(d, m), formula(d, m), "{d} {m}");
+                assert_eq!(
+                    u16::from_be_bytes([o[0], o[1]]),
+                    formula(d, m),
+                    "row: {d} {m}"
+                );
             }
             // Exactly half way, and the largest value just below it.
             for k in [0u32, 1, 2, 32767, 65534] {
@@ -777,21 +785,42 @@ mod tests {
 /// The 16-bit PNG value of a displacement (SPEC 8):
 /// `round((d + D) / (2 D) * 65535)`, clamped to the range.
 #[must_use]
+#[inline(always)]
 pub fn png16_value(d: f32, max_dist: f64) -> u16 {
     let x = (d as f64 + max_dist) / (2.0 * max_dist) * 65535.0;
     // `x.round()` (half away from zero) and the clamp without the library
-    // call or the saturating casts: a negative or NaN x gives 0, and from
-    // 65535 up 65535, either way; in between the truncation and the
+    // call or branches, so that a row's values convert in vectors: `max`
+    // takes a NaN x to 0, and between 0 and 65535 the truncation and the
     // fraction it leaves are exact.
-    if x.is_nan() || x < 0.0 {
-        return 0;
+    #[allow(clippy::manual_clamp)] // `clamp` would keep a NaN
+    let x = x.max(0.0).min(65535.0);
+    let t = x as u32;
+    (t + u32::from(x - f64::from(t) >= 0.5)) as u16
+}
+
+/// A row of displacements as 16-bit PNG samples, big-endian
+/// ([`png16_value`] each, in 256-bit vectors where the processor has them).
+fn png16_row(values: &[f32], max_dist: f64, out: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2.
+        return unsafe { png16_row_avx2(values, max_dist, out) };
     }
-    if x >= 65535.0 {
-        return u16::MAX;
+    png16_row_with(values, max_dist, out);
+}
+
+/// [`png16_row`] in 256-bit vectors: the same operations on each value.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn png16_row_avx2(values: &[f32], max_dist: f64, out: &mut [u8]) {
+    png16_row_with(values, max_dist, out);
+}
+
+#[inline(always)]
+fn png16_row_with(values: &[f32], max_dist: f64, out: &mut [u8]) {
+    for (o, &d) in out.chunks_exact_mut(2).zip(values) {
+        o.copy_from_slice(&png16_value(d, max_dist).to_be_bytes());
     }
-    // SAFETY: 0 <= x < 65535, so its truncation fits a u32.
-    let t: u32 = unsafe { x.to_int_unchecked() };
-    (t + u32::from(x - t as f64 >= 0.5)) as u16
 }
 
 /// How the displacement EXR is compressed. All are lossless and in the
@@ -1343,10 +1372,7 @@ pub fn bake_outputs(
                 // Each row's samples are made where the row is coded.
                 let row = (w as usize).max(1);
                 encode_png16_rows(w, h, |y, out| {
-                    let values = &padded[y * row..(y + 1) * row];
-                    for (o, &d) in out.chunks_exact_mut(2).zip(values) {
-                        o.copy_from_slice(&png16_value(d, map.max_dist).to_be_bytes());
-                    }
+                    png16_row(&padded[y * row..(y + 1) * row], map.max_dist, out);
                 })
             }),
         ),
