@@ -367,9 +367,10 @@ fn outcodes_with(target: &Target<'_>, ix: &Indexed, codes: &mut Vec<u8>) {
 /// vertices' projections with. A projection's `f32` rounding moves it by at
 /// most `2^-21 M` from the exact value (and `f64`'s much less), where `M`
 /// is its origin's magnitude plus the row's absolute values times `A + 2
-/// |P0|`, with `A` the largest coordinate: each bound is widened by `2^-18
-/// M`, eight times that, so that a side is marked only where the `f64`
-/// projection is beyond it too; and it is rounded outwards into `f32`.
+/// |P0|`, with `A` the largest coordinate, and underflow below `f32`'s
+/// smallest normal by less than `2^-120`: each bound is widened by `2^-18
+/// M + 2^-120` and rounded outwards into `f32`, so that a side is marked
+/// only where the `f64` projection is beyond it too.
 struct Bounds32 {
     p0: [f32; 3],
     s0: [f32; 2],
@@ -398,7 +399,9 @@ impl Bounds32 {
         {
             return None;
         }
-        let slack = |m: f64| m * 2f64.powi(-18);
+        // The absolute term covers what results below `f32`'s smallest
+        // normal lose to underflow, which no relative bound does.
+        let slack = |m: f64| m * 2f64.powi(-18) + 2f64.powi(-120);
         // Rounded outwards, after a nudge for the rounding of `v` itself.
         let below = |v: f64| down32(v - v.abs() * 2f64.powi(-40));
         let above = |v: f64| -down32(-v - v.abs() * 2f64.powi(-40));
