@@ -336,15 +336,20 @@ fn outcodes_with(target: &Target<'_>, ix: &Indexed, codes: &mut Vec<u8>) {
             | (u8::from(t[4]) * ABOVE)
             | (u8::from(t[5]) * BELOW)
     };
-    let Some(b) = Bounds32::new(target, ix.bound) else {
-        let (lp, r, d) = (target.lp, target.rect, target.max_dist);
-        let (x0, x1) = (f64::from(r.x0) - 0.5, f64::from(r.x1) + 0.5);
-        let (y0, y1) = (f64::from(r.y0) - 0.5, f64::from(r.y1) + 0.5);
-        let (near, far) = (-(2.0 * d) * 1e-300, (2.0 * d) * (FAR + 1e-12));
+    let sides = Sides::new(target);
+    let Some(b) = Bounds32::new(target, &sides, ix.bound) else {
+        let (lp, d, Sides { x, y, near, far }) = (target.lp, target.max_dist, sides);
         for (out, ((&px, &py), &pz)) in codes.iter_mut().zip(vertices) {
-            let (x, y, c) = lp.project([px, py, pz]);
+            let (px, py, c) = lp.project([px, py, pz]);
             let t = d - c;
-            *out = code([t < near, t > far, x < x0, x > x1, y < y0, y > y1]);
+            *out = code([
+                t < near,
+                t > far,
+                px < x[0],
+                px > x[1],
+                py < y[0],
+                py > y[1],
+            ]);
         }
         return;
     };
@@ -360,6 +365,28 @@ fn outcodes_with(target: &Target<'_>, ix: &Indexed, codes: &mut Vec<u8>) {
             y < b.y[0],
             y > b.y[1],
         ]);
+    }
+}
+
+/// The sides [`outcodes`] codes a vertex against, from `bake_pair`'s
+/// arithmetic: screen `x` and `y` beyond which a corner is a texel or more
+/// outside the target's texels, and the ends of the depth range on `D - c`.
+struct Sides {
+    x: [f64; 2],
+    y: [f64; 2],
+    near: f64,
+    far: f64,
+}
+
+impl Sides {
+    fn new(target: &Target<'_>) -> Sides {
+        let (r, d) = (target.rect, target.max_dist);
+        Sides {
+            x: [f64::from(r.x0) - 0.5, f64::from(r.x1) + 0.5],
+            y: [f64::from(r.y0) - 0.5, f64::from(r.y1) + 0.5],
+            near: -(2.0 * d) * 1e-300,
+            far: (2.0 * d) * (FAR + 1e-12),
+        }
     }
 }
 
@@ -388,8 +415,8 @@ struct Bounds32 {
 impl Bounds32 {
     /// `None` where the magnitudes exceed `2^100`, so far from `f32`'s
     /// largest value that nothing in the loop can overflow below it.
-    fn new(target: &Target<'_>, bound: f64) -> Option<Bounds32> {
-        let (lp, r, d) = (target.lp, target.rect, target.max_dist);
+    fn new(target: &Target<'_>, sides: &Sides, bound: f64) -> Option<Bounds32> {
+        let (lp, d) = (target.lp, target.max_dist);
         let reach = bound + 2.0 * lp.p0.abs().max_element();
         let m = |origin: f64, row: glam::DVec3| origin.abs() + row.abs().element_sum() * reach;
         let (mx, my, mc) = (m(lp.s[0].x, lp.rx), m(lp.s[0].y, lp.ry), m(0.0, lp.n));
@@ -405,11 +432,10 @@ impl Bounds32 {
         // Rounded outwards, after a nudge for the rounding of `v` itself.
         let below = |v: f64| down32(v - v.abs() * 2f64.powi(-40));
         let above = |v: f64| -down32(-v - v.abs() * 2f64.powi(-40));
-        let (x0, x1) = (f64::from(r.x0) - 0.5, f64::from(r.x1) + 0.5);
-        let (y0, y1) = (f64::from(r.y0) - 0.5, f64::from(r.y1) + 0.5);
-        // Before: c > D makes D - c negative and not tiny. Beyond: D - c
-        // above `far` by a relative 2^-50 stays above it once rounded.
-        let far = (2.0 * d) * (FAR + 1e-12);
+        let Sides { x, y, far, .. } = *sides;
+        // Before: c > D makes D - c negative and not tiny, below `near`.
+        // Beyond: D - c above `far` by a relative 2^-50 stays above it
+        // once rounded.
         let f = |v: glam::DVec3| v.to_array().map(|c| c as f32);
         Some(Bounds32 {
             p0: f(lp.p0),
@@ -417,8 +443,8 @@ impl Bounds32 {
             rx: f(lp.rx),
             ry: f(lp.ry),
             n: f(lp.n),
-            x: [below(x0 - slack(mx)), above(x1 + slack(mx))],
-            y: [below(y0 - slack(my)), above(y1 + slack(my))],
+            x: [below(x[0] - slack(mx)), above(x[1] + slack(mx))],
+            y: [below(y[0] - slack(my)), above(y[1] + slack(my))],
             c: [
                 below(d - far * (1.0 + 2f64.powi(-50)) - slack(mc)),
                 above(d + slack(mc)),
@@ -766,10 +792,11 @@ mod tests {
             max_dist: 0.05,
             cull_backfaces: false,
         };
-        assert!(Bounds32::new(&target, 1.0).is_some());
-        assert!(Bounds32::new(&target, 1e20).is_some());
-        assert!(Bounds32::new(&target, 1e35).is_none());
-        assert!(Bounds32::new(&target, f64::INFINITY).is_none());
+        let sides = Sides::new(&target);
+        assert!(Bounds32::new(&target, &sides, 1.0).is_some());
+        assert!(Bounds32::new(&target, &sides, 1e20).is_some());
+        assert!(Bounds32::new(&target, &sides, 1e35).is_none());
+        assert!(Bounds32::new(&target, &sides, f64::INFINITY).is_none());
         assert!(Indexed::new(&[[[3e34, 0.0, 0.0]; 3]]).bound == 3e34f32 as f64);
     }
 
