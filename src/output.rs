@@ -209,14 +209,25 @@ struct Scratch {
 /// band and its copied neighbours are 288 rows, about 3 MB at 2048.
 const PAD_BAND_ROWS: usize = 256;
 
+/// Rows of a pass of [`Scratch::pad`] whose means are made, then written,
+/// together: 16 rows of a 2048 map's values are 128 kB.
+const PAD_BLOCK_ROWS: usize = 16;
+
+/// A block of rows of a pass, and where its texels begin in the frontier.
+struct Block {
+    rows: std::ops::Range<usize>,
+    texels: usize,
+}
+
 impl Scratch {
     /// `passes` rings of padding on the band. A pass's frontier, the empty
     /// texels with a filled 8-neighbour, is the filled mask spread by one
     /// texel each way and kept where empty, 64 texels a word; each of its
     /// texels takes the mean of its neighbours filled before the pass, in
     /// a fixed order (rows above first, left to right), so the values do
-    /// not depend on the order texels are visited in. The means are written
-    /// and the masks moved on after the whole pass.
+    /// not depend on the order texels are visited in. A block of rows'
+    /// means are written, and its masks moved on, once no texel left in
+    /// the pass reads them (see `Scratch::pad_with`).
     fn pad(&mut self, passes: u32) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("popcnt") {
@@ -236,52 +247,86 @@ impl Scratch {
 
     #[inline(always)]
     fn pad_with(&mut self, passes: u32) {
-        let (stride, words) = (self.stride, self.words);
-        let rows = self.vals.len() / stride;
+        let rows = self.vals.len() / self.stride;
         // Rows of the copy that can hold a frontier: those beside a row
         // that changed in the last pass (at first, every row).
         let (mut lo, mut hi) = (1, rows - 1);
         for _ in 0..passes {
             self.frontier.clear();
+            self.means.clear();
             let (mut first, mut last) = (usize::MAX, 0);
-            for y in lo..hi {
-                if self.frontier_row(y) {
-                    first = first.min(y);
-                    last = y;
+            // A block's means are written once the next block's are made:
+            // those read the block's last row as it was before the pass.
+            // So each block is written while its rows are still in cache.
+            let mut waiting: Option<Block> = None;
+            for y0 in (lo..hi).step_by(PAD_BLOCK_ROWS) {
+                let block = Block {
+                    rows: y0..(y0 + PAD_BLOCK_ROWS).min(hi),
+                    texels: self.frontier.len(),
+                };
+                for y in block.rows.clone() {
+                    if self.frontier_row(y) {
+                        first = first.min(y);
+                        last = y;
+                    }
                 }
+                self.block_means(block.texels);
+                if let Some(done) = waiting.replace(block) {
+                    self.write_block(&done);
+                }
+            }
+            if let Some(done) = waiting {
+                self.write_block(&done);
             }
             if self.frontier.is_empty() {
                 break;
             }
-            let (vals, hit) = (&self.vals, &self.hit);
-            self.means.resize(self.frontier.len(), 0.0);
-            for (mean, &t) in self.means.iter_mut().zip(&self.frontier) {
-                let t = t as usize;
-                // SAFETY: a frontier texel is empty, and the border of the
-                // copy never is.
-                let (sum, n) = unsafe {
-                    (
-                        neighbour_sum(vals, t, stride),
-                        neighbour_count(hit, t, stride),
-                    )
-                };
-                *mean = (sum / f64::from(n)) as f32;
-            }
-            for (&t, &v) in self.frontier.iter().zip(&self.means) {
-                self.vals[t as usize] = v;
-                self.hit[t as usize] = 1;
-            }
-            let changed = first * words..(last + 1) * words;
-            for ((f, e), new) in self.filled[changed.clone()]
-                .iter_mut()
-                .zip(&mut self.empty[changed.clone()])
-                .zip(&self.fresh[changed])
-            {
-                *f |= *new;
-                *e &= !*new;
-            }
             (lo, hi) = (first.max(2) - 1, (last + 2).min(rows - 1));
         }
+    }
+
+    /// The means of the frontier's texels from `start` on.
+    #[inline(always)]
+    fn block_means(&mut self, start: usize) {
+        self.means.resize(self.frontier.len(), 0.0);
+        let texels = Texels {
+            vals: &self.vals,
+            hit: &self.hit,
+            stride: self.stride,
+        };
+        // SAFETY: a frontier texel is empty, and the border of the copy
+        // never is.
+        unsafe { texels.means(&self.frontier[start..], &mut self.means[start..]) };
+    }
+
+    /// A block's means into the values, its texels filled, its frontier
+    /// into the masks.
+    #[inline(always)]
+    fn write_block(&mut self, block: &Block) {
+        let end = self.texels_after(block);
+        for (&t, &v) in self.frontier[block.texels..end]
+            .iter()
+            .zip(&self.means[block.texels..end])
+        {
+            self.vals[t as usize] = v;
+            self.hit[t as usize] = 1;
+        }
+        let words = block.rows.start * self.words..block.rows.end * self.words;
+        for ((f, e), new) in self.filled[words.clone()]
+            .iter_mut()
+            .zip(&mut self.empty[words.clone()])
+            .zip(&self.fresh[words])
+        {
+            *f |= *new;
+            *e &= !*new;
+        }
+    }
+
+    /// Where the frontier's texels of the rows after `block` begin.
+    #[inline(always)]
+    fn texels_after(&self, block: &Block) -> usize {
+        let end = (block.rows.end * self.stride) as u32;
+        block.texels + self.frontier[block.texels..].partition_point(|&t| t < end)
     }
 
     /// Row `y`'s frontier into `fresh` and onto `frontier`; whether it has
@@ -325,33 +370,119 @@ impl Scratch {
     }
 }
 
-/// How many of texel `t`'s eight neighbours are filled, from the bytes of
-/// 0 or 1 `hit`, three of a row at a time.
-///
-/// # Safety
-/// `t` is a texel of the copy off its border, and `hit` has four bytes
-/// beyond the copy's texels.
-#[inline(always)]
-unsafe fn neighbour_count(hit: &[u8], t: usize, stride: usize) -> u32 {
-    debug_assert!(t > stride && t + stride + 3 < hit.len());
-    // SAFETY: the four bytes from `at` lie within `hit` (see above).
-    let three = |at: usize| unsafe { hit.as_ptr().add(at).cast::<u32>().read_unaligned() };
-    (u32::from_le(three(t - stride - 1)) & 0x01_01_01).count_ones()
-        + (u32::from_le(three(t - 1)) & 0x01_00_01).count_ones()
-        + (u32::from_le(three(t + stride - 1)) & 0x01_01_01).count_ones()
+/// The texels of a band's copy, as a pass of [`Scratch::pad`] reads them.
+#[derive(Clone, Copy)]
+struct Texels<'a> {
+    vals: &'a [f32],
+    hit: &'a [u8],
+    stride: usize,
 }
 
-/// The sum of texel `t`'s eight neighbours in `vals`, rows above first,
-/// left to right. The unfilled hold +0.0, and adding +0.0 changes no sum
-/// that starts at +0.0 (such a sum is never -0.0), so this is the sum of
-/// the filled neighbours alone, bit for bit.
-///
-/// # Safety
-/// `t` is a texel of the copy off its border.
+impl Texels<'_> {
+    /// Each texel of `frontier`'s mean of its filled neighbours into
+    /// `means`: their sum in [`neighbours`]' order, in `f64`, over their
+    /// count, rounded to `f32`.
+    ///
+    /// # Safety
+    /// Each texel of `frontier` is off the copy's border, and `hit` has
+    /// four bytes beyond the copy's texels.
+    unsafe fn means(self, frontier: &[u32], means: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2; the texels are the caller's.
+            return unsafe { self.means_avx2(frontier, means) };
+        }
+        // SAFETY: the caller's promise.
+        unsafe { self.means_plain(frontier, means) };
+    }
+
+    /// [`Texels::means`] one texel at a time.
+    ///
+    /// # Safety
+    /// As for [`Texels::means`].
+    #[inline(always)]
+    unsafe fn means_plain(self, frontier: &[u32], means: &mut [f32]) {
+        for (mean, &t) in means.iter_mut().zip(frontier) {
+            // SAFETY: the caller's promise.
+            let (sum, n) = unsafe { (self.sum(t as usize), self.count(t as usize)) };
+            *mean = (sum / f64::from(n)) as f32;
+        }
+    }
+
+    /// [`Texels::means`] four texels at a time, a lane each in 256-bit
+    /// vectors of `f64`: each lane adds, divides and rounds as
+    /// [`Texels::means_plain`] does, in the same order, so the same bits.
+    ///
+    /// # Safety
+    /// As for [`Texels::means`], and the processor has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,popcnt")]
+    unsafe fn means_avx2(self, frontier: &[u32], means: &mut [f32]) {
+        use std::arch::x86_64::*;
+        let whole = frontier.len() / 4 * 4;
+        for (out, four) in means.chunks_exact_mut(4).zip(frontier.chunks_exact(4)) {
+            let four: [u32; 4] = four.try_into().unwrap();
+            let t = four.map(|t| neighbours(t as usize, self.stride));
+            // SAFETY: the neighbours of texels off the border are in the
+            // copy (the caller's promise).
+            let at = |i: usize, k: usize| unsafe { *self.vals.get_unchecked(t[i][k]) };
+            let mut sum = _mm256_setzero_pd();
+            for k in 0..8 {
+                let v = _mm_set_ps(at(3, k), at(2, k), at(1, k), at(0, k));
+                sum = _mm256_add_pd(sum, _mm256_cvtps_pd(v));
+            }
+            // SAFETY: as above.
+            let n = four.map(|t| unsafe { self.count(t as usize) } as i32);
+            let n = _mm256_cvtepi32_pd(_mm_set_epi32(n[3], n[2], n[1], n[0]));
+            let mean = _mm256_cvtpd_ps(_mm256_div_pd(sum, n));
+            // SAFETY: `out` holds four values.
+            unsafe { _mm_storeu_ps(out.as_mut_ptr(), mean) };
+        }
+        // SAFETY: the caller's promise.
+        unsafe { self.means_plain(&frontier[whole..], &mut means[whole..]) };
+    }
+
+    /// How many of texel `t`'s eight neighbours are filled, from the bytes
+    /// of 0 or 1 `hit`, three of a row at a time.
+    ///
+    /// # Safety
+    /// As for [`Texels::means`].
+    #[inline(always)]
+    unsafe fn count(self, t: usize) -> u32 {
+        let (hit, stride) = (self.hit, self.stride);
+        debug_assert!(t > stride && t + stride + 3 < hit.len());
+        // SAFETY: the four bytes from `at` lie within `hit` (see above).
+        let three = |at: usize| unsafe { hit.as_ptr().add(at).cast::<u32>().read_unaligned() };
+        (u32::from_le(three(t - stride - 1)) & 0x01_01_01).count_ones()
+            + (u32::from_le(three(t - 1)) & 0x01_00_01).count_ones()
+            + (u32::from_le(three(t + stride - 1)) & 0x01_01_01).count_ones()
+    }
+
+    /// The sum of texel `t`'s eight neighbours' values, in [`neighbours`]'
+    /// order. The unfilled hold +0.0, and adding +0.0 changes no sum that
+    /// starts at +0.0 (such a sum is never -0.0), so this is the sum of
+    /// the filled neighbours alone, bit for bit.
+    ///
+    /// # Safety
+    /// As for [`Texels::means`].
+    #[inline(always)]
+    unsafe fn sum(self, t: usize) -> f64 {
+        debug_assert!(t > self.stride && t + self.stride + 1 < self.vals.len());
+        let mut sum = 0.0f64;
+        for k in neighbours(t, self.stride) {
+            // SAFETY: the neighbours of a texel off the border are in the
+            // copy.
+            sum += f64::from(unsafe { *self.vals.get_unchecked(k) });
+        }
+        sum
+    }
+}
+
+/// Texel `t`'s eight neighbours in the order their values are added: rows
+/// above first, left to right.
 #[inline(always)]
-unsafe fn neighbour_sum(vals: &[f32], t: usize, stride: usize) -> f64 {
-    debug_assert!(t > stride && t + stride + 1 < vals.len());
-    let order = [
+fn neighbours(t: usize, stride: usize) -> [usize; 8] {
+    [
         t - stride - 1,
         t - stride,
         t - stride + 1,
@@ -360,13 +491,7 @@ unsafe fn neighbour_sum(vals: &[f32], t: usize, stride: usize) -> f64 {
         t + stride - 1,
         t + stride,
         t + stride + 1,
-    ];
-    let mut sum = 0.0f64;
-    for k in order {
-        // SAFETY: the neighbours of a texel off the border are in the copy.
-        sum += f64::from(unsafe { *vals.get_unchecked(k) });
-    }
-    sum
+    ]
 }
 
 #[cfg(test)]
@@ -762,6 +887,58 @@ mod tests {
             .collect();
         assert!(both(&centres), "the order shows in the definition's means");
         assert_pads_as_defined(&m, 1);
+    }
+
+    /// The means made four at a time are those made one at a time, bit
+    /// for bit, for frontiers of every length (whole groups of four and
+    /// the rest), texels next to each other and apart, values of every
+    /// magnitude and sign.
+    #[test]
+    fn frontier_means_in_vectors_are_the_plain_means() {
+        let mut rng = crate::samples::Rng::new(17);
+        let (stride, rows) = (37, 12);
+        let n = stride * rows;
+        // Values whose sums round by the order they are added in: 1 and
+        // -1 beside 2^-53, lost beside 1 and kept beside 0.
+        let some = [0.0, 1.0, -1.0, 2f32.powi(-53), 3.0 * 2f32.powi(-54), 0.75];
+        let vals: Vec<f32> = (0..n)
+            .map(|_| some[(rng.next_u64() % 6) as usize])
+            .collect();
+        let mut hit: Vec<u8> = vals.iter().map(|&v| u8::from(v != 0.0)).collect();
+        hit.extend([0; 4]);
+        let texels = Texels {
+            vals: &vals,
+            hit: &hit,
+            stride,
+        };
+        let inner: Vec<u32> = (stride + 1..n - stride - 1)
+            .filter(|t| (1..stride - 1).contains(&(t % stride)))
+            .map(|t| t as u32)
+            .collect();
+        for len in 0..=13 {
+            for start in [0, 5, 40] {
+                let frontier: Vec<u32> = inner[start..start + len]
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &t)| {
+                        if k % 3 == 2 {
+                            inner[(t as usize * 7) % inner.len()]
+                        } else {
+                            t
+                        }
+                    })
+                    .collect();
+                let (mut got, mut want) = (vec![0f32; len], vec![0f32; len]);
+                // SAFETY: the texels are off the border; `hit` has four
+                // bytes beyond.
+                unsafe {
+                    texels.means(&frontier, &mut got);
+                    texels.means_plain(&frontier, &mut want);
+                }
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "{len} texels from {start}");
+            }
+        }
     }
 
     #[test]
