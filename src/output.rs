@@ -340,11 +340,13 @@ impl Scratch {
         let empty = &self.empty[row(y)];
         let fresh = &mut self.fresh[row(y)];
         let spread = |i: usize| up[i] | mid[i] | down[i];
-        // A row's texels, and eight slots beyond them: the texels of a word
-        // are written eight at a time whether there are so many or not.
-        self.frontier.reserve(64 * words + 8);
+        // A row's texels, and four slots beyond them: the texels of a word
+        // are written four at a time whether there are so many or not
+        // (most words of a frontier hold a few; eight at a time was
+        // slower).
+        self.frontier.reserve(64 * words + 4);
         let start = self.frontier.len();
-        let slots = &mut self.frontier.spare_capacity_mut()[..64 * words + 8];
+        let slots = &mut self.frontier.spare_capacity_mut()[..64 * words + 4];
         let mut len = 0;
         let (mut before, mut here) = (0u64, spread(0));
         for i in 0..words {
@@ -355,11 +357,11 @@ impl Scratch {
             let (count, base) = (bits.count_ones() as usize, (y * stride + 64 * i) as u32);
             let mut k = 0;
             while k < count {
-                for slot in &mut slots[len + k..len + k + 8] {
+                for slot in &mut slots[len + k..len + k + 4] {
                     slot.write(base + bits.trailing_zeros());
                     bits &= bits.wrapping_sub(1);
                 }
-                k += 8;
+                k += 4;
             }
             len += count;
             (before, here) = (here, after);
