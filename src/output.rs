@@ -958,6 +958,15 @@ mod tests {
         {
             assert_pads_as_defined(&scattered_map(seed as u64, w, h), passes);
         }
+        // Maps of random sizes and ring counts: passes whose rows end in
+        // every place within a block of rows, frontiers of every length.
+        let mut rng = crate::samples::Rng::new(41);
+        for seed in 0..40 {
+            let w = 1 + (rng.next_u64() % 150) as u32;
+            let h = 1 + (rng.next_u64() % 90) as u32;
+            let passes = 1 + (rng.next_u64() % 20) as u32;
+            assert_pads_as_defined(&scattered_map(100 + seed, w, h), passes);
+        }
     }
 }
 
