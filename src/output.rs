@@ -213,10 +213,10 @@ const PAD_BAND_ROWS: usize = 256;
 /// together: 16 rows of a 2048 map's values are 128 kB.
 const PAD_BLOCK_ROWS: usize = 16;
 
-/// A block of rows of a pass, and where its texels begin in the frontier.
+/// A block of rows of a pass, and its texels' place in the frontier.
 struct Block {
     rows: std::ops::Range<usize>,
-    texels: usize,
+    texels: std::ops::Range<usize>,
 }
 
 impl Scratch {
@@ -260,17 +260,18 @@ impl Scratch {
             // So each block is written while its rows are still in cache.
             let mut waiting: Option<Block> = None;
             for y0 in (lo..hi).step_by(PAD_BLOCK_ROWS) {
-                let block = Block {
-                    rows: y0..(y0 + PAD_BLOCK_ROWS).min(hi),
-                    texels: self.frontier.len(),
-                };
-                for y in block.rows.clone() {
+                let (rows, start) = (y0..(y0 + PAD_BLOCK_ROWS).min(hi), self.frontier.len());
+                for y in rows.clone() {
                     if self.frontier_row(y) {
                         first = first.min(y);
                         last = y;
                     }
                 }
-                self.block_means(block.texels);
+                let block = Block {
+                    rows,
+                    texels: start..self.frontier.len(),
+                };
+                self.block_means(block.texels.start);
                 if let Some(done) = waiting.replace(block) {
                     self.write_block(&done);
                 }
@@ -303,10 +304,10 @@ impl Scratch {
     /// into the masks.
     #[inline(always)]
     fn write_block(&mut self, block: &Block) {
-        let end = self.texels_after(block);
-        for (&t, &v) in self.frontier[block.texels..end]
+        let texels = block.texels.clone();
+        for (&t, &v) in self.frontier[texels.clone()]
             .iter()
-            .zip(&self.means[block.texels..end])
+            .zip(&self.means[texels])
         {
             self.vals[t as usize] = v;
             self.hit[t as usize] = 1;
@@ -320,13 +321,6 @@ impl Scratch {
             *f |= *new;
             *e &= !*new;
         }
-    }
-
-    /// Where the frontier's texels of the rows after `block` begin.
-    #[inline(always)]
-    fn texels_after(&self, block: &Block) -> usize {
-        let end = (block.rows.end * self.stride) as u32;
-        block.texels + self.frontier[block.texels..].partition_point(|&t| t < end)
     }
 
     /// Row `y`'s frontier into `fresh` and onto `frontier`; whether it has
@@ -893,8 +887,8 @@ mod tests {
 
     /// The means made four at a time are those made one at a time, bit
     /// for bit, for frontiers of every length (whole groups of four and
-    /// the rest), texels next to each other and apart, values of every
-    /// magnitude and sign.
+    /// the rest), texels next to each other and apart, with values whose
+    /// sums show the order they are added in.
     #[test]
     fn frontier_means_in_vectors_are_the_plain_means() {
         let mut rng = crate::samples::Rng::new(17);

@@ -744,8 +744,11 @@ mod tests {
                 assert_eq!(c & !e, 0, "an f32 code {c:#b} beyond the f64 {e:#b}");
                 if c != e {
                     let (x, y, h) = lp.project(exact.xyz.each_ref().map(|axis| axis[v]));
-                    let (x0, x1) = (f64::from(rect.x0) - 0.5, f64::from(rect.x1) + 0.5);
-                    let (y0, y1) = (f64::from(rect.y0) - 0.5, f64::from(rect.y1) + 0.5);
+                    let Sides {
+                        x: [x0, x1],
+                        y: [y0, y1],
+                        ..
+                    } = Sides::new(&target);
                     let gap =
                         [x - x0, x - x1, y - y0, y - y1, h - max_dist, h + max_dist].map(f64::abs);
                     assert!(gap.iter().any(|&g| g < 1e-2), "{c:#b} {e:#b} {gap:?}");
