@@ -71,9 +71,12 @@ pub struct MapFile {
 }
 
 impl MapFile {
-    /// Reads an EXR (the float channel `channel`, else `Y`, else `R`, else
-    /// the only one; `mask` a channel non-zero where the map has a value)
-    /// or a PNG of 8- or 16-bit grey.
+    /// Reads an EXR or a PNG: the channel `channel`, else `Y`, else `R`,
+    /// else the only one; `mask` a channel non-zero where the map has a
+    /// value. An EXR's channels are its own; a PNG's are `Y` (grey) or `R`,
+    /// `G`, `B` (colour), and `A` where it has alpha, 8 or 16 bits each,
+    /// read as fractions of their largest value (a palette is read as the
+    /// colours it stands for).
     ///
     /// # Errors
     /// [`Error::InvalidInput`] for an unreadable file, a missing channel, or
@@ -81,7 +84,7 @@ impl MapFile {
     pub fn read(path: &Path, channel: Option<&str>, mask: Option<&str>) -> Result<MapFile> {
         let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
         let map = if ext.eq_ignore_ascii_case("png") {
-            read_png(path)?
+            read_png(path, channel, mask)?
         } else {
             read_exr(path, channel, mask)?
         };
@@ -97,30 +100,76 @@ impl MapFile {
     }
 }
 
-fn read_png(path: &Path) -> Result<MapFile> {
+fn read_png(path: &Path, channel: Option<&str>, mask: Option<&str>) -> Result<MapFile> {
+    use image::DynamicImage as D;
     let img =
         image::open(path).map_err(|e| Error::invalid(path, format!("not a readable PNG: {e}")))?;
     let (width, height) = (img.width(), img.height());
-    let values: Vec<f32> = match img {
-        image::DynamicImage::ImageLuma16(g) => {
-            g.pixels().map(|p| p.0[0] as f32 / 65535.0).collect()
-        }
-        image::DynamicImage::ImageLuma8(g) => g.pixels().map(|p| p.0[0] as f32 / 255.0).collect(),
-        other => {
-            return Err(Error::invalid(
+    let color = img.color();
+    let names: &[&str] = match (color.has_color(), color.has_alpha()) {
+        (false, false) => &["Y"],
+        (false, true) => &["Y", "A"],
+        (true, false) => &["R", "G", "B"],
+        (true, true) => &["R", "G", "B", "A"],
+    };
+    let find = |name: &str| names.iter().position(|&n| n == name);
+    let chosen = match channel {
+        Some(n) => find(n),
+        None => find("Y").or_else(|| find("R")),
+    }
+    .ok_or_else(|| {
+        Error::invalid(
+            path,
+            format!(
+                "no channel {} (the PNG has {})",
+                channel.unwrap_or("Y or R"),
+                names.join(", ")
+            ),
+        )
+    })?;
+    let mask_at = match mask {
+        Some(n) => Some(find(n).ok_or_else(|| {
+            Error::invalid(
                 path,
-                format!(
-                    "a {:?} PNG; the map must be 8- or 16-bit grey",
-                    other.color()
-                ),
-            ))
-        }
+                format!("no mask channel {n} (the PNG has {})", names.join(", ")),
+            )
+        })?),
+        None => None,
+    };
+    // Channel `k` of pixels of `n` samples, as fractions of `max`.
+    fn samples<S: Copy + Into<f32>>(raw: &[S], n: usize, k: usize, max: f32) -> Vec<f32> {
+        raw.chunks_exact(n).map(|p| p[k].into() / max).collect()
+    }
+    let n = names.len();
+    let read = |k: usize| match &img {
+        D::ImageLuma8(b) => Some(samples(b.as_raw(), n, k, 255.0)),
+        D::ImageLumaA8(b) => Some(samples(b.as_raw(), n, k, 255.0)),
+        D::ImageRgb8(b) => Some(samples(b.as_raw(), n, k, 255.0)),
+        D::ImageRgba8(b) => Some(samples(b.as_raw(), n, k, 255.0)),
+        D::ImageLuma16(b) => Some(samples(b.as_raw(), n, k, 65535.0)),
+        D::ImageLumaA16(b) => Some(samples(b.as_raw(), n, k, 65535.0)),
+        D::ImageRgb16(b) => Some(samples(b.as_raw(), n, k, 65535.0)),
+        D::ImageRgba16(b) => Some(samples(b.as_raw(), n, k, 65535.0)),
+        _ => None,
+    };
+    let unsupported =
+        || Error::invalid(path, format!("a {color:?} PNG, not 8 or 16 bits a channel"));
+    let values = read(chosen).ok_or_else(unsupported)?;
+    let mask = match mask_at {
+        Some(k) => Some(
+            read(k)
+                .ok_or_else(unsupported)?
+                .iter()
+                .map(|&v| v != 0.0)
+                .collect(),
+        ),
+        None => None,
     };
     Ok(MapFile {
         width,
         height,
         values,
-        mask: None,
+        mask,
         from_png: true,
     })
 }

@@ -341,3 +341,115 @@ fn blenders_bake_passes_the_ray_profile_and_mistakes_with_it_fail() {
     );
     assert_eq!(v.failed_islands, 1, "{:?}", v.failures);
 }
+
+/// A grey map as another baker may write it: its 16-bit samples `grey`
+/// in a PNG of `channels` (`"RGBA"`, `"LA"` ...) at `bits` a channel, each
+/// channel's sample made by `sample(channel, texel, grey)`.
+fn colour_png(
+    path: &std::path::Path,
+    (w, h): (u32, u32),
+    grey: &[u16],
+    kind: (image::ColorType, usize),
+    sample: impl Fn(usize, usize, u16) -> u16,
+) {
+    let (color, n) = kind;
+    let samples: Vec<u16> = (0..grey.len() * n)
+        .map(|i| sample(i % n, i / n, grey[i / n]))
+        .collect();
+    let img = match color {
+        image::ColorType::Rgba16 => {
+            image::DynamicImage::ImageRgba16(image::ImageBuffer::from_raw(w, h, samples).unwrap())
+        }
+        image::ColorType::Rgb8 => image::DynamicImage::ImageRgb8(
+            image::ImageBuffer::from_raw(w, h, samples.iter().map(|&v| v as u8).collect()).unwrap(),
+        ),
+        image::ColorType::La8 => image::DynamicImage::ImageLumaA8(
+            image::ImageBuffer::from_raw(w, h, samples.iter().map(|&v| v as u8).collect()).unwrap(),
+        ),
+        other => panic!("{other:?}"),
+    };
+    img.save(path).unwrap();
+}
+
+#[test]
+fn colour_pngs_are_read_by_channel_and_their_alpha_masks() {
+    let baker = bunny_baker();
+    let dir = temp_dir("verify-colour-png");
+    written(&baker, Backend::Cpu, 128, &dir);
+    let png = dir.join("displacement.png");
+    let grey: Vec<u16> = image::open(&png).unwrap().into_luma16().into_raw();
+    let own = MapFile::read(&png, None, None).unwrap();
+    let size = (own.width, own.height);
+    let judge = |file: &MapFile| {
+        baker
+            .verify(file, &options(&baker, Profile::Rasterizer))
+            .unwrap()
+    };
+    assert!(judge(&own).within_bounds);
+
+    // R and G the map, B its mirror image in [0, 1], A opaque: R is read
+    // by default and G when asked; B is another map, and reads as the map
+    // negated.
+    let rgba = dir.join("rgba16.png");
+    let kind = (image::ColorType::Rgba16, 4);
+    colour_png(&rgba, size, &grey, kind, |c, _, g| match c {
+        0 | 1 => g,
+        2 => 65535 - g,
+        _ => 65535,
+    });
+    for channel in [None, Some("R"), Some("G")] {
+        let file = MapFile::read(&rgba, channel, None).unwrap();
+        assert_eq!(file.values, own.values, "{channel:?}");
+        let v = judge(&file);
+        assert!(
+            v.within_bounds && v.agree == 1.0,
+            "{channel:?}: {:?}",
+            v.failures
+        );
+    }
+    let blue = judge(&MapFile::read(&rgba, Some("B"), None).unwrap());
+    assert!(!blue.within_bounds);
+    assert!(blue.hint.expect("a hint").contains("with --negate"));
+    let err = MapFile::read(&rgba, Some("Y"), None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("no channel Y (the PNG has R, G, B, A)"),
+        "{err}"
+    );
+
+    // An alpha channel masks where it is 0: half the texels here, whose
+    // colour is then nonsense that is not judged.
+    let la = dir.join("la8.png");
+    let kind = (image::ColorType::La8, 2);
+    colour_png(&la, size, &grey, kind, |c, t, g| match (c, t % 2) {
+        (0, 0) => g >> 8,
+        (0, _) => 255 - (g >> 8),
+        (_, k) => 255 * (1 - k as u16),
+    });
+    let masked = MapFile::read(&la, None, Some("A")).unwrap();
+    let mask = masked.mask.as_ref().unwrap();
+    assert!(mask.iter().enumerate().all(|(t, &m)| m == (t % 2 == 0)));
+    for (t, (&v, &g)) in masked.values.iter().zip(&grey).enumerate() {
+        let want = if t % 2 == 0 { g >> 8 } else { 255 - (g >> 8) };
+        assert_eq!(v, f32::from(want) / 255.0, "texel {t}");
+    }
+    let err = MapFile::read(&png, None, Some("A"))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("no mask channel A (the PNG has Y)"), "{err}");
+
+    // 8 bits a channel: each value a fraction of 255 (too coarse a step,
+    // 2D / 255, for any profile's bounds, so checked by value).
+    let rgb8 = dir.join("rgb8.png");
+    colour_png(
+        &rgb8,
+        size,
+        &grey,
+        (image::ColorType::Rgb8, 3),
+        |_, _, g| g >> 8,
+    );
+    let file = MapFile::read(&rgb8, Some("B"), None).unwrap();
+    let want: Vec<f32> = grey.iter().map(|&g| f32::from(g >> 8) / 255.0).collect();
+    assert_eq!(file.values, want);
+}

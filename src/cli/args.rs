@@ -264,7 +264,8 @@ pub(crate) struct VerifyArgs {
     /// The simplified mesh it was baked onto, with UVs.
     #[arg(long, required_unless_present = "cases")]
     pub(crate) low: Option<PathBuf>,
-    /// The map to judge: EXR (any float channel) or PNG of 8- or 16-bit grey.
+    /// The map to judge: EXR (any float channel) or PNG (grey or colour,
+    /// with or without alpha, 8 or 16 bits).
     #[arg(long, required_unless_present = "cases")]
     pub(crate) map: Option<PathBuf>,
     /// Judge every case of a folder `dispbake cases` wrote, with the maps
@@ -274,12 +275,14 @@ pub(crate) struct VerifyArgs {
     /// The folder of your maps of the cases.
     #[arg(long)]
     pub(crate) maps: Option<PathBuf>,
-    /// The EXR channel holding the displacement [default: Y, else R, else
-    /// the only channel].
+    /// The channel holding the displacement: an EXR's own names; a PNG's
+    /// Y (grey) or R, G, B, and A [default: Y, else R, else the only
+    /// channel].
     #[arg(long)]
     pub(crate) channel: Option<String>,
-    /// An EXR channel that is non-zero where the map has a value; without
-    /// it, texels where the reference misses are counted, not judged.
+    /// A channel that is non-zero where the map has a value (a PNG's
+    /// alpha: A); without it, texels where the reference misses are
+    /// counted, not judged.
     #[arg(long)]
     pub(crate) mask_channel: Option<String>,
     /// raw: world units (the EXR default); normalized: [0, 1] maps to
