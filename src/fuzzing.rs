@@ -25,6 +25,13 @@ pub enum Outcome {
     },
     /// A reader, or the pair's validation, refused the input; the message.
     Refused(String),
+    /// A map reader returned a map.
+    Map {
+        /// Its width.
+        width: u32,
+        /// Its height.
+        height: u32,
+    },
     /// Too short to make a case.
     TooShort,
     /// A bake ran and every check that applied held.
@@ -75,6 +82,46 @@ pub fn read(format: &str, data: &[u8]) -> Outcome {
             vertices: m.positions.len(),
             triangles: m.triangles.len(),
         },
+        Err(e) => Outcome::Refused(e.to_string()),
+    }
+}
+
+/// Arbitrary bytes as a map file for `verify` (an EXR or a PNG, as their
+/// first bytes say) after one byte choosing the channel and mask asked
+/// for: a map whose values and mask cover its texels, or an error, never a
+/// panic.
+///
+/// # Panics
+/// When a map read has fewer or more values or mask flags than texels.
+#[must_use]
+pub fn read_map(data: &[u8]) -> Outcome {
+    let Some((&pick, file)) = data.split_first() else {
+        return Outcome::TooShort;
+    };
+    const CHANNELS: [Option<&str>; 4] = [None, Some("R"), Some("Y"), Some("A")];
+    let channel = CHANNELS[usize::from(pick & 3)];
+    let mask = CHANNELS[usize::from(pick >> 2 & 3)];
+    // A budget of its own: a few bytes can ask for gigabytes, and the
+    // fuzzer's limit is not the machine's.
+    let path = std::path::Path::new("fuzz-map");
+    match crate::MapFile::from_bytes_within(path, file, (channel, mask), 256 << 20) {
+        Ok(m) => {
+            let texels = m.width as usize * m.height as usize;
+            assert_eq!(
+                m.values.len(),
+                texels,
+                "values of a {}x{} map",
+                m.width,
+                m.height
+            );
+            if let Some(mask) = &m.mask {
+                assert_eq!(mask.len(), texels, "mask of a {}x{} map", m.width, m.height);
+            }
+            Outcome::Map {
+                width: m.width,
+                height: m.height,
+            }
+        }
         Err(e) => Outcome::Refused(e.to_string()),
     }
 }
@@ -660,6 +707,7 @@ pub fn tally(outcome: &Outcome) {
     add("runs");
     match outcome {
         Outcome::Mesh { .. } => add("mesh"),
+        Outcome::Map { .. } => add("map"),
         Outcome::Refused(_) => add("refused"),
         Outcome::TooShort => add("short"),
         Outcome::Baked { ran, .. } => {

@@ -76,34 +76,126 @@ impl MapFile {
     /// value. An EXR's channels are its own; a PNG's are `Y` (grey) or `R`,
     /// `G`, `B` (colour), and `A` where it has alpha, 8 or 16 bits each,
     /// read as fractions of their largest value (a palette is read as the
-    /// colours it stands for).
+    /// colours it stands for). Which of the two a file is, its first bytes
+    /// say, not its name. An EXR whose data window is not its display
+    /// window (a cropped file) is read as the display window, with no
+    /// value outside the data window.
     ///
     /// # Errors
-    /// [`Error::InvalidInput`] for an unreadable file, a missing channel, or
-    /// a size outside SPEC 1.
+    /// [`Error::Io`] when the file cannot be read, [`Error::Unsupported`]
+    /// for a file that is neither format, [`Error::InvalidInput`] for a
+    /// malformed one, a missing channel, or a size outside SPEC 1.
     pub fn read(path: &Path, channel: Option<&str>, mask: Option<&str>) -> Result<MapFile> {
-        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-        let map = if ext.eq_ignore_ascii_case("png") {
-            read_png(path, channel, mask)?
-        } else {
-            read_exr(path, channel, mask)?
+        let bytes = std::fs::read(path).map_err(|source| Error::Io {
+            path: path.into(),
+            source,
+        })?;
+        MapFile::from_bytes(path, &bytes, channel, mask)
+    }
+
+    /// [`MapFile::read`] on a file's contents; `path` names it in errors.
+    ///
+    /// # Errors
+    /// As [`MapFile::read`]'s, but for reading the file.
+    pub fn from_bytes(
+        path: &Path,
+        bytes: &[u8],
+        channel: Option<&str>,
+        mask: Option<&str>,
+    ) -> Result<MapFile> {
+        let memory = crate::available_memory();
+        MapFile::from_bytes_within(path, bytes, (channel, mask), memory)
+    }
+
+    /// [`MapFile::from_bytes`], refusing a file whose decoding would take
+    /// more than `memory` bytes (`(channel, mask)` as there).
+    pub(crate) fn from_bytes_within(
+        path: &Path,
+        bytes: &[u8],
+        (channel, mask): (Option<&str>, Option<&str>),
+        memory: u64,
+    ) -> Result<MapFile> {
+        let map = match sniff(path, bytes)? {
+            Format::Png => read_png(path, bytes, (channel, mask), memory)?,
+            Format::Exr => read_exr(path, bytes, (channel, mask), memory)?,
         };
-        for (what, v) in [("width", map.width), ("height", map.height)] {
-            if !(1..=MAX_SIZE).contains(&v) {
-                return Err(Error::invalid(
-                    path,
-                    format!("map {what} {v} is outside 1..={MAX_SIZE}"),
-                ));
-            }
-        }
+        check_size(path, map.width as usize, map.height as usize)?;
         Ok(map)
     }
 }
 
-fn read_png(path: &Path, channel: Option<&str>, mask: Option<&str>) -> Result<MapFile> {
+/// A file whose decoding needs more than `memory` bytes: refused before
+/// anything is allocated.
+fn too_large(path: &Path, need: u64, memory: u64) -> Error {
+    let mib = |b: u64| b.div_ceil(1 << 20);
+    Error::invalid(
+        path,
+        format!(
+            "reading it needs {} MiB, more than the {} MiB of memory available",
+            mib(need),
+            mib(memory)
+        ),
+    )
+}
+
+/// The formats a map is read from.
+enum Format {
+    Png,
+    Exr,
+}
+
+/// A map file's format, from its first bytes rather than its name.
+fn sniff(path: &Path, bytes: &[u8]) -> Result<Format> {
+    if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+        Ok(Format::Png)
+    } else if bytes.starts_with(&[0x76, 0x2f, 0x31, 0x01]) {
+        Ok(Format::Exr)
+    } else {
+        Err(Error::Unsupported {
+            path: path.into(),
+            message: "neither an OpenEXR nor a PNG file (the maps verify reads)".into(),
+        })
+    }
+}
+
+/// A map's size must lie within SPEC 1's.
+fn check_size(path: &Path, width: usize, height: usize) -> Result<()> {
+    for (what, v) in [("width", width), ("height", height)] {
+        if !(1..=MAX_SIZE as usize).contains(&v) {
+            return Err(Error::invalid(
+                path,
+                format!("map {what} {v} is outside 1..={MAX_SIZE}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn read_png(
+    path: &Path,
+    bytes: &[u8],
+    (channel, mask): (Option<&str>, Option<&str>),
+    memory: u64,
+) -> Result<MapFile> {
     use image::DynamicImage as D;
-    let img =
-        image::open(path).map_err(|e| Error::invalid(path, format!("not a readable PNG: {e}")))?;
+    use image::ImageDecoder;
+    let reader =
+        || image::ImageReader::with_format(std::io::Cursor::new(bytes), image::ImageFormat::Png);
+    let unreadable = |e| Error::invalid(path, format!("not a readable PNG: {e}"));
+    let decoder = reader().into_decoder().map_err(unreadable)?;
+    let (w, h) = decoder.dimensions();
+    check_size(path, w as usize, h as usize)?;
+    let need = decoder.total_bytes() + 4 * u64::from(w) * u64::from(h);
+    if need > memory {
+        return Err(too_large(path, need, memory));
+    }
+    // Not the decoder's own limit (512 MiB, which would refuse a
+    // 16384-texel map in colour): the memory there is.
+    let mut limits = image::Limits::no_limits();
+    limits.max_alloc = Some(memory);
+    let mut reader = reader();
+    reader.limits(limits);
+    let img = reader.decode().map_err(unreadable)?;
     let (width, height) = (img.width(), img.height());
     let color = img.color();
     let names: &[&str] = match (color.has_color(), color.has_alpha()) {
@@ -174,15 +266,21 @@ fn read_png(path: &Path, channel: Option<&str>, mask: Option<&str>) -> Result<Ma
     })
 }
 
-fn read_exr(path: &Path, channel: Option<&str>, mask: Option<&str>) -> Result<MapFile> {
+fn read_exr(
+    path: &Path,
+    bytes: &[u8],
+    (channel, mask): (Option<&str>, Option<&str>),
+    memory: u64,
+) -> Result<MapFile> {
     use exr::prelude::{read, FlatSamples, ReadChannels, ReadLayers};
+    check_exr_header(path, bytes, memory)?;
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
         .all_channels()
         .first_valid_layer()
         .all_attributes()
-        .from_file(path)
+        .from_buffered(std::io::Cursor::new(bytes))
         .map_err(|e| crate::Error::invalid(path, format!("not a readable OpenEXR image: {e}")))?;
     let layer = image.layer_data;
     let list = &layer.channel_data.list;
@@ -223,13 +321,72 @@ fn read_exr(path: &Path, channel: Option<&str>, mask: Option<&str>) -> Result<Ma
         }
         None => None,
     };
+    let display = image.attributes.display_window;
+    let data = (layer.attributes.layer_position, layer.size);
+    if data == (display.position, display.size) {
+        return Ok(MapFile {
+            width: layer.size.0 as u32,
+            height: layer.size.1 as u32,
+            values: floats(chosen),
+            mask,
+            from_png: false,
+        });
+    }
+    // A data window other than the display window (a cropped file): the
+    // map is the display window, without values outside the data.
+    check_size(path, display.size.0, display.size.1)?;
+    let (width, height) = (display.size.0, display.size.1);
+    let mut values = vec![0.0; width * height];
+    let mut has = vec![false; width * height];
+    let read = floats(chosen);
+    let offset = [
+        i64::from(data.0 .0) - i64::from(display.position.0),
+        i64::from(data.0 .1) - i64::from(display.position.1),
+    ];
+    for (k, &v) in read.iter().enumerate() {
+        let (x, y) = (
+            offset[0] + (k % data.1 .0) as i64,
+            offset[1] + (k / data.1 .0) as i64,
+        );
+        if (0..width as i64).contains(&x) && (0..height as i64).contains(&y) {
+            let t = y as usize * width + x as usize;
+            values[t] = v;
+            has[t] = mask.as_ref().is_none_or(|m| m[k]);
+        }
+    }
     Ok(MapFile {
-        width: layer.size.0 as u32,
-        height: layer.size.1 as u32,
-        values: floats(chosen),
-        mask,
+        width: width as u32,
+        height: height as u32,
+        values,
+        mask: Some(has),
         from_png: false,
     })
+}
+
+/// An EXR's headers before its samples are read: every part's data and
+/// display windows within SPEC 1's sizes, and its samples, with the
+/// `f32` copies made of them, within `memory` (the decoder allocates what
+/// the header says before it reads a sample).
+fn check_exr_header(path: &Path, bytes: &[u8], memory: u64) -> Result<()> {
+    let meta = exr::meta::MetaData::read_from_buffered(std::io::Cursor::new(bytes), false)
+        .map_err(|e| Error::invalid(path, format!("not a readable OpenEXR image: {e}")))?;
+    let mut need = 0u64;
+    for h in &meta.headers {
+        let display = h.shared_attributes.display_window.size;
+        for (w, h) in [(h.layer_size.0, h.layer_size.1), (display.0, display.1)] {
+            check_size(path, w, h)?;
+        }
+        let texels = (h.layer_size.0 * h.layer_size.1) as u64;
+        for c in &h.channels.list {
+            let per = c.sampling.0.max(1) * c.sampling.1.max(1);
+            need += texels / per as u64 * (c.sample_type.bytes_per_sample() as u64 + 4);
+        }
+        need += 5 * (display.0 * display.1) as u64;
+    }
+    if need > memory {
+        return Err(too_large(path, need, memory));
+    }
+    Ok(())
 }
 
 /// How to read and judge a map.
@@ -806,5 +963,49 @@ fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts
         picture,
         diffs,
         worst,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An 8 by 8 EXR of one `f32` channel `Y`, its windows then rewritten
+    /// to `0..=x1` by `0..=y1` (the samples stay those of 8 by 8).
+    fn exr_claiming(x1: i32, y1: i32) -> Vec<u8> {
+        let bytes = crate::output::encode_exr(8, 8, &[0.5; 64]).unwrap();
+        let mut out = bytes.clone();
+        for name in [&b"dataWindow\0box2i\0"[..], &b"displayWindow\0box2i\0"[..]] {
+            let at = bytes.windows(name.len()).position(|w| w == name).unwrap() + name.len();
+            // The attribute's size (16), then x0, y0, x1, y1.
+            out[at + 12..at + 16].copy_from_slice(&x1.to_le_bytes());
+            out[at + 16..at + 20].copy_from_slice(&y1.to_le_bytes());
+        }
+        out
+    }
+
+    fn read(bytes: &[u8], memory: u64) -> Result<MapFile> {
+        MapFile::from_bytes_within(Path::new("m"), bytes, (None, None), memory)
+    }
+
+    #[test]
+    fn files_asking_for_more_than_there_is_are_refused_before_decoding() {
+        let small = read(&exr_claiming(7, 7), 1 << 20).unwrap();
+        assert_eq!((small.width, small.height), (8, 8));
+        // 16384 by 16384 of f32: a gigabyte and more, from a file of 8x8.
+        let err = read(&exr_claiming(16383, 16383), 256 << 20).unwrap_err();
+        assert!(err.to_string().contains("more than the 256 MiB"), "{err}");
+        let err = read(&exr_claiming(16384, 7), u64::MAX).unwrap_err();
+        assert!(err.to_string().contains("width 16385 is outside"), "{err}");
+
+        let mut png = std::io::Cursor::new(Vec::new());
+        image::DynamicImage::ImageRgba16(image::ImageBuffer::new(64, 64))
+            .write_to(&mut png, image::ImageFormat::Png)
+            .unwrap();
+        let png = png.into_inner();
+        assert!(read(&png, 1 << 20).is_ok());
+        // 64 x 64 x (8 + 4) bytes.
+        let err = read(&png, 40_000).unwrap_err();
+        assert!(err.to_string().contains("needs 1 MiB"), "{err}");
     }
 }

@@ -29,6 +29,16 @@ fn reader_regressions_give_their_outcome() {
 }
 
 #[test]
+fn map_reader_regressions_give_their_outcome() {
+    assert!(check("read_map", fuzzing::read_map) > 0);
+    // A file that is neither format is refused, saying so.
+    match fuzzing::read_map(b"\0not a map") {
+        Outcome::Refused(m) => assert!(m.contains("neither an OpenEXR nor a PNG"), "{m}"),
+        o => panic!("{o:?}"),
+    }
+}
+
+#[test]
 fn uv_layout_regressions_bake_within_every_bound() {
     check("uv_layout", fuzzing::uv_layout);
 }

@@ -453,3 +453,91 @@ fn colour_pngs_are_read_by_channel_and_their_alpha_masks() {
     let want: Vec<f32> = grey.iter().map(|&g| f32::from(g >> 8) / 255.0).collect();
     assert_eq!(file.values, want);
 }
+
+/// `values` (`w` wide) cut to the data window `x0..x1` by `y0..y1` and
+/// written at `at` in an EXR whose display window is `0..w` by `0..h`.
+fn cropped_exr(
+    path: &std::path::Path,
+    values: &[f32],
+    (w, h): (usize, usize),
+    crop: [usize; 4],
+    at: (i32, i32),
+) {
+    use exr::prelude::*;
+    let [x0, x1, y0, y1] = crop;
+    let channels = SpecificChannels::build()
+        .with_channel("Y")
+        .with_pixel_fn(|p: Vec2<usize>| (values[(y0 + p.y()) * w + x0 + p.x()],));
+    let mut attributes = LayerAttributes::named("displacement");
+    attributes.layer_position = Vec2(at.0, at.1);
+    let layer = Layer::new(
+        (x1 - x0, y1 - y0),
+        attributes,
+        Encoding::FAST_LOSSLESS,
+        channels,
+    );
+    let display = IntegerBounds::new((0, 0), (w, h));
+    Image::new(ImageAttributes::new(display), layer)
+        .write()
+        .to_file(path)
+        .unwrap();
+}
+
+#[test]
+fn maps_are_told_apart_by_content_and_cropped_exrs_are_placed() {
+    let baker = bunny_baker();
+    let dir = temp_dir("verify-formats");
+    written(&baker, Backend::Cpu, 128, &dir);
+    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    let png = MapFile::read(&dir.join("displacement.png"), None, None).unwrap();
+
+    // A PNG named .exr is a PNG; a file that is neither is refused.
+    let misnamed = dir.join("misnamed.exr");
+    std::fs::copy(dir.join("displacement.png"), &misnamed).unwrap();
+    let read = MapFile::read(&misnamed, None, None).unwrap();
+    assert!(
+        read.from_png && read.values == png.values,
+        "not read as the PNG"
+    );
+    let text = dir.join("text.png");
+    std::fs::write(&text, "v 0 0 0\n").unwrap();
+    let err = MapFile::read(&text, None, None).unwrap_err().to_string();
+    assert!(err.contains("neither an OpenEXR nor a PNG"), "{err}");
+
+    // Cropped, the map is the same map with no values outside the crop:
+    // every texel compared agrees.
+    let (w, h) = (exr.width as usize, exr.height as usize);
+    let crop = [w / 8, w - w / 4, h / 16, h - h / 8];
+    let at = (crop[0] as i32, crop[2] as i32);
+    let cropped = dir.join("cropped.exr");
+    cropped_exr(&cropped, &exr.values, (w, h), crop, at);
+    let read = MapFile::read(&cropped, None, None).unwrap();
+    assert_eq!((read.width, read.height), (exr.width, exr.height));
+    let inside =
+        |t: usize| (crop[0]..crop[1]).contains(&(t % w)) && (crop[2]..crop[3]).contains(&(t / w));
+    let mask = read.mask.as_ref().unwrap();
+    assert!((0..w * h).all(|t| mask[t] == inside(t)));
+    let placed = |t: usize| read.values[t] == if inside(t) { exr.values[t] } else { 0.0 };
+    assert!((0..w * h).all(placed));
+    let v = baker
+        .verify(&read, &options(&baker, Profile::Exact))
+        .unwrap();
+    assert_eq!(v.agree, 1.0);
+    assert!(
+        v.compared > 2000 && v.coverage.only_reference > 1000,
+        "{} {:?}",
+        v.compared,
+        v.coverage
+    );
+
+    // The same data one texel off its place is a different map.
+    let shifted = dir.join("shifted.exr");
+    cropped_exr(&shifted, &exr.values, (w, h), crop, (at.0 + 1, at.1));
+    let v = baker
+        .verify(
+            &MapFile::read(&shifted, None, None).unwrap(),
+            &options(&baker, Profile::Exact),
+        )
+        .unwrap();
+    assert!(!v.within_bounds);
+}

@@ -201,6 +201,7 @@ pub fn replay(target: &str, run: impl Fn(&[u8]) -> dispbake::fuzzing::Outcome) -
             (&got, want),
             (Outcome::Refused(_), "refused")
                 | (Outcome::Mesh { .. }, "mesh")
+                | (Outcome::Map { .. }, "map")
                 | (Outcome::Baked { .. }, "baked")
                 | (Outcome::TooShort, "short")
         );
