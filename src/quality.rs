@@ -30,9 +30,15 @@ impl DisplacementImage {
     ///
     /// # Errors
     /// [`crate::Error::Io`] or [`crate::Error::InvalidInput`] when the file cannot be read,
-    /// has no such channel, or holds a value that is not finite.
+    /// is a PNG, has no such channel, or holds a value that is not finite.
     pub fn read_exr(path: &Path) -> Result<DisplacementImage> {
         let map = crate::MapFile::read(path, None, None)?;
+        if map.from_png {
+            return Err(crate::Error::invalid(
+                path,
+                "a PNG, whose samples are fractions of [-D, D]: the displacement in world units is the EXR's",
+            ));
+        }
         if let Some(i) = map.values.iter().position(|v| !v.is_finite()) {
             let w = map.width as usize;
             return Err(crate::Error::invalid(

@@ -307,6 +307,19 @@ fn bake_with_quality_then_reconstruct() {
         "{stderr}"
     );
     assert!(!other.exists());
+    // The PNG holds fractions of [-D, D], not world units: refused.
+    let (code, _, stderr) = run(&[
+        "reconstruct",
+        "--low",
+        low.to_str().unwrap(),
+        "--map",
+        out.join("displacement.png").to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    assert!(stderr.contains("a PNG, whose samples"), "{stderr}");
+    assert!(!other.exists());
 }
 
 /// Every row of the README's table of bad input: the message, exit status
