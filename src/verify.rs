@@ -403,6 +403,9 @@ pub struct VerifyOptions {
     /// How the values encode the displacement (`None`: PNG normalized, EXR
     /// raw).
     pub encoding: Option<Encoding>,
+    /// The world-unit displacements the file's values 0 and 1 stand for
+    /// (a baker's own normalization); overrides `encoding`.
+    pub range: Option<[f64; 2]>,
     /// The file's first row is `v = 0`.
     pub flip_v: bool,
     /// The map's positive direction is inward.
@@ -412,10 +415,13 @@ pub struct VerifyOptions {
 }
 
 /// One reading of the file: its conventions.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Reading {
     /// The value encoding.
     pub encoding: Encoding,
+    /// The displacements values 0 and 1 stand for, where given: a value
+    /// `v` is `lo + v (hi - lo)`, whatever the encoding.
+    pub range: Option<[f64; 2]>,
     /// Rows read bottom first.
     pub flip_v: bool,
     /// Sign flipped.
@@ -589,9 +595,10 @@ fn displacements(file: &MapFile, reading: Reading, d: f64) -> Vec<f32> {
                 continue;
             }
             let v = file.values[t] as f64;
-            let mut disp = match reading.encoding {
-                Encoding::Raw => v,
-                Encoding::Normalized => (2.0 * v - 1.0) * d,
+            let mut disp = match (reading.range, reading.encoding) {
+                (Some([lo, hi]), _) => lo + v * (hi - lo),
+                (None, Encoding::Raw) => v,
+                (None, Encoding::Normalized) => (2.0 * v - 1.0) * d,
             };
             if reading.negate {
                 disp = -disp;
@@ -668,8 +675,16 @@ impl Baker {
     /// `verify` row).
     ///
     /// # Errors
-    /// As [`Baker::bake`], for the reference.
+    /// [`Error::InvalidParams`] for a range that is not two different
+    /// finite numbers; as [`Baker::bake`], for the reference.
     pub fn verify(&self, file: &MapFile, opts: &VerifyOptions) -> Result<Verdict> {
+        if let Some([lo, hi]) = opts.range {
+            if !(lo.is_finite() && hi.is_finite() && lo != hi) {
+                return Err(Error::InvalidParams(format!(
+                    "range {lo} {hi}: the displacements of values 0 and 1 must be two different finite numbers"
+                )));
+            }
+        }
         let mut params = BakeParams::new(file.width, file.height, opts.max_dist);
         params.cull_backfaces = opts.cull_backfaces;
         let reference = self.bake(&params)?.map;
@@ -682,6 +697,7 @@ impl Baker {
             } else {
                 Encoding::Raw
             }),
+            range: opts.range,
             flip_v: opts.flip_v,
             negate: opts.negate,
         };
@@ -721,6 +737,7 @@ fn hint(
             for negate in [false, true] {
                 let r = Reading {
                     encoding,
+                    range: None,
                     flip_v,
                     negate,
                 };
@@ -732,6 +749,23 @@ fn hint(
                     best = Some((s, r));
                 }
             }
+        }
+    }
+    for flip_v in [false, true] {
+        let Some(range) = fitted_range(reference, file, flip_v, tol) else {
+            continue;
+        };
+        let r = Reading {
+            encoding: reading.encoding,
+            range: Some(range),
+            flip_v,
+            negate: false,
+        };
+        let s = share(reference, &displacements(file, r, d), tol);
+        // Only where the conventions above fall short: a fit always
+        // agrees a little better than the reading it approximates.
+        if best.is_none_or(|(b, _)| s > b + 0.01) {
+            best = Some((s, r));
         }
     }
     let (s, r) = best?;
@@ -752,12 +786,19 @@ fn hint(
     if r.negate != reading.negate {
         opts.push(flag(r.negate, "--negate"));
     }
-    if r.encoding != reading.encoding {
-        let e = match r.encoding {
-            Encoding::Raw => "--encoding raw",
-            Encoding::Normalized => "--encoding normalized",
-        };
-        opts.push(flag(true, e));
+    match (r.range, reading.range) {
+        (Some([lo, hi]), _) => opts.push(format!("with --range {lo} {hi}")),
+        (None, given) => {
+            if given.is_some() {
+                opts.push("without --range".into());
+            }
+            if r.encoding != reading.encoding || given.is_some() {
+                opts.push(match r.encoding {
+                    Encoding::Raw => "with --encoding raw".into(),
+                    Encoding::Normalized => "with --encoding normalized".into(),
+                });
+            }
+        }
     }
     Some(format!(
         "the map reads better another way: read {}, {:.1}% agree (against {:.1}% as read)",
@@ -765,6 +806,54 @@ fn hint(
         100.0 * s,
         100.0 * agree.max(base)
     ))
+}
+
+/// The range `[lo, hi]` (to six significant digits) that best maps the
+/// file's values onto the reference's displacements, rows flipped where
+/// `flip_v`: a least-squares line, fitted again on the texels within
+/// `20 tol D` of the first (silhouettes and creases pull a plain fit
+/// off). `None` where fewer than 16 texels or a single value are there.
+fn fitted_range(reference: &TexelMap, file: &MapFile, flip_v: bool, tol: f64) -> Option<[f64; 2]> {
+    let raw = Reading {
+        encoding: Encoding::Raw,
+        range: None,
+        flip_v,
+        negate: false,
+    };
+    let values = displacements(file, raw, reference.max_dist);
+    let pairs: Vec<(f64, f64)> = values
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| !v.is_nan())
+        .filter_map(|(t, &v)| Some((f64::from(v), reference.displacement(t)?)))
+        .collect();
+    let fit = |keep: &dyn Fn(f64, f64) -> bool| {
+        let (mut n, mut sv, mut sr, mut svv, mut svr) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for &(v, r) in pairs.iter().filter(|(v, r)| keep(*v, *r)) {
+            (n, sv, sr, svv, svr) = (n + 1.0, sv + v, sr + r, svv + v * v, svr + v * r);
+        }
+        let var = n * svv - sv * sv;
+        (n >= 16.0 && var > 0.0).then(|| {
+            let a = (n * svr - sv * sr) / var;
+            (a, (sr - a * sv) / n)
+        })
+    };
+    let near = 20.0 * tol * reference.max_dist;
+    let mut line = fit(&|_, _| true)?;
+    for _ in 0..2 {
+        let (a, b) = line;
+        line = fit(&|v, r| (a * v + b - r).abs() <= near).unwrap_or(line);
+    }
+    let (a, b) = line;
+    let round = |x: f64| {
+        if x == 0.0 || !x.is_finite() {
+            return x;
+        }
+        let scale = 10f64.powi(5 - x.abs().log10().floor() as i32);
+        (x * scale).round() / scale
+    };
+    let (lo, hi) = (round(b), round(a + b));
+    (lo.is_finite() && hi.is_finite() && lo != hi).then_some([lo, hi])
 }
 
 /// The bounds a verdict applies.

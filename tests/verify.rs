@@ -17,6 +17,7 @@ fn options(baker: &Baker, profile: Profile) -> VerifyOptions {
         min_agree: None,
         max_dist: baker.pair().default_max_dist(),
         encoding: None,
+        range: None,
         flip_v: false,
         negate: false,
         cull_backfaces: false,
@@ -236,6 +237,7 @@ fn the_hard_cases_judge_their_reference_maps_and_catch_a_wrong_one() {
         min_agree: None,
         max_dist: 1.0,
         encoding: None,
+        range: None,
         flip_v: false,
         negate: false,
         cull_backfaces: false,
@@ -540,4 +542,74 @@ fn maps_are_told_apart_by_content_and_cropped_exrs_are_placed() {
         )
         .unwrap();
     assert!(!v.within_bounds);
+}
+
+#[test]
+fn a_map_normalized_to_a_range_of_its_own_is_hinted_and_read_with_it() {
+    let baker = bunny_baker();
+    let d = baker.pair().default_max_dist();
+    let dir = temp_dir("verify-range");
+    written(&baker, Backend::Cpu, 128, &dir);
+    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    // As a baker that normalizes to the range it found: 0 at `lo`, 1 at
+    // `hi`, in 16 bits.
+    let (lo, hi) = (-0.6 * d, 0.35 * d);
+    let grey: Vec<u16> = exr
+        .values
+        .iter()
+        .map(|&v| {
+            ((f64::from(v) - lo) / (hi - lo) * 65535.0)
+                .round()
+                .clamp(0.0, 65535.0) as u16
+        })
+        .collect();
+    let png = dir.join("own-range.png");
+    image::DynamicImage::ImageLuma16(image::ImageBuffer::from_raw(128, 128, grey).unwrap())
+        .save(&png)
+        .unwrap();
+    let file = MapFile::read(&png, None, None).unwrap();
+    let v = baker.verify(&file, &options(&baker, Profile::Ray)).unwrap();
+    assert!(!v.within_bounds);
+    let hint = v.hint.expect("a hint");
+    let words: Vec<&str> = hint.split_whitespace().collect();
+    let at = words.iter().position(|w| *w == "--range").expect(&hint);
+    let fitted: Vec<f64> = words[at + 1..at + 3]
+        .iter()
+        .map(|w| w.trim_end_matches(',').parse().unwrap())
+        .collect();
+    assert!(
+        (fitted[0] - lo).abs() < 1e-4 * d && (fitted[1] - hi).abs() < 1e-4 * d,
+        "{hint}"
+    );
+    // Read with the range, through the command line: within the ray
+    // profile's bounds; with a wrong one, or none, not.
+    let verdict = |range: &[String]| {
+        let mut args = vec![
+            "verify".to_string(),
+            "--high".into(),
+            meshes_dir()
+                .join("stanford-bunny.obj")
+                .display()
+                .to_string(),
+            "--low".into(),
+            meshes_dir().join("bunny_low.obj").display().to_string(),
+            "--map".into(),
+            png.display().to_string(),
+            "--out".into(),
+            dir.join("v").display().to_string(),
+        ];
+        args.extend_from_slice(range);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        run(&args)
+    };
+    let range = |lo: f64, hi: f64| vec!["--range".to_string(), lo.to_string(), hi.to_string()];
+    let (code, stdout, stderr) = verdict(&range(lo, hi));
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let (code, _, _) = verdict(&range(lo, 1.2 * hi));
+    assert_eq!(code, 2);
+    let (code, _, _) = verdict(&[]);
+    assert_eq!(code, 2);
+    let (code, _, stderr) = verdict(&range(lo, lo));
+    assert_eq!(code, 1);
+    assert!(stderr.contains("two different finite numbers"), "{stderr}");
 }

@@ -289,6 +289,11 @@ pub(crate) struct VerifyArgs {
     /// [-D, D] (the PNG default).
     #[arg(long, value_enum)]
     pub(crate) encoding: Option<EncodingName>,
+    /// The displacements, in world units, that the file's values 0 and 1
+    /// stand for, where its baker normalized to a range of its own (a PNG
+    /// from 0 to 1, an EXR's values as they are): overrides --encoding.
+    #[arg(long, num_args = 2, value_names = ["LO", "HI"], allow_negative_numbers = true)]
+    pub(crate) range: Option<Vec<f64>>,
     /// The D the map was baked with [default: 2% of the high mesh's
     /// bounding-box diagonal, as bake's].
     #[arg(long = "max-dist", value_name = "D", allow_negative_numbers = true)]
@@ -338,6 +343,7 @@ impl VerifyArgs {
             min_agree: self.min_agree,
             max_dist,
             encoding: self.encoding.map(Into::into),
+            range: self.range.as_deref().map(|r| [r[0], r[1]]),
             flip_v: self.flip_v,
             negate: self.negate,
             cull_backfaces: self.cull_backfaces,

@@ -65,6 +65,7 @@ pub fn the_gpu_maps_pass_verify(gpu: &Arc<Gpu>) {
             min_agree: None,
             max_dist: d,
             encoding: None,
+            range: None,
             flip_v: false,
             negate: false,
             cull_backfaces: false,
