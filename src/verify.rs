@@ -800,12 +800,23 @@ fn hint(
             }
         }
     }
-    Some(format!(
+    let mut text = format!(
         "the map reads better another way: read {}, {:.1}% agree (against {:.1}% as read)",
         opts.join(" "),
         100.0 * s,
         100.0 * agree.max(base)
-    ))
+    );
+    // A range symmetric about 0 is the normalized encoding of another D.
+    if let Some([lo, hi]) = r
+        .range
+        .filter(|[lo, hi]| (lo + hi).abs() <= 1e-3 * (hi - lo).abs())
+    {
+        let other = six_digits(0.5 * (hi - lo).abs());
+        text.push_str(&format!(
+            "; a range of -{other} to {other} is the normalized encoding with D = {other}: was the map baked with --max-dist {other}?"
+        ));
+    }
+    Some(text)
 }
 
 /// The range `[lo, hi]` (to six significant digits) that best maps the
@@ -845,15 +856,17 @@ fn fitted_range(reference: &TexelMap, file: &MapFile, flip_v: bool, tol: f64) ->
         line = fit(&|v, r| (a * v + b - r).abs() <= near).unwrap_or(line);
     }
     let (a, b) = line;
-    let round = |x: f64| {
-        if x == 0.0 || !x.is_finite() {
-            return x;
-        }
-        let scale = 10f64.powi(5 - x.abs().log10().floor() as i32);
-        (x * scale).round() / scale
-    };
-    let (lo, hi) = (round(b), round(a + b));
+    let (lo, hi) = (six_digits(b), six_digits(a + b));
     (lo.is_finite() && hi.is_finite() && lo != hi).then_some([lo, hi])
+}
+
+/// `x` to six significant digits, as a hint prints it.
+fn six_digits(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let scale = 10f64.powi(5 - x.abs().log10().floor() as i32);
+    (x * scale).round() / scale
 }
 
 /// The bounds a verdict applies.

@@ -612,4 +612,13 @@ fn a_map_normalized_to_a_range_of_its_own_is_hinted_and_read_with_it() {
     let (code, _, stderr) = verdict(&range(lo, lo));
     assert_eq!(code, 1);
     assert!(stderr.contains("two different finite numbers"), "{stderr}");
+    // The project's own PNG judged with half its D: the fitted range is
+    // +-D, which the hint names as the D to bake with.
+    let own = MapFile::read(&dir.join("displacement.png"), None, None).unwrap();
+    let mut o = options(&baker, Profile::Ray);
+    o.max_dist = 0.5 * d;
+    let hint = baker.verify(&own, &o).unwrap().hint.expect("a hint");
+    let at = hint.find("--max-dist ").expect(&hint) + "--max-dist ".len();
+    let named: f64 = hint[at..].trim_end_matches('?').parse().unwrap();
+    assert!((named - d).abs() < 1e-4 * d, "{hint}");
 }
