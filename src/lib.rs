@@ -84,7 +84,7 @@ pub use report::{
 };
 pub use setup::{LowSetup, LowSkips};
 pub use verify::{
-    Coverage as VerifyCoverage, Encoding, Island, MapFile, Profile, Reading, Verdict,
+    Coverage as VerifyCoverage, Encoding, Island, MapFile, Profile, Reading, Samples, Verdict,
     VerifyOptions, Worst, ISLAND_TEXELS,
 };
 

@@ -68,6 +68,57 @@ pub struct MapFile {
     pub mask: Option<Vec<bool>>,
     /// Whether the values came from a PNG (normalized by default).
     pub from_png: bool,
+    /// How the file stores the values read, which bounds how closely it
+    /// can hold a displacement.
+    pub samples: Samples,
+}
+
+/// How a map file stores its values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Samples {
+    /// 32-bit floats.
+    F32,
+    /// 16-bit floats: about three decimal digits.
+    F16,
+    /// 32-bit unsigned integers, as they are.
+    U32,
+    /// Integers of 8 or 16 bits, read as fractions of their largest value.
+    Fraction(u8),
+}
+
+impl Samples {
+    /// In words, for messages.
+    fn describe(self) -> String {
+        match self {
+            Samples::F32 => "32-bit float".into(),
+            Samples::F16 => "16-bit float".into(),
+            Samples::U32 => "32-bit integer".into(),
+            Samples::Fraction(bits) => format!("{bits}-bit"),
+        }
+    }
+
+    /// The largest error, in world units, with which the file's values
+    /// can hold a displacement of at most `d` read as `reading`: half a
+    /// step between neighbouring values.
+    fn rounding(self, reading: Reading, d: f64) -> f64 {
+        // World units per unit of the stored value.
+        let scale = match (reading.range, reading.encoding) {
+            (Some([lo, hi]), _) => (hi - lo).abs(),
+            (None, Encoding::Raw) => 1.0,
+            (None, Encoding::Normalized) => 2.0 * d,
+        };
+        match self {
+            Samples::F32 | Samples::U32 => 0.0,
+            // Values up to 1 (normalized) or up to `d` (raw): half of
+            // f16's spacing of 2^-10 of the value's binade.
+            Samples::F16 => match (reading.range, reading.encoding) {
+                (None, Encoding::Raw) => d * 2f64.powi(-11),
+                _ => scale * 2f64.powi(-11),
+            },
+            Samples::Fraction(bits) => 0.5 * scale / (2f64.powi(i32::from(bits)) - 1.0),
+        }
+    }
 }
 
 impl MapFile {
@@ -233,6 +284,11 @@ fn read_png(
         raw.chunks_exact(n).map(|p| p[k].into() / max).collect()
     }
     let n = names.len();
+    let bits = if color.bytes_per_pixel() / color.channel_count() == 2 {
+        16
+    } else {
+        8
+    };
     let read = |k: usize| match &img {
         D::ImageLuma8(b) => Some(samples(b.as_raw(), n, k, 255.0)),
         D::ImageLumaA8(b) => Some(samples(b.as_raw(), n, k, 255.0)),
@@ -263,6 +319,7 @@ fn read_png(
         values,
         mask,
         from_png: true,
+        samples: Samples::Fraction(bits),
     })
 }
 
@@ -302,6 +359,11 @@ fn read_exr(
             ),
         )
     })?;
+    let samples = match &chosen.sample_data {
+        FlatSamples::F32(_) => Samples::F32,
+        FlatSamples::F16(_) => Samples::F16,
+        FlatSamples::U32(_) => Samples::U32,
+    };
     let floats = |c: &exr::prelude::AnyChannel<FlatSamples>| -> Vec<f32> {
         match &c.sample_data {
             FlatSamples::F32(v) => v.clone(),
@@ -330,6 +392,7 @@ fn read_exr(
             values: floats(chosen),
             mask,
             from_png: false,
+            samples,
         });
     }
     // A data window other than the display window (a cropped file): the
@@ -360,6 +423,7 @@ fn read_exr(
         values,
         mask: Some(has),
         from_png: false,
+        samples,
     })
 }
 
@@ -709,6 +773,15 @@ impl Baker {
             profile: opts.profile,
         };
         let mut v = judge(&reference, file, read, reading, bounds);
+        let rounding = file.samples.rounding(reading, opts.max_dist);
+        if !v.within_bounds && rounding > tol * opts.max_dist {
+            v.failures.push(format!(
+                "the file's {} samples, read so, hold a displacement only to within {:.2e} D, more than the tolerance of {tol} D: --tolerance {:.1e} allows for that rounding",
+                file.samples.describe(),
+                rounding / opts.max_dist,
+                (rounding / opts.max_dist * 1.05).max(tol)
+            ));
+        }
         v.hint = hint(&reference, file, (reading, &v.read), tol, v.agree);
         if let Some(h) = &v.hint {
             v.failures.push(h.clone());

@@ -622,3 +622,56 @@ fn a_map_normalized_to_a_range_of_its_own_is_hinted_and_read_with_it() {
     let named: f64 = hint[at..].trim_end_matches('?').parse().unwrap();
     assert!((named - d).abs() < 1e-4 * d, "{hint}");
 }
+
+#[test]
+fn coarse_samples_are_named_with_the_tolerance_that_allows_for_them() {
+    let baker = bunny_baker();
+    let d = baker.pair().default_max_dist();
+    let dir = temp_dir("verify-coarse");
+    written(&baker, Backend::Cpu, 128, &dir);
+    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    // The map in 8 bits, rounded as the PNG's formula does in 16.
+    let grey: Vec<u8> = exr
+        .values
+        .iter()
+        .map(|&v| ((f64::from(v) + d) / (2.0 * d) * 255.0).round() as u8)
+        .collect();
+    let png = dir.join("grey8.png");
+    image::DynamicImage::ImageLuma8(image::ImageBuffer::from_raw(128, 128, grey).unwrap())
+        .save(&png)
+        .unwrap();
+    let file = MapFile::read(&png, None, None).unwrap();
+    assert_eq!(file.samples, dispbake::Samples::Fraction(8));
+    let v = baker.verify(&file, &options(&baker, Profile::Ray)).unwrap();
+    assert!(!v.within_bounds);
+    let note = v
+        .failures
+        .iter()
+        .find(|f| f.contains("8-bit samples"))
+        .unwrap_or_else(|| panic!("{:?}", v.failures));
+    // Half of 2D / 255 is 3.92e-3 D.
+    assert!(note.contains("within 3.92e-3 D"), "{note}");
+    let at = note.find("--tolerance ").unwrap() + "--tolerance ".len();
+    let tolerance: f64 = note[at..]
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let mut o = options(&baker, Profile::Ray);
+    o.tolerance = Some(tolerance);
+    let v = baker.verify(&file, &o).unwrap();
+    assert!(v.within_bounds, "{:?}", v.failures);
+    // The project's own 16-bit PNG and 32-bit EXR need no such note.
+    assert_eq!(exr.samples, dispbake::Samples::F32);
+    let own = MapFile::read(&dir.join("displacement.png"), None, None).unwrap();
+    assert_eq!(own.samples, dispbake::Samples::Fraction(16));
+    let v = baker
+        .verify(&own, &options(&baker, Profile::Exact))
+        .unwrap();
+    assert!(!v.within_bounds && v.failures.iter().any(|f| f.contains("16-bit samples")));
+    let v = baker
+        .verify(&own, &options(&baker, Profile::Rasterizer))
+        .unwrap();
+    assert!(v.within_bounds);
+}
