@@ -905,21 +905,30 @@ fn fitted_range(reference: &TexelMap, file: &MapFile, flip_v: bool, tol: f64) ->
         negate: false,
     };
     let values = displacements(file, raw, reference.max_dist);
-    let pairs: Vec<(f64, f64)> = values
-        .iter()
-        .enumerate()
-        .filter(|(_, v)| !v.is_nan())
-        .filter_map(|(t, &v)| Some((f64::from(v), reference.displacement(t)?)))
-        .collect();
+    // Each texel with a value in both, as (value, reference); not kept in
+    // a list, which at 16384 texels a side would take gigabytes.
+    let pairs = || {
+        values
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| !v.is_nan())
+            .filter_map(|(t, &v)| Some((f64::from(v), reference.displacement(t)?)))
+    };
+    // About the means, so that values far from 0 with a small spread
+    // (a normalized map near 0.5) keep their digits.
     let fit = |keep: &dyn Fn(f64, f64) -> bool| {
-        let (mut n, mut sv, mut sr, mut svv, mut svr) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for &(v, r) in pairs.iter().filter(|(v, r)| keep(*v, *r)) {
-            (n, sv, sr, svv, svr) = (n + 1.0, sv + v, sr + r, svv + v * v, svr + v * r);
+        let (mut n, mut sv, mut sr) = (0.0, 0.0, 0.0);
+        for (v, r) in pairs().filter(|&(v, r)| keep(v, r)) {
+            (n, sv, sr) = (n + 1.0, sv + v, sr + r);
         }
-        let var = n * svv - sv * sv;
-        (n >= 16.0 && var > 0.0).then(|| {
-            let a = (n * svr - sv * sr) / var;
-            (a, (sr - a * sv) / n)
+        let (mv, mr) = (sv / n, sr / n);
+        let (mut vv, mut vr) = (0.0, 0.0);
+        for (v, r) in pairs().filter(|&(v, r)| keep(v, r)) {
+            (vv, vr) = (vv + (v - mv) * (v - mv), vr + (v - mv) * (r - mr));
+        }
+        (n >= 16.0 && vv > 0.0).then(|| {
+            let a = vr / vv;
+            (a, mr - a * mv)
         })
     };
     let near = 20.0 * tol * reference.max_dist;
