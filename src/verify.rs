@@ -441,11 +441,26 @@ fn check_exr_header(path: &Path, bytes: &[u8], memory: u64) -> Result<()> {
             check_size(path, w, h)?;
         }
         let texels = (h.layer_size.0 * h.layer_size.1) as u64;
+        let mut texel_bytes = 0u64;
         for c in &h.channels.list {
             let per = c.sampling.0.max(1) * c.sampling.1.max(1);
             need += texels / per as u64 * (c.sample_type.bytes_per_sample() as u64 + 4);
+            texel_bytes += c.sample_type.bytes_per_sample() as u64;
         }
         need += 5 * (display.0 * display.1) as u64;
+        // A tile is decoded whole, however far beyond the image it reaches
+        // (a fuzz find: tiles 16 million texels wide took a gigabyte for
+        // an image of 5 by 6), a few at a time; smaller levels add at most
+        // a third (mipmaps) or three times (ripmaps) the image.
+        if let exr::meta::BlockDescription::Tiles(t) = &h.blocks {
+            let tile = (t.tile_size.0 as u64).saturating_mul(t.tile_size.1 as u64);
+            need = need.saturating_add(tile.saturating_mul(texel_bytes).saturating_mul(4));
+            need = need.saturating_add(match t.level_mode {
+                exr::meta::attribute::LevelMode::Singular => 0,
+                exr::meta::attribute::LevelMode::MipMap => texels * texel_bytes / 2,
+                exr::meta::attribute::LevelMode::RipMap => 3 * texels * texel_bytes,
+            });
+        }
     }
     if need > memory {
         return Err(too_large(path, need, memory));
@@ -1181,6 +1196,30 @@ mod tests {
         assert!(err.to_string().contains("more than the 256 MiB"), "{err}");
         let err = read(&exr_claiming(16384, 7), u64::MAX).unwrap_err();
         assert!(err.to_string().contains("width 16385 is outside"), "{err}");
+
+        // Tiles far wider than the image: each is decoded whole.
+        let mut tiled = std::io::Cursor::new(Vec::new());
+        {
+            use exr::prelude::*;
+            let ch = SpecificChannels::build()
+                .with_channel("Y")
+                .with_pixel_fn(|_: Vec2<usize>| (0.5f32,));
+            let mut encoding = Encoding::UNCOMPRESSED;
+            encoding.blocks = Blocks::Tiles(Vec2(8, 8));
+            let layer = Layer::new((8, 8), LayerAttributes::named("d"), encoding, ch);
+            Image::from_layer(layer)
+                .write()
+                .to_buffered(&mut tiled)
+                .unwrap();
+        }
+        let mut tiled = tiled.into_inner();
+        assert!(read(&tiled, 1 << 20).is_ok());
+        let name = b"tiles\0tiledesc\0";
+        let at = tiled.windows(name.len()).position(|w| w == name).unwrap() + name.len();
+        // The attribute's size (9), then the tile's width.
+        tiled[at + 4..at + 8].copy_from_slice(&(1u32 << 24).to_le_bytes());
+        let err = read(&tiled, 256 << 20).unwrap_err();
+        assert!(err.to_string().contains("more than the 256 MiB"), "{err}");
 
         let mut png = std::io::Cursor::new(Vec::new());
         image::DynamicImage::ImageRgba16(image::ImageBuffer::new(64, 64))
