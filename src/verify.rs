@@ -794,7 +794,8 @@ impl Baker {
                 "the file's {} samples, read so, hold a displacement only to within {:.2e} D, more than the tolerance of {tol} D: --tolerance {:.1e} allows for that rounding",
                 file.samples.describe(),
                 rounding / opts.max_dist,
-                (rounding / opts.max_dist * 1.05).max(tol)
+                // Rounded to two digits, still above the rounding.
+                (rounding / opts.max_dist * 1.1).max(tol)
             ));
         }
         v.hint = hint(&reference, file, (reading, &v.read), tol, v.agree);
@@ -909,9 +910,9 @@ fn hint(
 
 /// The range `[lo, hi]` (to six significant digits) that best maps the
 /// file's values onto the reference's displacements, rows flipped where
-/// `flip_v`: a least-squares line, fitted again on the texels within
-/// `20 tol D` of the first (silhouettes and creases pull a plain fit
-/// off). `None` where fewer than 16 texels or a single value are there.
+/// `flip_v`: a least-squares line, fitted twice more on the texels within
+/// `20 tol D` of the last (silhouettes and creases pull a plain fit off).
+/// `None` where fewer than 16 texels or a single value are there.
 fn fitted_range(reference: &TexelMap, file: &MapFile, flip_v: bool, tol: f64) -> Option<[f64; 2]> {
     let raw = Reading {
         encoding: Encoding::Raw,
