@@ -33,7 +33,7 @@ impl DisplacementImage {
     /// is a PNG, has no such channel, or holds a value that is not finite.
     pub fn read_exr(path: &Path) -> Result<DisplacementImage> {
         let map = crate::MapFile::read(path, None, None)?;
-        if map.from_png {
+        if map.from_png() {
             return Err(crate::Error::invalid(
                 path,
                 "a PNG, whose samples are fractions of [-D, D]: the displacement in world units is the EXR's",

@@ -66,8 +66,6 @@ pub struct MapFile {
     pub values: Vec<f32>,
     /// Where the map has a value, when the file says (an EXR mask channel).
     pub mask: Option<Vec<bool>>,
-    /// Whether the values came from a PNG (normalized by default).
-    pub from_png: bool,
     /// How the file stores the values read, which bounds how closely it
     /// can hold a displacement.
     pub samples: Samples,
@@ -122,6 +120,13 @@ impl Samples {
 }
 
 impl MapFile {
+    /// Whether the values came from a PNG (normalized by default): the
+    /// only format of integer fractions.
+    #[must_use]
+    pub fn from_png(&self) -> bool {
+        matches!(self.samples, Samples::Fraction(_))
+    }
+
     /// Reads an EXR or a PNG: the channel `channel`, else `Y`, else `R`,
     /// else the only one; `mask` a channel non-zero where the map has a
     /// value. An EXR's channels are its own; a PNG's are `Y` (grey) or `R`,
@@ -166,12 +171,11 @@ impl MapFile {
         (channel, mask): (Option<&str>, Option<&str>),
         memory: u64,
     ) -> Result<MapFile> {
-        let map = match sniff(path, bytes)? {
-            Format::Png => read_png(path, bytes, (channel, mask), memory)?,
-            Format::Exr => read_exr(path, bytes, (channel, mask), memory)?,
-        };
-        check_size(path, map.width as usize, map.height as usize)?;
-        Ok(map)
+        // Each reader checks the sizes before it decodes.
+        match sniff(path, bytes)? {
+            Format::Png => read_png(path, bytes, (channel, mask), memory),
+            Format::Exr => read_exr(path, bytes, (channel, mask), memory),
+        }
     }
 }
 
@@ -222,6 +226,36 @@ fn check_size(path: &Path, width: usize, height: usize) -> Result<()> {
     Ok(())
 }
 
+/// Which of a file's channels, by `names`, hold the displacement and the
+/// mask: `channel`, else `Y`, else `R`, else the only one; the mask by
+/// its name. `file` names the file in the errors ("the PNG").
+fn pick_channels(
+    path: &Path,
+    file: &str,
+    names: &[&str],
+    (channel, mask): (Option<&str>, Option<&str>),
+) -> Result<(usize, Option<usize>)> {
+    let find = |name: &str| names.iter().position(|&n| n == name);
+    let listed = names.join(", ");
+    let chosen = match channel {
+        Some(n) => find(n),
+        None => find("Y")
+            .or_else(|| find("R"))
+            .or_else(|| (names.len() == 1).then_some(0)),
+    }
+    .ok_or_else(|| {
+        let wanted = channel.unwrap_or("Y or R");
+        Error::invalid(path, format!("no channel {wanted} ({file} has {listed})"))
+    })?;
+    let mask = match mask {
+        Some(n) => Some(find(n).ok_or_else(|| {
+            Error::invalid(path, format!("no mask channel {n} ({file} has {listed})"))
+        })?),
+        None => None,
+    };
+    Ok((chosen, mask))
+}
+
 fn read_png(
     path: &Path,
     bytes: &[u8],
@@ -247,7 +281,6 @@ fn read_png(
     let mut reader = reader();
     reader.limits(limits);
     let img = reader.decode().map_err(unreadable)?;
-    let (width, height) = (img.width(), img.height());
     let color = img.color();
     let names: &[&str] = match (color.has_color(), color.has_alpha()) {
         (false, false) => &["Y"],
@@ -255,30 +288,7 @@ fn read_png(
         (true, false) => &["R", "G", "B"],
         (true, true) => &["R", "G", "B", "A"],
     };
-    let find = |name: &str| names.iter().position(|&n| n == name);
-    let chosen = match channel {
-        Some(n) => find(n),
-        None => find("Y").or_else(|| find("R")),
-    }
-    .ok_or_else(|| {
-        Error::invalid(
-            path,
-            format!(
-                "no channel {} (the PNG has {})",
-                channel.unwrap_or("Y or R"),
-                names.join(", ")
-            ),
-        )
-    })?;
-    let mask_at = match mask {
-        Some(n) => Some(find(n).ok_or_else(|| {
-            Error::invalid(
-                path,
-                format!("no mask channel {n} (the PNG has {})", names.join(", ")),
-            )
-        })?),
-        None => None,
-    };
+    let (chosen, mask_at) = pick_channels(path, "the PNG", names, (channel, mask))?;
     // Channel `k` of pixels of `n` samples, as fractions of `max`.
     fn samples<S: Copy + Into<f32>>(raw: &[S], n: usize, k: usize, max: f32) -> Vec<f32> {
         raw.chunks_exact(n).map(|p| p[k].into() / max).collect()
@@ -314,11 +324,10 @@ fn read_png(
         None => None,
     };
     Ok(MapFile {
-        width,
-        height,
+        width: w,
+        height: h,
         values,
         mask,
-        from_png: true,
         samples: Samples::Fraction(bits),
     })
 }
@@ -342,23 +351,9 @@ fn read_exr(
     let layer = image.layer_data;
     let list = &layer.channel_data.list;
     let names: Vec<String> = list.iter().map(|c| c.name.to_string()).collect();
-    let find = |name: &str| list.iter().find(|c| c.name.to_string() == name);
-    let chosen = match channel {
-        Some(n) => find(n),
-        None => find("Y")
-            .or_else(|| find("R"))
-            .or_else(|| (list.len() == 1).then(|| &list[0])),
-    }
-    .ok_or_else(|| {
-        Error::invalid(
-            path,
-            format!(
-                "no channel {} (the file has {})",
-                channel.unwrap_or("Y or R"),
-                names.join(", ")
-            ),
-        )
-    })?;
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
+    let (chosen, mask_at) = pick_channels(path, "the file", &names, (channel, mask))?;
+    let chosen = &list[chosen];
     let samples = match &chosen.sample_data {
         FlatSamples::F32(_) => Samples::F32,
         FlatSamples::F16(_) => Samples::F16,
@@ -371,18 +366,7 @@ fn read_exr(
             FlatSamples::U32(v) => v.iter().map(|&u| u as f32).collect(),
         }
     };
-    let mask = match mask {
-        Some(n) => {
-            let c = find(n).ok_or_else(|| {
-                Error::invalid(
-                    path,
-                    format!("no mask channel {n} (the file has {})", names.join(", ")),
-                )
-            })?;
-            Some(floats(c).iter().map(|&v| v != 0.0).collect())
-        }
-        None => None,
-    };
+    let mask = mask_at.map(|k| floats(&list[k]).iter().map(|&v| v != 0.0).collect());
     let display = image.attributes.display_window;
     let data = (layer.attributes.layer_position, layer.size);
     if data == (display.position, display.size) {
@@ -391,13 +375,12 @@ fn read_exr(
             height: layer.size.1 as u32,
             values: floats(chosen),
             mask,
-            from_png: false,
             samples,
         });
     }
     // A data window other than the display window (a cropped file): the
-    // map is the display window, without values outside the data.
-    check_size(path, display.size.0, display.size.1)?;
+    // map is the display window (its size checked with the header),
+    // without values outside the data.
     let (width, height) = (display.size.0, display.size.1);
     let mut values = vec![0.0; width * height];
     let mut has = vec![false; width * height];
@@ -422,7 +405,6 @@ fn read_exr(
         height: height as u32,
         values,
         mask: Some(has),
-        from_png: false,
         samples,
     })
 }
@@ -771,7 +753,7 @@ impl Baker {
         let tol = opts.tolerance.unwrap_or(tol0);
         let min_agree = opts.min_agree.unwrap_or(agree0);
         let reading = Reading {
-            encoding: opts.encoding.unwrap_or(if file.from_png {
+            encoding: opts.encoding.unwrap_or(if file.from_png() {
                 Encoding::Normalized
             } else {
                 Encoding::Raw

@@ -498,7 +498,7 @@ fn maps_are_told_apart_by_content_and_cropped_exrs_are_placed() {
     std::fs::copy(dir.join("displacement.png"), &misnamed).unwrap();
     let read = MapFile::read(&misnamed, None, None).unwrap();
     assert!(
-        read.from_png && read.values == png.values,
+        read.from_png() && read.values == png.values,
         "not read as the PNG"
     );
     let text = dir.join("text.png");
