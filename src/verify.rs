@@ -100,20 +100,17 @@ impl Samples {
     /// can hold a displacement of at most `d` read as `reading`: half a
     /// step between neighbouring values.
     fn rounding(self, reading: Reading, d: f64) -> f64 {
-        // World units per unit of the stored value.
-        let scale = match (reading.range, reading.encoding) {
-            (Some([lo, hi]), _) => (hi - lo).abs(),
-            (None, Encoding::Raw) => 1.0,
-            (None, Encoding::Normalized) => 2.0 * d,
+        // World units per unit of the stored value, and the largest
+        // stored value: 1 for a fraction of a range, `d` for world units.
+        let (scale, largest) = match (reading.range, reading.encoding) {
+            (Some([lo, hi]), _) => ((hi - lo).abs(), 1.0),
+            (None, Encoding::Raw) => (1.0, d),
+            (None, Encoding::Normalized) => (2.0 * d, 1.0),
         };
         match self {
             Samples::F32 | Samples::U32 => 0.0,
-            // Values up to 1 (normalized) or up to `d` (raw): half of
-            // f16's spacing of 2^-10 of the value's binade.
-            Samples::F16 => match (reading.range, reading.encoding) {
-                (None, Encoding::Raw) => d * 2f64.powi(-11),
-                _ => scale * 2f64.powi(-11),
-            },
+            // Half of f16's spacing of 2^-10 of the value's binade.
+            Samples::F16 => scale * largest * 2f64.powi(-11),
             Samples::Fraction(bits) => 0.5 * scale / (2f64.powi(i32::from(bits)) - 1.0),
         }
     }
