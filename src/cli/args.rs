@@ -104,7 +104,7 @@ pub(crate) struct BakeArgs {
     /// hit.png (black: empty, grey: miss, white: hit).
     #[arg(long)]
     pub(crate) maps: bool,
-    /// Also measure the map (SPEC 10): reconpub(crate) struct the high mesh from the
+    /// Also measure the map (SPEC 10): reconstruct the high mesh from the
     /// low mesh and the padded map and report the distances both ways, and
     /// the coverage loss, with a picture of it (coverage.png).
     #[arg(long)]
