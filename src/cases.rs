@@ -89,6 +89,7 @@ fn kind_case(kind: usize, rng: &mut Rng) -> (Mesh, Mesh, u32, f64) {
                     [1.0, 1.0],
                 ]),
                 triangles: vec![[0, 1, 2], [0, 2, 3], [6, 4, 5], [6, 5, 7]],
+                uvs_missing: None,
             };
             (high, low, 64, 0.2)
         }

@@ -139,6 +139,7 @@ pub fn reconstruct(low: &[LowTri], map: &DisplacementImage) -> Mesh {
         positions: Vec::new(),
         uvs: Some(Vec::new()),
         triangles: Vec::new(),
+        uvs_missing: None,
     };
     for (positions, uvs, tris) in parts {
         let base = mesh.positions.len() as u32;

@@ -47,6 +47,7 @@ pub fn lat_long_sphere(cols: u32, rows: u32, phase: f64, radius: impl Fn(f64, f6
         positions,
         uvs: Some(uvs),
         triangles,
+        uvs_missing: None,
     }
 }
 
@@ -251,6 +252,7 @@ pub fn icosahedron_pair(level: u32) -> (Mesh, Mesh) {
         positions: Vec::new(),
         uvs: Some(Vec::new()),
         triangles: Vec::new(),
+        uvs_missing: None,
     };
     let m = ICOSAHEDRON_MARGIN;
     let side = 0.2 - 2.0 * m;
@@ -280,6 +282,7 @@ pub fn icosahedron_pair(level: u32) -> (Mesh, Mesh) {
         positions: Vec::new(),
         uvs: None,
         triangles: Vec::new(),
+        uvs_missing: None,
     };
     for tri in &faces {
         let [a, b, c] = tri.map(|k| corners[k as usize]);
@@ -499,12 +502,14 @@ pub fn sword_pair() -> (Mesh, Mesh) {
         positions: Vec::new(),
         uvs: None,
         triangles: Vec::new(),
+        uvs_missing: None,
     };
     let mut low = Mesh {
         source: PathBuf::from("<sample sword low 438>"),
         positions: Vec::new(),
         uvs: Some(Vec::new()),
         triangles: Vec::new(),
+        uvs_missing: None,
     };
     for (k, part) in parts.iter().enumerate() {
         part.append(&mut high, high_res[k].0, high_res[k].1, true, None);

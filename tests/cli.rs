@@ -384,9 +384,27 @@ fn every_row_of_the_bad_input_table() {
             )
             .as_bytes(),
     );
+    let gap = w(
+        "gap.obj",
+        LOW_OBJ.replace("f 1/1 3/3 4/4", "f 1 3 4").as_bytes(),
+    );
+    let five = w(
+        "five.obj",
+        HIGH_OBJ.replace("v 2 2 0.1", "v 2 2 0.1 1 1").as_bytes(),
+    );
     let out = dir.join("out");
     let o = out.to_str().unwrap().to_string();
     let rows: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
+        (
+            "low mesh with UVs on some faces",
+            vec!["--high", &high, "--low", &gap],
+            vec!["gap.obj", "no UVs", "line 10", "1 of 2 faces"],
+        ),
+        (
+            "OBJ vertex of five numbers",
+            vec!["--high", &five, "--low", &low],
+            vec!["five.obj", "line 3", "malformed vertex position"],
+        ),
         (
             "a folder given as a mesh",
             vec!["--high", &unreadable, "--low", &low],

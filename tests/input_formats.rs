@@ -99,6 +99,26 @@ fn glb(mesh: &Mesh, translation: [f32; 3]) -> Vec<u8> {
     out
 }
 
+/// A binary glTF with its JSON chunk rewritten by `edit`.
+fn glb_json(glb: &[u8], edit: impl Fn(&str) -> String) -> Vec<u8> {
+    let word = |at: usize| u32::from_le_bytes(glb[at..at + 4].try_into().unwrap()) as usize;
+    let json_len = word(12);
+    let json = std::str::from_utf8(&glb[20..20 + json_len]).unwrap();
+    let mut json = edit(json).into_bytes();
+    while json.len() % 4 != 0 {
+        json.push(b' ');
+    }
+    let bin = &glb[20 + json_len..];
+    let mut out = Vec::new();
+    out.extend(&glb[..8]);
+    out.extend(((12 + 8 + json.len() + bin.len()) as u32).to_le_bytes());
+    out.extend((json.len() as u32).to_le_bytes());
+    out.extend(0x4e4f_534au32.to_le_bytes());
+    out.extend(&json);
+    out.extend(bin);
+    out
+}
+
 fn ply_ascii(mesh: &Mesh) -> String {
     let uvs = mesh.uvs.as_ref().unwrap();
     let mut s = format!(
@@ -229,6 +249,72 @@ fn missing_uvs_are_an_error_that_says_so() {
     assert!(e.contains("test.obj") && e.contains("no UVs"), "{e}");
     // The high mesh needs none.
     Pair::new(&no_uv, &quad()).unwrap();
+}
+
+#[test]
+fn a_low_mesh_with_uvs_on_some_faces_says_where_they_are_missing() {
+    let gap = QUAD_OBJ.replace("f 1/1 2/2 3/3 4/4\n", "f 1/1 2/2 3/3\nf 1 3 4\n");
+    let low = obj(&gap).unwrap();
+    assert!(low.uvs.is_none());
+    let e = Pair::new(&quad(), &low).unwrap_err().to_string();
+    assert!(
+        e.contains("test.obj") && e.contains("line 11") && e.contains("1 of 2 faces"),
+        "{e}"
+    );
+    // The careful path (a continued line) names the file's line too.
+    let continued = gap.replace("f 1/1 2/2 3/3\n", "f 1/1 2/2 \\\n 3/3\n");
+    let e = Pair::new(&quad(), &obj(&continued).unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("line 12") && e.contains("1 of 2 faces"), "{e}");
+    // glTF: a primitive without TEXCOORD_0 beside one with them.
+    let two = r#"{"attributes":{"POSITION":0,"TEXCOORD_0":1},"indices":2},{"attributes":{"POSITION":0},"indices":2}"#;
+    let bytes = glb_json(&glb(&quad(), [0.0; 3]), |json| {
+        json.replace(
+            r#"{"attributes":{"POSITION":0,"TEXCOORD_0":1},"indices":2}"#,
+            two,
+        )
+    });
+    let low = Mesh::from_bytes(Path::new("t.glb"), "glb", &bytes).unwrap();
+    let e = Pair::new(&quad(), &low).unwrap_err().to_string();
+    assert!(e.contains("mesh 0 primitive 1 has no TEXCOORD_0"), "{e}");
+    // Without any UVs the message has no place to name; a high mesh
+    // needs none.
+    let none = obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let e = Pair::new(&quad(), &none).unwrap_err().to_string();
+    assert!(e.contains("no UVs") && !e.contains("line"), "{e}");
+    Pair::new(&low, &quad()).unwrap();
+}
+
+#[test]
+fn vertex_colours_are_read_past_on_every_vertex_or_some() {
+    let colour = |text: &str, lines: usize| {
+        let mut seen = 0;
+        let mut out = String::new();
+        for line in text.lines() {
+            out += line;
+            if line.starts_with("v ") && seen < lines {
+                out += " 0.5 0.25 1";
+                seen += 1;
+            }
+            out += "\n";
+        }
+        out
+    };
+    for lines in [1, 4] {
+        same(&obj(&colour(QUAD_OBJ, lines)).unwrap(), &quad(), [0.0; 3]);
+        // The careful path (a continued line), where tobj alone refuses
+        // colours on some vertices.
+        let continued = colour(QUAD_OBJ, lines).replace("f 1/1 2/2 ", "f 1/1 2/2 \\\n");
+        same(&obj(&continued).unwrap(), &quad(), [0.0; 3]);
+    }
+    let e = message(obj(&QUAD_OBJ.replace("v 1 0 0\n", "v 1 0 0 1 2\n")));
+    assert!(
+        e.contains("line 3") && e.contains("malformed vertex position"),
+        "{e}"
+    );
+    let e = message(obj(&QUAD_OBJ.replace("v 1 0 0\n", "v 1 0 0 0\n")));
+    assert!(e.contains("line 3") && e.contains("w = 0"), "{e}");
 }
 
 #[test]

@@ -225,7 +225,11 @@ fn add_mesh(
                     uvs.extend(t.into_f32().map(|[u, v]| [u, 1.0 - v]));
                 }
             }
-            None => out.uvs = None,
+            None => {
+                out.uvs = None;
+                out.uvs_missing
+                    .get_or_insert_with(|| format!("{} has no TEXCOORD_0", at()));
+            }
         }
         if out.uvs.as_ref().is_some_and(|u| u.len() != base + n) {
             return Err(Error::invalid(

@@ -30,6 +30,10 @@ pub struct Mesh {
     pub uvs: Option<Vec<[f32; 2]>>,
     /// Triangles, counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
+    /// Where `uvs` is `None` although the file has texture coordinates:
+    /// the first face or part without them (`line 9: ...`, `mesh 0
+    /// primitive 1 ...`), so that the error for a low mesh can say where.
+    pub uvs_missing: Option<String>,
 }
 
 /// The largest file the readers accept (4 GiB): a bound on memory for
@@ -177,6 +181,7 @@ impl Mesh {
             positions: self.positions.clone(),
             uvs: self.uvs.clone(),
             triangles: Vec::with_capacity(self.triangles.len() * 2),
+            uvs_missing: None,
         };
         for t in &self.triangles {
             let p = t.map(|i| glam::Vec3::from(self.positions[i as usize]));
@@ -350,10 +355,13 @@ impl Mesh {
     pub fn low_triangles(&self) -> Result<Vec<LowTri>> {
         self.validate()?;
         let Some(uvs) = &self.uvs else {
-            return Err(Error::invalid(
-                &self.source,
-                "the low mesh has no UVs (texture coordinates); the bake needs them",
-            ));
+            let message = match &self.uvs_missing {
+                Some(at) => format!(
+                    "the low mesh has no UVs (texture coordinates) on every face: {at}; the bake needs them on all"
+                ),
+                None => "the low mesh has no UVs (texture coordinates); the bake needs them".into(),
+            };
+            return Err(Error::invalid(&self.source, message));
         };
         Ok(self
             .triangles

@@ -28,12 +28,49 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     // A plain file needs no normalizing (the fast path refuses the lines
     // that would be rewritten), so the whole text is not scanned first.
     let plain = text.strip_prefix('\u{feff}').unwrap_or(text);
-    if let Some(mut mesh) = super::obj_plain::parse(plain) {
-        mesh.source = path.into();
-        return Ok(mesh);
+    let mut mesh = match super::obj_plain::parse(plain) {
+        Some(mesh) => mesh,
+        None => {
+            let (text, first_line) = normalize(text);
+            careful(path, &text, first_line.as_deref())?
+        }
+    };
+    mesh.source = path.into();
+    if mesh.uvs.is_none() {
+        mesh.uvs_missing = face_without_uvs(plain);
     }
-    let (text, first_line) = normalize(text);
-    careful(path, &text, first_line.as_deref())
+    Ok(mesh)
+}
+
+/// Where a file with texture coordinates has a face without them: its
+/// line, and how many faces lack them. `None` when there are no `vt`
+/// lines (a mesh without UVs, not one with a gap).
+fn face_without_uvs(text: &str) -> Option<String> {
+    let keyword = |line: &str| line.split_whitespace().next() == Some("vt");
+    if !text.lines().any(keyword) {
+        return None;
+    }
+    let (mut first, mut lacking, mut faces) = (None, 0usize, 0usize);
+    for (n, line) in text.lines().enumerate() {
+        let mut words = line.split_whitespace();
+        if words.next() != Some("f") {
+            continue;
+        }
+        faces += 1;
+        // `v/vt`, `v/vt/vn`; without: `v` and `v//vn`.
+        // A continued line's backslash is no corner.
+        let mut corners = words
+            .map(|c| c.trim_end_matches('\\'))
+            .filter(|c| !c.is_empty());
+        if corners.any(|c| c.split('/').nth(1).is_none_or(str::is_empty)) {
+            lacking += 1;
+            first.get_or_insert((n + 1, line.trim().to_owned()));
+        }
+    }
+    let (n, line) = first?;
+    Some(format!(
+        "line {n}: a face without texture coordinates ('{line}'; {lacking} of {faces} faces lack them)"
+    ))
 }
 
 /// The careful path: a line scan that names the line of what is wrong,
@@ -97,8 +134,22 @@ fn scan_lines(path: &Path, text: &str, first_line: Option<&[usize]>) -> Result<(
         let (want, most, what) = match words.next() {
             Some("v") => {
                 nv += 1;
-                // `v x y z [w]`; some exporters add `r g b` (read, unused).
-                (3, 7, "vertex position")
+                // `v x y z [w]`, or `v x y z r g b` (a colour, unused,
+                // which normalizing drops).
+                let values: Vec<&str> = words.clone().collect();
+                let fail =
+                    |why: &str| Error::invalid(path, format!("line {n}: {why}: '{}'", line.trim()));
+                if values.len() == 5 || values.len() > 6 {
+                    return Err(fail(
+                        "malformed vertex position (x y z, x y z w, or x y z r g b)",
+                    ));
+                }
+                if values.len() == 4 && values[3].parse::<f32>() == Ok(0.0) {
+                    return Err(fail(
+                        "vertex position with w = 0 (x, y and z are divided by w)",
+                    ));
+                }
+                (3, 6, "vertex position")
             }
             Some("vt") => {
                 nvt += 1;
@@ -175,12 +226,26 @@ fn lone_u(line: &str) -> bool {
     words.next() == Some("vt") && words.next().is_some() && words.next().is_none()
 }
 
-/// The text without a byte-order mark, with continued lines joined and
-/// `vt u` completed to `vt u 0`, and for each of its lines the number of
+/// Whether `line` is a vertex with a colour (`v x y z r g b`, which
+/// `tobj` refuses where some vertices have one and others not): the
+/// length of its `v x y z`, which is all that is used.
+fn coloured(line: &str) -> Option<usize> {
+    let mut words = line.split_whitespace();
+    if words.next() != Some("v") || words.clone().count() != 6 {
+        return None;
+    }
+    let z = words.nth(2)?;
+    Some(z.as_ptr() as usize - line.as_ptr() as usize + z.len())
+}
+
+/// The text without a byte-order mark, with continued lines joined,
+/// `vt u` completed to `vt u 0` and vertex colours dropped, and for each of its lines the number of
 /// the file's line it starts on (`None`: each line is the file's own).
 fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Option<Vec<usize>>) {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let rewrite = text.lines().any(|l| l.ends_with('\\') || lone_u(l));
+    let rewrite = text
+        .lines()
+        .any(|l| l.ends_with('\\') || lone_u(l) || coloured(l).is_some());
     if !rewrite {
         return (text.into(), None);
     }
@@ -203,6 +268,9 @@ fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Option<Vec<usize>>) {
                 let start = out.rfind('\n').map_or(0, |i| i + 1);
                 if lone_u(&out[start..]) {
                     out.push_str(" 0");
+                }
+                if let Some(position) = coloured(&out[start..]) {
+                    out.truncate(start + position);
                 }
                 out.push('\n');
             }

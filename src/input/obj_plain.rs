@@ -121,7 +121,14 @@ fn read_block(text: &str) -> Option<Block> {
         match words.next() {
             Some("v") => {
                 let p = floats::<3>(&mut words)?;
-                if words.next().is_some() || p.iter().any(|x| !x.is_finite()) {
+                // A colour after the position (`v x y z r g b`, as scanners
+                // and sculpting tools write) is read past, unused; a `w`
+                // (which `tobj` divides by) goes the careful way.
+                let colour = match Words(words.0).next() {
+                    None => [0.0; 3],
+                    Some(_) => floats::<3>(&mut words)?,
+                };
+                if words.next().is_some() || p.iter().chain(&colour).any(|x| !x.is_finite()) {
                     return None;
                 }
                 b.positions.push(p);
@@ -373,6 +380,14 @@ mod tests {
             format!("g x\n{quad}g y\ng z\nf 1 2 3\no w\nf 2 3 4\ng end\n"),
             // Some corners without UVs: no UVs at all.
             format!("{quad}f 1/1 2/2 3/3\nf 1 3 4\n"),
+            // Vertex colours, read past.
+            quad.lines()
+                .map(|l| match l.starts_with("v ") {
+                    true => format!("{l} 0.5 0.25 1\n"),
+                    false => format!("{l}\n"),
+                })
+                .collect::<String>()
+                + "f 1/1 2/2 3/3 4/4\n",
         ] {
             same_as_careful(&text);
         }
@@ -409,7 +424,9 @@ mod tests {
             format!("f 1 2 3\n{tri}"),
             format!("{tri}v 1 nan 0\nf 1 2 3\n"),
             format!("{tri}v 1 1 1 2\nf 1 2 3\n"),
-            format!("{tri}v 1 1 1 0.5 0.5 0.5\nf 1 2 3\n"),
+            format!("{tri}v 1 1 1 0.5 0.5\nf 1 2 3\n"),
+            format!("{tri}v 1 1 1 0.5 0.5 nan\nf 1 2 3\n"),
+            format!("{tri}v 1 1 1 0.5 0.5 0.5 1\nf 1 2 3\n"),
             format!("{tri}vt 1\nf 1/1 2/1 3/1\n"),
             format!("{tri}f 1/1 2/1 3/1\n"),
             format!("{tri}f 1//1 2//1 3//1\n"),

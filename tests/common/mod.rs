@@ -17,6 +17,7 @@ pub fn mesh(
         positions,
         uvs,
         triangles,
+        uvs_missing: None,
     }
 }
 

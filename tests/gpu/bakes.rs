@@ -69,6 +69,7 @@ fn tie_grid(seed: u64, n: u32, size: u32) -> (Mesh, Mesh) {
         positions,
         uvs: None,
         triangles,
+        uvs_missing: None,
     };
     let low = Mesh {
         source: "unit square".into(),
@@ -80,6 +81,7 @@ fn tie_grid(seed: u64, n: u32, size: u32) -> (Mesh, Mesh) {
         ],
         uvs: Some(vec![[0.0, 1.0], [1.0, 1.0], [0.0, 0.0], [1.0, 0.0]]),
         triangles: vec![[0, 2, 1], [1, 2, 3]],
+        uvs_missing: None,
     };
     (high, low)
 }

@@ -257,6 +257,7 @@ mod tests {
             positions: Vec::new(),
             uvs: Some(Vec::new()),
             triangles: Vec::new(),
+            uvs_missing: None,
         };
         for t in 0..20u32 {
             let far = rng.range(300.0, 3000.0) as f32;
