@@ -242,6 +242,68 @@ fn ply_ascii_and_binary_give_the_same_mesh() {
 }
 
 #[test]
+fn ply_uvs_per_face_corner_give_the_same_low_triangles() {
+    // As MeshLab writes a mesh with per-wedge texture coordinates: a
+    // `texcoord` list on each face, two values a corner.
+    let m = quad();
+    let uvs = m.uvs.as_ref().unwrap();
+    let header = |format: &str, faces: usize| {
+        format!(
+            "ply\nformat {format} 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {faces}\nproperty list uchar int vertex_indices\nproperty list uchar float texcoord\nproperty int flags\nend_header\n",
+            m.positions.len()
+        )
+    };
+    // The quad as one face of four corners.
+    let mut ascii = header("ascii", 1);
+    for p in &m.positions {
+        ascii += &format!("{} {} {}\n", p[0], p[1], p[2]);
+    }
+    ascii += "4 0 1 2 3 8";
+    for t in uvs {
+        ascii += &format!(" {} {}", t[0], t[1]);
+    }
+    ascii += " 0\n";
+    let read = Mesh::from_bytes(Path::new("t.ply"), "ply", ascii.as_bytes()).unwrap();
+    assert_eq!(read.low_triangles().unwrap(), m.low_triangles().unwrap());
+    // Binary, as its two triangles.
+    let mut bin = header("binary_little_endian", m.triangles.len()).into_bytes();
+    for p in &m.positions {
+        p.iter().for_each(|c| bin.extend(c.to_le_bytes()));
+    }
+    for t in &m.triangles {
+        bin.push(3);
+        t.iter().for_each(|&i| bin.extend((i as i32).to_le_bytes()));
+        bin.push(6);
+        for &i in t {
+            uvs[i as usize]
+                .iter()
+                .for_each(|c| bin.extend(c.to_le_bytes()));
+        }
+        bin.extend(7i32.to_le_bytes());
+    }
+    let read = Mesh::from_bytes(Path::new("t.ply"), "ply", &bin).unwrap();
+    assert_eq!(read.low_triangles().unwrap(), m.low_triangles().unwrap());
+    // A list of the wrong length, and a NaN, name the face.
+    let short = ascii.replace("4 0 1 2 3 8", "4 0 1 2 3 6");
+    let e = message(Mesh::from_bytes(
+        Path::new("t.ply"),
+        "ply",
+        short.as_bytes(),
+    ));
+    assert!(
+        e.contains("face 1") && e.contains("6 texcoord values for 4"),
+        "{e}"
+    );
+    let nan = ascii.replacen(" 1 0 ", " nan 0 ", 1);
+    assert_ne!(nan, ascii);
+    let e = message(Mesh::from_bytes(Path::new("t.ply"), "ply", nan.as_bytes()));
+    assert!(
+        e.contains("face 1") && e.contains("non-finite texcoord"),
+        "{e}"
+    );
+}
+
+#[test]
 fn missing_uvs_are_an_error_that_says_so() {
     let no_uv = obj("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
     assert!(no_uv.uvs.is_none());

@@ -145,6 +145,9 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     let mut uvs = Vec::new();
     let mut has_uv = false;
     let mut seen_vertex = false;
+    // UVs per face corner (a face's `texcoord` list, as MeshLab writes
+    // them): each corner becomes a vertex of its own.
+    let mut wedges: Option<(Vec<[f32; 3]>, Vec<[f32; 2]>)> = None;
     for el in &elements {
         // The index of each property this reader wants.
         let find = |names: &[&str]| {
@@ -157,9 +160,16 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         let (xi, yi, zi) = (find(&["x"]), find(&["y"]), find(&["z"]));
         let ui = find(&["u", "s", "texture_u", "texture_s"]);
         let vi = find(&["v", "t", "texture_v", "texture_t"]);
-        let fi = el.props.iter().position(|p| {
-            p.list.is_some() && (p.name == "vertex_indices" || p.name == "vertex_index")
-        });
+        let list = |names: &[&str]| {
+            el.props
+                .iter()
+                .position(|p| p.list.is_some() && names.contains(&p.name.as_str()))
+        };
+        let fi = list(&["vertex_indices", "vertex_index"]);
+        let ti = list(&["texcoord", "texcoords"]).filter(|_| is_face);
+        if ti.is_some() {
+            wedges = Some(Default::default());
+        }
         if is_vertex {
             if xi.is_none() || yi.is_none() || zi.is_none() {
                 return Err(bad(
@@ -183,10 +193,11 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
             continue;
         }
         let mut values = vec![0.0f64; el.props.len()];
-        let mut face = Vec::new();
+        let (mut face, mut corner_uvs) = (Vec::new(), Vec::new());
         for item in 0..el.count {
-            let keep = if is_face { fi } else { None };
-            read_item(&mut body, el, item, keep, &mut values, &mut face, &bad)?;
+            let keep = if is_face { [fi, ti] } else { [None, None] };
+            let lists = [&mut face, &mut corner_uvs];
+            read_item(&mut body, el, item, keep, &mut values, lists, &bad)?;
             if is_vertex {
                 let (x, y, z) = (
                     values[xi.unwrap()],
@@ -227,28 +238,53 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                         mesh.positions.len()
                     )));
                 }
+                let Some((positions, uvs)) = &mut wedges else {
+                    for j in 1..face.len() - 1 {
+                        mesh.triangles
+                            .push([face[0] as u32, face[j] as u32, face[j + 1] as u32]);
+                    }
+                    continue;
+                };
+                if corner_uvs.len() != 2 * face.len() {
+                    return Err(bad(format!(
+                        "face {}: {} texcoord values for {} vertices (two a vertex)",
+                        item + 1,
+                        corner_uvs.len(),
+                        face.len()
+                    )));
+                }
+                let uv = |c: usize| [corner_uvs[2 * c] as f32, corner_uvs[2 * c + 1] as f32];
+                if (0..face.len()).any(|c| !uv(c).iter().all(|t| t.is_finite())) {
+                    return Err(bad(format!("face {}: non-finite texcoord", item + 1)));
+                }
                 for j in 1..face.len() - 1 {
-                    mesh.triangles
-                        .push([face[0] as u32, face[j] as u32, face[j + 1] as u32]);
+                    let at = positions.len() as u32;
+                    for c in [0, j, j + 1] {
+                        positions.push(mesh.positions[face[c] as usize]);
+                        uvs.push(uv(c));
+                    }
+                    mesh.triangles.push([at, at + 1, at + 2]);
                 }
             }
         }
     }
-    if has_uv {
+    if let Some((positions, corner_uvs)) = wedges {
+        (mesh.positions, mesh.uvs) = (positions, Some(corner_uvs));
+    } else if has_uv {
         mesh.uvs = Some(uvs);
     }
     Ok(mesh)
 }
 
 /// Reads item `item` of `el`: its scalars into `values`, and the list
-/// property `keep` (a face's indices) into `face`.
+/// properties `keep` (a face's indices and its corners' UVs) into `lists`.
 fn read_item(
     body: &mut Body<'_>,
     el: &Element,
     item: u64,
-    keep: Option<usize>,
+    keep: [Option<usize>; 2],
     values: &mut [f64],
-    face: &mut Vec<f64>,
+    lists: [&mut Vec<f64>; 2],
     bad: &dyn Fn(String) -> Error,
 ) -> Result<()> {
     let ascii = body.format == Format::Ascii;
@@ -285,16 +321,19 @@ fn read_item(
                         p.name
                     )));
                 }
-                let kept = Some(k) == keep;
-                if kept {
-                    face.clear();
+                let mut kept = keep
+                    .iter()
+                    .position(|&i| i == Some(k))
+                    .map(|i| &mut *lists[i]);
+                if let Some(list) = &mut kept {
+                    list.clear();
                 }
                 for _ in 0..n as usize {
                     let v = body.next(p.ty);
                     let v =
                         v.ok_or_else(|| eof(&format!("list '{}' ends early", p.name), body.line))?;
-                    if kept {
-                        face.push(v);
+                    if let Some(list) = &mut kept {
+                        list.push(v);
                     }
                 }
             }
