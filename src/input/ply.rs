@@ -147,7 +147,7 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     let mut seen_vertex = false;
     // UVs per face corner (a face's `texcoord` list, as MeshLab writes
     // them): each corner becomes a vertex of its own.
-    let mut wedges: Option<(Vec<[f32; 3]>, Vec<[f32; 2]>)> = None;
+    let mut wedges: Option<Wedges> = None;
     for el in &elements {
         // The index of each property this reader wants.
         let find = |names: &[&str]| {
@@ -223,57 +223,89 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                 if !seen_vertex {
                     return Err(bad("element 'face' comes before element 'vertex'".into()));
                 }
-                if face.len() < 3 {
-                    return Err(bad(format!(
-                        "face {}: {} vertices, at least 3 needed",
-                        item + 1,
-                        face.len()
-                    )));
-                }
-                let n = mesh.positions.len() as f64;
-                if let Some(&i) = face.iter().find(|&&i| !(0.0..n).contains(&i)) {
-                    return Err(bad(format!(
-                        "face {}: vertex index {i} out of range ({} vertices)",
-                        item + 1,
-                        mesh.positions.len()
-                    )));
-                }
-                let Some((positions, uvs)) = &mut wedges else {
-                    for j in 1..face.len() - 1 {
-                        mesh.triangles
-                            .push([face[0] as u32, face[j] as u32, face[j + 1] as u32]);
-                    }
-                    continue;
+                let corners = Corners {
+                    item,
+                    face: &face,
+                    uvs: &corner_uvs,
                 };
-                if corner_uvs.len() != 2 * face.len() {
-                    return Err(bad(format!(
-                        "face {}: {} texcoord values for {} vertices (two a vertex)",
-                        item + 1,
-                        corner_uvs.len(),
-                        face.len()
-                    )));
-                }
-                let uv = |c: usize| [corner_uvs[2 * c] as f32, corner_uvs[2 * c + 1] as f32];
-                if (0..face.len()).any(|c| !uv(c).iter().all(|t| t.is_finite())) {
-                    return Err(bad(format!("face {}: non-finite texcoord", item + 1)));
-                }
-                for j in 1..face.len() - 1 {
-                    let at = positions.len() as u32;
-                    for c in [0, j, j + 1] {
-                        positions.push(mesh.positions[face[c] as usize]);
-                        uvs.push(uv(c));
-                    }
-                    mesh.triangles.push([at, at + 1, at + 2]);
-                }
+                add_face(&mut mesh, wedges.as_mut(), corners, &bad)?;
             }
         }
     }
-    if let Some((positions, corner_uvs)) = wedges {
-        (mesh.positions, mesh.uvs) = (positions, Some(corner_uvs));
+    if let Some(w) = wedges {
+        (mesh.positions, mesh.uvs) = (w.positions, Some(w.uvs));
     } else if has_uv {
         mesh.uvs = Some(uvs);
     }
     Ok(mesh)
+}
+
+/// A mesh's vertices made one per face corner, for UVs given per corner.
+#[derive(Default)]
+struct Wedges {
+    positions: Vec<[f32; 3]>,
+    uvs: Vec<[f32; 2]>,
+}
+
+/// One face as read: its item number, vertex indices and corner UVs.
+struct Corners<'a> {
+    item: u64,
+    face: &'a [f64],
+    uvs: &'a [f64],
+}
+
+/// Adds a face's triangles (a fan from its first corner) to `mesh`, or,
+/// with UVs per corner, to `wedges`, a vertex for each corner.
+fn add_face(
+    mesh: &mut Mesh,
+    wedges: Option<&mut Wedges>,
+    corners: Corners<'_>,
+    bad: &dyn Fn(String) -> Error,
+) -> Result<()> {
+    let Corners { item, face, uvs } = corners;
+    if face.len() < 3 {
+        return Err(bad(format!(
+            "face {}: {} vertices, at least 3 needed",
+            item + 1,
+            face.len()
+        )));
+    }
+    let n = mesh.positions.len() as f64;
+    if let Some(&i) = face.iter().find(|&&i| !(0.0..n).contains(&i)) {
+        return Err(bad(format!(
+            "face {}: vertex index {i} out of range ({} vertices)",
+            item + 1,
+            mesh.positions.len()
+        )));
+    }
+    let Some(w) = wedges else {
+        for j in 1..face.len() - 1 {
+            mesh.triangles
+                .push([face[0] as u32, face[j] as u32, face[j + 1] as u32]);
+        }
+        return Ok(());
+    };
+    if uvs.len() != 2 * face.len() {
+        return Err(bad(format!(
+            "face {}: {} texcoord values for {} vertices (two a vertex)",
+            item + 1,
+            uvs.len(),
+            face.len()
+        )));
+    }
+    let uv = |c: usize| [uvs[2 * c] as f32, uvs[2 * c + 1] as f32];
+    if (0..face.len()).any(|c| !uv(c).iter().all(|t| t.is_finite())) {
+        return Err(bad(format!("face {}: non-finite texcoord", item + 1)));
+    }
+    for j in 1..face.len() - 1 {
+        let at = w.positions.len() as u32;
+        for c in [0, j, j + 1] {
+            w.positions.push(mesh.positions[face[c] as usize]);
+            w.uvs.push(uv(c));
+        }
+        mesh.triangles.push([at, at + 1, at + 2]);
+    }
+    Ok(())
 }
 
 /// Reads item `item` of `el`: its scalars into `values`, and the list
