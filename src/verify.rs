@@ -224,8 +224,8 @@ fn check_size(path: &Path, width: usize, height: usize) -> Result<()> {
 }
 
 /// Which of a file's channels, by `names`, hold the displacement and the
-/// mask: `channel`, else `Y`, else `R`, else the only one; the mask by
-/// its name. `file` names the file in the errors ("the PNG").
+/// mask: `channel`, else `Y`, else `R`, else one layer's `Y` or `R`
+/// (`ViewLayer.Combined.R`), else the only one; the mask by its name. `file` names the file in the errors ("the PNG").
 fn pick_channels(
     path: &Path,
     file: &str,
@@ -233,11 +233,23 @@ fn pick_channels(
     (channel, mask): (Option<&str>, Option<&str>),
 ) -> Result<(usize, Option<usize>)> {
     let find = |name: &str| names.iter().position(|&n| n == name);
+    // A layer's channel (`ViewLayer.Combined.R` in a multilayer EXR), where
+    // one layer alone has it.
+    let in_a_layer = |name: &str| {
+        let mut hits = (0..names.len()).filter(|&k| {
+            names[k]
+                .strip_suffix(name)
+                .is_some_and(|layer| layer.ends_with('.'))
+        });
+        hits.next().filter(|_| hits.next().is_none())
+    };
     let listed = names.join(", ");
     let chosen = match channel {
         Some(n) => find(n),
         None => find("Y")
             .or_else(|| find("R"))
+            .or_else(|| in_a_layer("Y"))
+            .or_else(|| in_a_layer("R"))
             .or_else(|| (names.len() == 1).then_some(0)),
     }
     .ok_or_else(|| {
@@ -1148,6 +1160,31 @@ fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_default_channel_is_y_or_r_or_one_layers_own() {
+        let pick = |names: &[&str]| {
+            pick_channels(Path::new("m.exr"), "the file", names, (None, None)).map(|c| c.0)
+        };
+        let blender = [
+            "ViewLayer.Combined.A",
+            "ViewLayer.Combined.B",
+            "ViewLayer.Combined.G",
+        ];
+        let with_r = [&blender[..], &["ViewLayer.Combined.R"]].concat();
+        assert_eq!(pick(&with_r).unwrap(), 3);
+        assert_eq!(pick(&["L.R", "Y"]).unwrap(), 1);
+        assert_eq!(pick(&["L.Y", "L.R"]).unwrap(), 0);
+        assert_eq!(pick(&["height"]).unwrap(), 0);
+        // Two layers with an R, or an R that is not a layer's: no guess.
+        for names in [&["A.R", "B.R"][..], &["XR", "G"], &blender] {
+            let e = pick(names).unwrap_err().to_string();
+            assert!(
+                e.contains("no channel Y or R") && e.contains(names[0]),
+                "{e}"
+            );
+        }
+    }
 
     /// An 8 by 8 EXR of one `f32` channel `Y`, its windows then rewritten
     /// to `0..=x1` by `0..=y1` (the samples stay those of 8 by 8).

@@ -506,6 +506,29 @@ fn maps_are_told_apart_by_content_and_cropped_exrs_are_placed() {
     let err = MapFile::read(&text, None, None).unwrap_err().to_string();
     assert!(err.contains("neither an OpenEXR nor a PNG"), "{err}");
 
+    // A multilayer EXR's channel (Blender's `ViewLayer.Combined.R`) is
+    // found without naming it.
+    let layered = dir.join("layered.exr");
+    {
+        use exr::prelude::*;
+        let (w, h) = (exr.width as usize, exr.height as usize);
+        let channels = SpecificChannels::build()
+            .with_channel("ViewLayer.Combined.R")
+            .with_channel("ViewLayer.Combined.A")
+            .with_pixel_fn(|p: Vec2<usize>| (exr.values[p.y() * w + p.x()], 1.0f32));
+        Image::from_layer(Layer::new(
+            (w, h),
+            LayerAttributes::default(),
+            Encoding::FAST_LOSSLESS,
+            channels,
+        ))
+        .write()
+        .to_file(&layered)
+        .unwrap();
+    }
+    let read = MapFile::read(&layered, None, None).unwrap();
+    assert_eq!(read.values, exr.values);
+
     // Cropped, the map is the same map with no values outside the crop:
     // every texel compared agrees.
     let (w, h) = (exr.width as usize, exr.height as usize);

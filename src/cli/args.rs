@@ -276,8 +276,9 @@ pub(crate) struct VerifyArgs {
     #[arg(long)]
     pub(crate) maps: Option<PathBuf>,
     /// The channel holding the displacement: an EXR's own names; a PNG's
-    /// Y (grey) or R, G, B, and A [default: Y, else R, else the only
-    /// channel].
+    /// Y (grey) or R, G, B, and A [default: Y, else R, else a layer's Y
+    /// or R where one layer alone has it (ViewLayer.Combined.R), else the
+    /// only channel].
     #[arg(long)]
     pub(crate) channel: Option<String>,
     /// A channel that is non-zero where the map has a value (a PNG's
