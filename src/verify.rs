@@ -225,7 +225,8 @@ fn check_size(path: &Path, width: usize, height: usize) -> Result<()> {
 
 /// Which of a file's channels, by `names`, hold the displacement and the
 /// mask: `channel`, else `Y`, else `R`, else one layer's `Y` or `R`
-/// (`ViewLayer.Combined.R`), else the only one; the mask by its name. `file` names the file in the errors ("the PNG").
+/// (`ViewLayer.Combined.R`), else the only one; the mask by its name.
+/// `file` names the file in the errors ("the PNG").
 fn pick_channels(
     path: &Path,
     file: &str,

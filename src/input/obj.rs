@@ -57,8 +57,8 @@ fn face_without_uvs(text: &str) -> Option<String> {
             continue;
         }
         faces += 1;
-        // `v/vt`, `v/vt/vn`; without: `v` and `v//vn`.
-        // A continued line's backslash is no corner.
+        // `v/vt`, `v/vt/vn`; without: `v` and `v//vn`. A continued
+        // line's backslash is no corner.
         let mut corners = words
             .map(|c| c.trim_end_matches('\\'))
             .filter(|c| !c.is_empty());
@@ -239,8 +239,9 @@ fn coloured(line: &str) -> Option<usize> {
 }
 
 /// The text without a byte-order mark, with continued lines joined,
-/// `vt u` completed to `vt u 0` and vertex colours dropped, and for each of its lines the number of
-/// the file's line it starts on (`None`: each line is the file's own).
+/// `vt u` completed to `vt u 0` and vertex colours dropped, and for each
+/// of its lines the number of the file's line it starts on (`None`: each
+/// line is the file's own).
 fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Option<Vec<usize>>) {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let rewrite = text
