@@ -214,8 +214,8 @@ pub fn read_cases(dir: &Path) -> Result<Vec<CaseEntry>> {
 }
 
 /// Judges another baker's map of every case in `cases_dir` (its manifest
-/// names them): `maps_dir/<name>.exr`, `<name>.png`, or
-/// `<name>/displacement.exr`, each with its case's `D` and the rest of
+/// names them): `maps_dir/<name>.exr`, `<name>.png`, `<name>.tif`,
+/// `<name>.tiff`, or `<name>/displacement.exr`, each with its case's `D` and the rest of
 /// `opts`. A case whose map is missing or unreadable gets its error.
 ///
 /// # Errors
@@ -237,6 +237,8 @@ pub fn verify_cases(
                 let candidates = [
                     maps_dir.join(format!("{}.exr", e.name)),
                     maps_dir.join(format!("{}.png", e.name)),
+                    maps_dir.join(format!("{}.tif", e.name)),
+                    maps_dir.join(format!("{}.tiff", e.name)),
                     maps_dir.join(&e.name).join("displacement.exr"),
                 ];
                 let path = candidates

@@ -86,8 +86,8 @@ pub fn read(format: &str, data: &[u8]) -> Outcome {
     }
 }
 
-/// Arbitrary bytes as a map file for `verify` (an EXR or a PNG, as their
-/// first bytes say) after one byte choosing the channel and mask asked
+/// Arbitrary bytes as a map file for `verify` (an EXR, a PNG or a TIFF, as
+/// their first bytes say) after one byte choosing the channel and mask asked
 /// for: a map whose values and mask cover its texels, or an error, never a
 /// panic.
 ///

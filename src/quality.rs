@@ -33,10 +33,10 @@ impl DisplacementImage {
     /// is a PNG, has no such channel, or holds a value that is not finite.
     pub fn read_exr(path: &Path) -> Result<DisplacementImage> {
         let map = crate::MapFile::read(path, None, None)?;
-        if map.from_png() {
+        if map.holds_fractions() {
             return Err(crate::Error::invalid(
                 path,
-                "a PNG, whose samples are fractions of [-D, D]: the displacement in world units is the EXR's",
+                "integer samples (a PNG's or a TIFF's), fractions of [-D, D]: the displacement in world units is the EXR's",
             ));
         }
         if let Some(i) = map.values.iter().position(|v| !v.is_finite()) {

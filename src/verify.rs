@@ -117,20 +117,21 @@ impl Samples {
 }
 
 impl MapFile {
-    /// Whether the values came from a PNG (normalized by default): the
-    /// only format of integer fractions.
+    /// Whether the values are integer fractions (a PNG, or a TIFF of
+    /// integers), which are normalized by default; floats are world units.
     #[must_use]
-    pub fn from_png(&self) -> bool {
+    pub fn holds_fractions(&self) -> bool {
         matches!(self.samples, Samples::Fraction(_))
     }
 
-    /// Reads an EXR or a PNG: the channel `channel`, else `Y`, else `R`,
-    /// else the only one; `mask` a channel non-zero where the map has a
-    /// value. An EXR's channels are its own; a PNG's are `Y` (grey) or `R`,
-    /// `G`, `B` (colour), and `A` where it has alpha, 8 or 16 bits each,
-    /// read as fractions of their largest value (a palette is read as the
-    /// colours it stands for). Which of the two a file is, its first bytes
-    /// say, not its name. An EXR whose data window is not its display
+    /// Reads an EXR, a PNG or a TIFF: the channel `channel`, else `Y`,
+    /// else `R`, else the only one; `mask` a channel non-zero where the
+    /// map has a value. An EXR's channels are its own; a PNG's and a
+    /// TIFF's are `Y` (grey) or `R`, `G`, `B` (colour), and `A` where it
+    /// has alpha. Integer samples (a PNG's 8 or 16 bits, a TIFF's 8, 16 or
+    /// 32) are read as fractions of their largest value (a palette is read
+    /// as the colours it stands for), a TIFF's floats as they are. Which
+    /// format a file is, its first bytes say, not its name. An EXR whose data window is not its display
     /// window (a cropped file) is read as the display window, with no
     /// value outside the data window.
     ///
@@ -172,6 +173,7 @@ impl MapFile {
         match sniff(path, bytes)? {
             Format::Png => read_png(path, bytes, (channel, mask), memory),
             Format::Exr => read_exr(path, bytes, (channel, mask), memory),
+            Format::Tiff => read_tiff(path, bytes, (channel, mask), memory),
         }
     }
 }
@@ -194,6 +196,7 @@ fn too_large(path: &Path, need: u64, memory: u64) -> Error {
 enum Format {
     Png,
     Exr,
+    Tiff,
 }
 
 /// A map file's format, from its first bytes rather than its name.
@@ -202,10 +205,15 @@ fn sniff(path: &Path, bytes: &[u8]) -> Result<Format> {
         Ok(Format::Png)
     } else if bytes.starts_with(&[0x76, 0x2f, 0x31, 0x01]) {
         Ok(Format::Exr)
+    } else if [&b"II*\0"[..], b"MM\0*", b"II+\0", b"MM\0+"]
+        .iter()
+        .any(|magic| bytes.starts_with(magic))
+    {
+        Ok(Format::Tiff)
     } else {
         Err(Error::Unsupported {
             path: path.into(),
-            message: "neither an OpenEXR nor a PNG file (the maps verify reads)".into(),
+            message: "neither an OpenEXR, a PNG nor a TIFF file (the maps verify reads)".into(),
         })
     }
 }
@@ -339,6 +347,88 @@ fn read_png(
         values,
         mask,
         samples: Samples::Fraction(bits),
+    })
+}
+
+/// A TIFF's first image: grey, grey and alpha, RGB or RGBA, of 8-, 16- or
+/// 32-bit integers (fractions of their largest value, as a PNG's) or of
+/// 16-, 32- or 64-bit floats (as they are, as an EXR's), as xNormal,
+/// Substance and Marmoset write height maps.
+fn read_tiff(
+    path: &Path,
+    bytes: &[u8],
+    (channel, mask): (Option<&str>, Option<&str>),
+    memory: u64,
+) -> Result<MapFile> {
+    use tiff::decoder::{Decoder, DecodingResult as R, Limits};
+    use tiff::ColorType as C;
+    let unreadable = |e: tiff::TiffError| Error::invalid(path, format!("not a readable TIFF: {e}"));
+    let mut decoder = Decoder::new(std::io::Cursor::new(bytes)).map_err(unreadable)?;
+    let (w, h) = decoder.dimensions().map_err(unreadable)?;
+    check_size(path, w as usize, h as usize)?;
+    let color = decoder.colortype().map_err(unreadable)?;
+    let (names, bits): (&[&str], u8) = match color {
+        C::Gray(b) => (&["Y"], b),
+        C::GrayA(b) => (&["Y", "A"], b),
+        C::RGB(b) => (&["R", "G", "B"], b),
+        C::RGBA(b) => (&["R", "G", "B", "A"], b),
+        other => {
+            return Err(Error::invalid(
+                path,
+                format!("a {other:?} TIFF: grey, grey and alpha, RGB or RGBA are read"),
+            ))
+        }
+    };
+    let texels = u64::from(w) * u64::from(h);
+    // The decoded samples (at most 8 bytes each), and the channels' f32
+    // copies.
+    let need = texels * (names.len() as u64 * u64::from(bits).div_ceil(8) + 8);
+    if need > memory {
+        return Err(too_large(path, need, memory));
+    }
+    let mut limits = Limits::default();
+    limits.decoding_buffer_size = usize::try_from(memory).unwrap_or(usize::MAX);
+    let image = decoder
+        .with_limits(limits)
+        .read_image()
+        .map_err(unreadable)?;
+    let (chosen, mask_at) = pick_channels(path, "the TIFF", names, (channel, mask))?;
+    // Channel `k` of pixels of `n` samples, divided by `max`.
+    fn samples<S: Copy>(raw: &[S], n: usize, k: usize, f: impl Fn(S) -> f32) -> Vec<f32> {
+        raw.chunks_exact(n).map(|p| f(p[k])).collect()
+    }
+    let n = names.len();
+    let (read, stored): (Box<dyn Fn(usize) -> Vec<f32>>, Samples) = match &image {
+        R::U8(v) => (Box::new(|k| samples(v, n, k, |s| f32::from(s) / 255.0)), Samples::Fraction(8)),
+        R::U16(v) => (Box::new(|k| samples(v, n, k, |s| f32::from(s) / 65535.0)), Samples::Fraction(16)),
+        R::U32(v) => (
+            Box::new(|k| samples(v, n, k, |s| (f64::from(s) / f64::from(u32::MAX)) as f32)),
+            Samples::Fraction(32),
+        ),
+        R::F16(v) => (Box::new(|k| samples(v, n, k, |s| s.to_f32())), Samples::F16),
+        R::F32(v) => (Box::new(|k| samples(v, n, k, |s| s)), Samples::F32),
+        R::F64(v) => (Box::new(|k| samples(v, n, k, |s| s as f32)), Samples::F32),
+        _ => {
+            return Err(Error::invalid(
+                path,
+                format!("a TIFF of signed or 64-bit integers ({color:?}): unsigned integers of 8, 16 or 32 bits, or floats, are read"),
+            ))
+        }
+    };
+    let values = read(chosen);
+    if values.len() as u64 != texels {
+        return Err(Error::invalid(
+            path,
+            format!("{} samples for {w} x {h} texels", values.len()),
+        ));
+    }
+    let mask = mask_at.map(|k| read(k).iter().map(|&v| v != 0.0).collect());
+    Ok(MapFile {
+        width: w,
+        height: h,
+        values,
+        mask,
+        samples: stored,
     })
 }
 
@@ -763,7 +853,7 @@ impl Baker {
         let tol = opts.tolerance.unwrap_or(tol0);
         let min_agree = opts.min_agree.unwrap_or(agree0);
         let reading = Reading {
-            encoding: opts.encoding.unwrap_or(if file.from_png() {
+            encoding: opts.encoding.unwrap_or(if file.holds_fractions() {
                 Encoding::Normalized
             } else {
                 Encoding::Raw

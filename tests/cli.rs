@@ -318,7 +318,7 @@ fn bake_with_quality_then_reconstruct() {
         other.to_str().unwrap(),
     ]);
     assert_ne!(code, 0);
-    assert!(stderr.contains("a PNG, whose samples"), "{stderr}");
+    assert!(stderr.contains("integer samples (a PNG"), "{stderr}");
     assert!(!other.exists());
 }
 

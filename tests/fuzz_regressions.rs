@@ -33,7 +33,7 @@ fn map_reader_regressions_give_their_outcome() {
     assert!(check("read_map", fuzzing::read_map) > 0);
     // A file that is neither format is refused, saying so.
     match fuzzing::read_map(b"\0not a map") {
-        Outcome::Refused(m) => assert!(m.contains("neither an OpenEXR nor a PNG"), "{m}"),
+        Outcome::Refused(m) => assert!(m.contains("neither an OpenEXR, a PNG nor a TIFF"), "{m}"),
         o => panic!("{o:?}"),
     }
 }

@@ -498,7 +498,7 @@ fn maps_are_told_apart_by_content_and_cropped_exrs_are_placed() {
     std::fs::copy(dir.join("displacement.png"), &misnamed).unwrap();
     let read = MapFile::read(&misnamed, None, None).unwrap();
     assert!(
-        read.from_png() && read.values == png.values,
+        read.holds_fractions() && read.values == png.values,
         "not read as the PNG"
     );
     let text = dir.join("text.png");
@@ -697,4 +697,80 @@ fn coarse_samples_are_named_with_the_tolerance_that_allows_for_them() {
         .verify(&own, &options(&baker, Profile::Rasterizer))
         .unwrap();
     assert!(v.within_bounds);
+}
+
+/// `values` as a TIFF of colour type `C`, each pixel's samples from
+/// `pixel(value)`, compressed with `compression`.
+fn tiff_file<C: tiff::encoder::colortype::ColorType>(
+    path: &std::path::Path,
+    (w, h): (u32, u32),
+    values: &[f32],
+    compression: tiff::encoder::Compression,
+    pixel: impl Fn(f32) -> Vec<C::Inner>,
+) where
+    [C::Inner]: tiff::encoder::TiffValue,
+{
+    let data: Vec<C::Inner> = values.iter().flat_map(|&v| pixel(v)).collect();
+    let file = std::fs::File::create(path).unwrap();
+    tiff::encoder::TiffEncoder::new(file)
+        .unwrap()
+        .with_compression(compression)
+        .write_image::<C>(w, h, &data)
+        .unwrap();
+}
+
+#[test]
+fn tiffs_are_read_as_floats_in_world_units_or_integer_fractions() {
+    use tiff::encoder::{colortype, Compression};
+    let baker = bunny_baker();
+    let d = baker.pair().default_max_dist();
+    let dir = temp_dir("verify-tiff");
+    written(&baker, Backend::Cpu, 128, &dir);
+    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    let size = (exr.width, exr.height);
+    let judge = |file: &MapFile, profile| baker.verify(file, &options(&baker, profile)).unwrap();
+
+    // 32-bit float grey, as an EXR: world units, the reference's bits.
+    let float = dir.join("float.tif");
+    tiff_file::<colortype::Gray32Float>(&float, size, &exr.values, Compression::Lzw, |v| vec![v]);
+    let read = MapFile::read(&float, None, None).unwrap();
+    assert!(!read.holds_fractions() && read.values == exr.values);
+    assert!(judge(&read, Profile::Exact).within_bounds);
+    // The same floats halved are another map.
+    let half: Vec<f32> = exr.values.iter().map(|v| v / 2.0).collect();
+    tiff_file::<colortype::Gray32Float>(&float, size, &half, Compression::Uncompressed, |v| {
+        vec![v]
+    });
+    let read = MapFile::read(&float, None, None).unwrap();
+    assert!(!judge(&read, Profile::Ray).within_bounds);
+
+    // RGBA of 16-bit fractions of [-D, D] (normalized by default), the
+    // alpha a mask; the ray profile's tolerance holds them.
+    let rgba = dir.join("rgba16.tif");
+    let fraction = |v: f32| ((f64::from(v) + d) / (2.0 * d) * 65535.0).round() as u16;
+    tiff_file::<colortype::RGBA16>(&rgba, size, &exr.values, Compression::Uncompressed, |v| {
+        let g = fraction(v);
+        vec![g, g, 65535 - g, 65535]
+    });
+    let read = MapFile::read(&rgba, None, Some("A")).unwrap();
+    assert!(read.holds_fractions() && read.mask.as_ref().unwrap().iter().all(|&m| m));
+    assert!(judge(&read, Profile::Ray).within_bounds);
+    let mirror = MapFile::read(&rgba, Some("B"), None).unwrap();
+    assert!(!judge(&mirror, Profile::Ray).within_bounds);
+
+    // Signed integers, and a file that only starts as a TIFF, are refused.
+    let signed = dir.join("signed.tif");
+    tiff_file::<colortype::GrayI16>(
+        &signed,
+        size,
+        &exr.values,
+        Compression::Uncompressed,
+        |_| vec![0],
+    );
+    let e = MapFile::read(&signed, None, None).unwrap_err().to_string();
+    assert!(e.contains("signed"), "{e}");
+    let cut = dir.join("cut.tif");
+    std::fs::write(&cut, &std::fs::read(&rgba).unwrap()[..600]).unwrap();
+    let e = MapFile::read(&cut, None, None).unwrap_err().to_string();
+    assert!(e.contains("cut.tif") && e.contains("TIFF"), "{e}");
 }

@@ -264,12 +264,14 @@ pub(crate) struct VerifyArgs {
     /// The simplified mesh it was baked onto, with UVs.
     #[arg(long, required_unless_present = "cases")]
     pub(crate) low: Option<PathBuf>,
-    /// The map to judge: EXR (any float channel) or PNG (grey or colour,
-    /// with or without alpha, 8 or 16 bits).
+    /// The map to judge: EXR (any float channel), PNG (grey or colour,
+    /// with or without alpha, 8 or 16 bits) or TIFF (grey or colour, with
+    /// or without alpha, 8-, 16- or 32-bit integers or 16-, 32- or 64-bit
+    /// floats).
     #[arg(long, required_unless_present = "cases")]
     pub(crate) map: Option<PathBuf>,
     /// Judge every case of a folder `dispbake cases` wrote, with the maps
-    /// in --maps (NAME.exr, NAME.png or NAME/displacement.exr).
+    /// in --maps (NAME.exr, NAME.png, NAME.tif or NAME/displacement.exr).
     #[arg(long, requires = "maps", conflicts_with_all = ["high", "low", "map"])]
     pub(crate) cases: Option<PathBuf>,
     /// The folder of your maps of the cases.
