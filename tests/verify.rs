@@ -274,6 +274,32 @@ fn blender_map() -> MapFile {
 }
 
 #[test]
+fn blenders_16_bit_tiff_is_judged_as_its_exr() {
+    let baker = bunny_baker();
+    let exr = baker
+        .verify(&blender_map(), &options(&baker, Profile::Ray))
+        .unwrap();
+    let path = meshes_dir().join("blender-bunny-256.tif");
+    let tiff = MapFile::read(&path, None, Some("A")).unwrap();
+    assert!(tiff.holds_fractions() && (tiff.width, tiff.height) == (256, 256));
+    let v = baker.verify(&tiff, &options(&baker, Profile::Ray)).unwrap();
+    assert!(v.within_bounds, "{:?}", v.failures);
+    assert_eq!(v.compared, exr.compared);
+    assert!(
+        (v.agree - exr.agree).abs() < 1e-3,
+        "{} vs {}",
+        v.agree,
+        exr.agree
+    );
+    // Its fractions read as world units: out of bounds, and hinted.
+    let mut o = options(&baker, Profile::Ray);
+    o.encoding = Some(Encoding::Raw);
+    let v = baker.verify(&tiff, &o).unwrap();
+    assert!(!v.within_bounds);
+    assert!(v.hint.expect("a hint").contains("normalized"));
+}
+
+#[test]
 fn blenders_bake_passes_the_ray_profile_and_mistakes_with_it_fail() {
     let baker = bunny_baker();
     let blender = blender_map();

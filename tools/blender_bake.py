@@ -3,6 +3,7 @@ ray-casting baker to check `dispbake verify` against.
 
     blender -b --factory-startup -P tools/blender_bake.py -- \
         --high HIGH.obj --low LOW.obj --size 256 [--max-dist D] --out map.exr
+        [--format exr|tiff16]
 
 Three bakes onto the low mesh (flat shaded, axes as in the files):
 selected-to-active POSITION with cage extrusion D and max ray distance 2D
@@ -10,7 +11,9 @@ selected-to-active POSITION with cage extrusion D and max ray distance 2D
 low mesh's own POSITION (p) and its object-space NORMAL (N). The
 displacement is (hit - p) . N. The EXR has channels R = G = B = the
 displacement in world units, and A = 1 where the ray hit (0 elsewhere): read
-it with `dispbake verify --channel R --mask-channel A`.
+it with `dispbake verify --channel R --mask-channel A`. With `--format
+tiff16`, a 16-bit RGBA TIFF of the same channels, R = G = B the
+displacement as a fraction of [-D, D] (`(d + D) / 2D`).
 """
 import argparse
 import sys
@@ -25,6 +28,7 @@ ap.add_argument("--low", required=True)
 ap.add_argument("--size", type=int, default=256)
 ap.add_argument("--max-dist", type=float, default=None)
 ap.add_argument("--out", required=True)
+ap.add_argument("--format", choices=["exr", "tiff16"], default="exr")
 a = ap.parse_args(argv)
 
 bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -93,9 +97,21 @@ out = np.stack([d, d, d, ok.astype(np.float32)], axis=1).reshape(-1)
 result = bpy.data.images.new("displacement", n, n, float_buffer=True, alpha=True)
 result.colorspace_settings.name = "Non-Color"
 result.pixels.foreach_set(out)
-scene.render.image_settings.file_format = "OPEN_EXR"
-scene.render.image_settings.color_depth = "32"
-scene.render.image_settings.color_mode = "RGBA"
-scene.render.image_settings.exr_codec = "ZIP"
+settings = scene.render.image_settings
+settings.color_mode = "RGBA"
+if a.format == "exr":
+    settings.file_format = "OPEN_EXR"
+    settings.color_depth = "32"
+    settings.exr_codec = "ZIP"
+else:
+    # 16-bit fractions of [-D, D], as a PNG16 of the project's; no view or
+    # display transform on the way out.
+    out[0::4] = out[1::4] = out[2::4] = (out[0::4] + D) / (2 * D)
+    result.pixels.foreach_set(out)
+    scene.view_settings.view_transform = "Standard"
+    scene.display_settings.display_device = "None"
+    settings.file_format = "TIFF"
+    settings.color_depth = "16"
+    settings.tiff_codec = "DEFLATE"
 result.save_render(a.out, scene=scene)
 print(f"blender_bake: {n}x{n}, D = {D}, {int(ok.sum())} texels hit -> {a.out}")
