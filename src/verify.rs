@@ -307,10 +307,6 @@ fn read_png(
         (true, true) => &["R", "G", "B", "A"],
     };
     let (chosen, mask_at) = pick_channels(path, "the PNG", names, (channel, mask))?;
-    // Channel `k` of pixels of `n` samples, as fractions of `max`.
-    fn samples<S: Copy + Into<f32>>(raw: &[S], n: usize, k: usize, max: f32) -> Vec<f32> {
-        raw.chunks_exact(n).map(|p| p[k].into() / max).collect()
-    }
     let n = names.len();
     let bits = if color.bytes_per_pixel() / color.channel_count() == 2 {
         16
@@ -318,14 +314,14 @@ fn read_png(
         8
     };
     let read = |k: usize| match &img {
-        D::ImageLuma8(b) => Some(samples(b.as_raw(), n, k, 255.0)),
-        D::ImageLumaA8(b) => Some(samples(b.as_raw(), n, k, 255.0)),
-        D::ImageRgb8(b) => Some(samples(b.as_raw(), n, k, 255.0)),
-        D::ImageRgba8(b) => Some(samples(b.as_raw(), n, k, 255.0)),
-        D::ImageLuma16(b) => Some(samples(b.as_raw(), n, k, 65535.0)),
-        D::ImageLumaA16(b) => Some(samples(b.as_raw(), n, k, 65535.0)),
-        D::ImageRgb16(b) => Some(samples(b.as_raw(), n, k, 65535.0)),
-        D::ImageRgba16(b) => Some(samples(b.as_raw(), n, k, 65535.0)),
+        D::ImageLuma8(b) => Some(channel_values(b.as_raw(), n, k, |s| f32::from(s) / 255.0)),
+        D::ImageLumaA8(b) => Some(channel_values(b.as_raw(), n, k, |s| f32::from(s) / 255.0)),
+        D::ImageRgb8(b) => Some(channel_values(b.as_raw(), n, k, |s| f32::from(s) / 255.0)),
+        D::ImageRgba8(b) => Some(channel_values(b.as_raw(), n, k, |s| f32::from(s) / 255.0)),
+        D::ImageLuma16(b) => Some(channel_values(b.as_raw(), n, k, |s| f32::from(s) / 65535.0)),
+        D::ImageLumaA16(b) => Some(channel_values(b.as_raw(), n, k, |s| f32::from(s) / 65535.0)),
+        D::ImageRgb16(b) => Some(channel_values(b.as_raw(), n, k, |s| f32::from(s) / 65535.0)),
+        D::ImageRgba16(b) => Some(channel_values(b.as_raw(), n, k, |s| f32::from(s) / 65535.0)),
         _ => None,
     };
     let unsupported =
@@ -393,27 +389,31 @@ fn read_tiff(
         .read_image()
         .map_err(unreadable)?;
     let (chosen, mask_at) = pick_channels(path, "the TIFF", names, (channel, mask))?;
-    // Channel `k` of pixels of `n` samples, divided by `max`.
-    fn samples<S: Copy>(raw: &[S], n: usize, k: usize, f: impl Fn(S) -> f32) -> Vec<f32> {
-        raw.chunks_exact(n).map(|p| f(p[k])).collect()
-    }
     let n = names.len();
-    let (read, stored): (Box<dyn Fn(usize) -> Vec<f32>>, Samples) = match &image {
-        R::U8(v) => (Box::new(|k| samples(v, n, k, |s| f32::from(s) / 255.0)), Samples::Fraction(8)),
-        R::U16(v) => (Box::new(|k| samples(v, n, k, |s| f32::from(s) / 65535.0)), Samples::Fraction(16)),
-        R::U32(v) => (
-            Box::new(|k| samples(v, n, k, |s| (f64::from(s) / f64::from(u32::MAX)) as f32)),
-            Samples::Fraction(32),
-        ),
-        R::F16(v) => (Box::new(|k| samples(v, n, k, |s| s.to_f32())), Samples::F16),
-        R::F32(v) => (Box::new(|k| samples(v, n, k, |s| s)), Samples::F32),
-        R::F64(v) => (Box::new(|k| samples(v, n, k, |s| s as f32)), Samples::F32),
+    let stored = match &image {
+        R::U8(_) => Samples::Fraction(8),
+        R::U16(_) => Samples::Fraction(16),
+        R::U32(_) => Samples::Fraction(32),
+        R::F16(_) => Samples::F16,
+        R::F32(_) | R::F64(_) => Samples::F32,
         _ => {
             return Err(Error::invalid(
                 path,
-                format!("a TIFF of signed or 64-bit integers ({color:?}): unsigned integers of 8, 16 or 32 bits, or floats, are read"),
+                format!(
+                    "a TIFF of signed or 64-bit integers ({color:?}): unsigned integers of 8, 16 or 32 bits, or floats, are read"
+                ),
             ))
         }
+    };
+    let read = |k: usize| match &image {
+        R::U8(v) => channel_values(v, n, k, |s| f32::from(s) / 255.0),
+        R::U16(v) => channel_values(v, n, k, |s| f32::from(s) / 65535.0),
+        R::U32(v) => channel_values(v, n, k, |s| (f64::from(s) / f64::from(u32::MAX)) as f32),
+        R::F16(v) => channel_values(v, n, k, |s| s.to_f32()),
+        R::F32(v) => channel_values(v, n, k, |s| s),
+        R::F64(v) => channel_values(v, n, k, |s| s as f32),
+        // Refused above.
+        _ => Vec::new(),
     };
     let values = read(chosen);
     if values.len() as u64 != texels {
@@ -430,6 +430,11 @@ fn read_tiff(
         mask,
         samples: stored,
     })
+}
+
+/// Channel `k` of pixels of `n` samples each, converted by `f`.
+fn channel_values<S: Copy>(raw: &[S], n: usize, k: usize, f: impl Fn(S) -> f32) -> Vec<f32> {
+    raw.chunks_exact(n).map(|p| f(p[k])).collect()
 }
 
 fn read_exr(
