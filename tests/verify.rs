@@ -530,7 +530,10 @@ fn maps_are_told_apart_by_content_and_cropped_exrs_are_placed() {
     let text = dir.join("text.png");
     std::fs::write(&text, "v 0 0 0\n").unwrap();
     let err = MapFile::read(&text, None, None).unwrap_err().to_string();
-    assert!(err.contains("neither an OpenEXR, a PNG nor a TIFF"), "{err}");
+    assert!(
+        err.contains("neither an OpenEXR, a PNG nor a TIFF"),
+        "{err}"
+    );
 
     // A multilayer EXR's channel (Blender's `ViewLayer.Combined.R`) is
     // found without naming it.
