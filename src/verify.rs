@@ -888,9 +888,29 @@ impl Baker {
         v.hint = hint(&reference, file, (reading, &v.read), tol, v.agree);
         if let Some(h) = &v.hint {
             v.failures.push(h.clone());
+        } else if !v.within_bounds && opts.profile != Profile::Exact {
+            // (The exact profile asks for bits, not for a convention.)
+            v.failures
+                .extend(another_projection(&reference, &v.read, tol));
         }
         Ok(v)
     }
+}
+
+/// Where a map out of bounds under every reading still agrees with the
+/// reference to ten times the tolerance (at least `1e-2 D`) on nine texels
+/// in ten: the same surface, measured another way, and what that usually
+/// is. Blender's bake of the bunny along smooth normals agreed on 72% of
+/// the texels within `1e-3 D` and on 98% within `1e-2 D`.
+fn another_projection(reference: &TexelMap, read: &[f32], tol: f64) -> Option<String> {
+    let loose = (10.0 * tol).max(1e-2);
+    let near = share(reference, read, loose);
+    (near >= 0.9).then(|| {
+        format!(
+            "{:.1}% of the compared texels agree within {loose} D, though not within {tol} D: the same surface, measured another way; the usual cause is a baker casting along the low mesh's interpolated (smooth) normals or a cage, where SPEC 5 projects along each low triangle's flat face normal: bake with face normals (flat shading); else the baker's precision (--tolerance)",
+            100.0 * near
+        )
+    })
 }
 
 /// Another reading of the file that agrees far better than `reading`.

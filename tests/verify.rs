@@ -274,6 +274,37 @@ fn blender_map() -> MapFile {
 }
 
 #[test]
+fn a_bake_along_smooth_normals_fails_and_is_named_so() {
+    let baker = bunny_baker();
+    let path = meshes_dir().join("blender-bunny-256-smooth.exr");
+    let smooth = MapFile::read(&path, Some("R"), Some("A")).unwrap();
+    let v = baker
+        .verify(&smooth, &options(&baker, Profile::Ray))
+        .unwrap();
+    assert!(!v.within_bounds && v.hint.is_none());
+    assert!(v.agree < 0.9, "{}", v.agree);
+    let said = v.failures.join("; ");
+    assert!(said.contains("interpolated (smooth) normals"), "{said}");
+    // Not said of a map that is out by more than ten times the tolerance
+    // (the flat bake moved by 0.05 D), nor under the exact profile.
+    let mut moved = blender_map();
+    let d = baker.pair().default_max_dist();
+    moved
+        .values
+        .iter_mut()
+        .for_each(|v| *v += (0.05 * d) as f32);
+    for (file, profile) in [(&moved, Profile::Ray), (&blender_map(), Profile::Exact)] {
+        let v = baker.verify(file, &options(&baker, profile)).unwrap();
+        assert!(!v.within_bounds);
+        assert!(
+            !v.failures.join("; ").contains("smooth"),
+            "{:?}",
+            v.failures
+        );
+    }
+}
+
+#[test]
 fn blenders_16_bit_tiff_is_judged_as_its_exr() {
     let baker = bunny_baker();
     let exr = baker

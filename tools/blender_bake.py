@@ -3,7 +3,7 @@ ray-casting baker to check `dispbake verify` against.
 
     blender -b --factory-startup -P tools/blender_bake.py -- \
         --high HIGH.obj --low LOW.obj --size 256 [--max-dist D] --out map.exr
-        [--format exr|tiff16]
+        [--format exr|tiff16] [--smooth]
 
 Three bakes onto the low mesh (flat shaded, axes as in the files):
 selected-to-active POSITION with cage extrusion D and max ray distance 2D
@@ -29,6 +29,9 @@ ap.add_argument("--size", type=int, default=256)
 ap.add_argument("--max-dist", type=float, default=None)
 ap.add_argument("--out", required=True)
 ap.add_argument("--format", choices=["exr", "tiff16"], default="exr")
+# Most bakers' default: rays along the low mesh's interpolated normals, not
+# SPEC 5's flat face normal (another map; see the README).
+ap.add_argument("--smooth", action="store_true")
 a = ap.parse_args(argv)
 
 bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -46,7 +49,7 @@ low = load(a.low)
 co = np.array([v.co[:] for v in high.data.vertices], dtype=np.float64)
 D = a.max_dist if a.max_dist is not None else 0.02 * float(np.linalg.norm(co.max(0) - co.min(0)))
 for poly in low.data.polygons:
-    poly.use_smooth = False
+    poly.use_smooth = a.smooth
 
 scene = bpy.context.scene
 scene.render.engine = "CYCLES"
