@@ -131,9 +131,9 @@ impl MapFile {
     /// has alpha. Integer samples (a PNG's 8 or 16 bits, a TIFF's 8, 16 or
     /// 32) are read as fractions of their largest value (a palette is read
     /// as the colours it stands for), a TIFF's floats as they are. Which
-    /// format a file is, its first bytes say, not its name. An EXR whose data window is not its display
-    /// window (a cropped file) is read as the display window, with no
-    /// value outside the data window.
+    /// format a file is, its first bytes say, not its name. An EXR whose
+    /// data window is not its display window (a cropped file) is read as
+    /// the display window, with no value outside the data window.
     ///
     /// # Errors
     /// [`Error::Io`] when the file cannot be read, [`Error::Unsupported`]
@@ -384,11 +384,11 @@ fn read_tiff(
     }
     let mut limits = Limits::default();
     limits.decoding_buffer_size = usize::try_from(memory).unwrap_or(usize::MAX);
+    let (chosen, mask_at) = pick_channels(path, "the TIFF", names, (channel, mask))?;
     let image = decoder
         .with_limits(limits)
         .read_image()
         .map_err(unreadable)?;
-    let (chosen, mask_at) = pick_channels(path, "the TIFF", names, (channel, mask))?;
     let n = names.len();
     let stored = match &image {
         R::U8(_) => Samples::Fraction(8),
