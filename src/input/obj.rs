@@ -28,15 +28,18 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     // A plain file needs no normalizing (the fast path refuses the lines
     // that would be rewritten), so the whole text is not scanned first.
     let plain = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let mut mesh = match super::obj_plain::parse(plain) {
-        Some(mesh) => mesh,
+    // Whether the file may have texture coordinates: the plain path knows;
+    // after the careful one, `face_without_uvs` looks.
+    let (mut mesh, has_uvs) = match super::obj_plain::parse(plain) {
+        Some(read) => read,
         None => {
             let (text, first_line) = normalize(text);
-            careful(path, &text, first_line.as_deref())?
+            (careful(path, &text, first_line.as_deref())?, true)
         }
     };
     mesh.source = path.into();
-    if mesh.uvs.is_none() {
+    // Not for a mesh without any (a high mesh's whole text is not scanned).
+    if mesh.uvs.is_none() && has_uvs {
         mesh.uvs_missing = face_without_uvs(plain);
     }
     Ok(mesh)

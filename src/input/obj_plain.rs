@@ -70,14 +70,15 @@ struct Block {
     ahead: [i64; 3],
 }
 
-/// The mesh of a plain OBJ text, or `None` where the careful path must
-/// read it.
-pub(super) fn parse(text: &str) -> Option<Mesh> {
+/// The mesh of a plain OBJ text and whether it has texture coordinates
+/// (`vt` lines), or `None` where the careful path must read it.
+pub(super) fn parse(text: &str) -> Option<(Mesh, bool)> {
     let blocks: Vec<Block> = split_blocks(text)
         .par_iter()
         .map(|b| read_block(b))
         .collect::<Option<_>>()?;
-    assemble(blocks)
+    let has_uvs = blocks.iter().any(|b| !b.uvs.is_empty());
+    Some((assemble(blocks)?, has_uvs))
 }
 
 /// The text cut after newlines into blocks of about [`BLOCK_BYTES`].
@@ -357,7 +358,7 @@ mod tests {
 
     /// The plain path's mesh, which must be there and be `tobj`'s.
     fn same_as_careful(text: &str) {
-        let plain = parse(text).unwrap_or_else(|| panic!("the plain path refused:\n{text}"));
+        let (plain, _) = parse(text).unwrap_or_else(|| panic!("the plain path refused:\n{text}"));
         let careful = super::super::obj::careful(Path::new("t.obj"), text, None).unwrap();
         assert_eq!(plain.positions, careful.positions, "{text}");
         assert_eq!(plain.uvs, careful.uvs, "{text}");
