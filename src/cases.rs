@@ -215,8 +215,9 @@ pub fn read_cases(dir: &Path) -> Result<Vec<CaseEntry>> {
 
 /// Judges another baker's map of every case in `cases_dir` (its manifest
 /// names them): `maps_dir/<name>.exr`, `<name>.png`, `<name>.tif`,
-/// `<name>.tiff`, or `<name>/displacement.exr`, each with its case's `D` and the rest of
-/// `opts`. A case whose map is missing or unreadable gets its error.
+/// `<name>.tiff`, or `<name>/displacement.exr`, each with its case's `D`
+/// and the rest of `opts`. A case whose map is missing or unreadable gets
+/// its error.
 ///
 /// # Errors
 /// When the manifest cannot be read.

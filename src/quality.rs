@@ -30,7 +30,8 @@ impl DisplacementImage {
     ///
     /// # Errors
     /// [`crate::Error::Io`] or [`crate::Error::InvalidInput`] when the file cannot be read,
-    /// is a PNG, has no such channel, or holds a value that is not finite.
+    /// holds integer fractions (a PNG, an integer TIFF), has no such
+    /// channel, or holds a value that is not finite.
     pub fn read_exr(path: &Path) -> Result<DisplacementImage> {
         let map = crate::MapFile::read(path, None, None)?;
         if map.holds_fractions() {

@@ -30,9 +30,10 @@ pub struct Mesh {
     pub uvs: Option<Vec<[f32; 2]>>,
     /// Triangles, counter-clockwise seen from outside.
     pub triangles: Vec<[u32; 3]>,
-    /// Where `uvs` is `None` although the file has texture coordinates:
-    /// the first face or part without them (`line 9: ...`, `mesh 0
-    /// primitive 1 ...`), so that the error for a low mesh can say where.
+    /// Where `uvs` is `None`: the first face or part without them, where
+    /// the reader can name one (`line 9: ...` of an OBJ with `vt` lines,
+    /// `mesh 0 primitive 1 ...`), so that the error for a low mesh can say
+    /// where.
     pub uvs_missing: Option<String>,
 }
 
