@@ -94,11 +94,70 @@ unsafe fn advise(start: *mut u8, bytes: usize) {
     }
 }
 
+/// Blocks from this many bytes on look at the C heap's growth.
+const HEAP_BLOCK_BYTES: usize = 64 << 10;
+
+/// The end of the C heap (`brk`) that [`advise_heap`] has advised so far;
+/// 0 before the first block of the heap it saw.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+static HEAP_ADVISED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Asks for huge pages over the C heap as it grows, from the first block
+/// of [`HEAP_BLOCK_BYTES`] or more in it on, as glibc's own
+/// `glibc.malloc.hugetlb=1` tunable does (which a program cannot set for
+/// itself): glibc keeps blocks below its mmap threshold (raised by the
+/// command line to 32 MiB) in that heap, where 4 KiB pages each cost a
+/// fault. A block above the heap's end was mapped on its own (`advise`
+/// covers those).
+///
+/// # Safety
+/// `block` was just returned by the system allocator, `bytes` long.
+#[inline]
+unsafe fn advise_heap(block: *mut u8, bytes: usize) {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        use std::sync::atomic::Ordering::Relaxed;
+        if bytes < HEAP_BLOCK_BYTES {
+            return;
+        }
+        // SAFETY: `sbrk(0)` only reads the current end of the heap.
+        let end = unsafe { libc::sbrk(0) } as usize;
+        let mut done = HEAP_ADVISED.load(Relaxed);
+        while let Some(from) = heap_to_advise(block as usize, end, done) {
+            match HEAP_ADVISED.compare_exchange_weak(done, end, Relaxed, Relaxed) {
+                Ok(_) => {
+                    // SAFETY: `from..end` lies within the heap's pages;
+                    // MADV_HUGEPAGE changes how pages are backed, never
+                    // their contents.
+                    unsafe {
+                        libc::madvise(from as *mut libc::c_void, end - from, libc::MADV_HUGEPAGE);
+                    }
+                    return;
+                }
+                Err(now) => done = now,
+            }
+        }
+    }
+    #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+    let _ = (block, bytes);
+}
+
+/// Where [`advise_heap`]'s advice for a block at `at` starts, the heap
+/// ending at `end` and advised up to `done` (0: not yet): from the first
+/// heap block's page, then from where the last advice ended (a multiple of
+/// the page size, as the heap's end is); `None` for a block mapped on its
+/// own (above the heap) or a heap advised to its end.
+#[cfg_attr(not(all(target_os = "linux", target_env = "gnu")), allow(dead_code))]
+fn heap_to_advise(at: usize, end: usize, done: usize) -> Option<usize> {
+    (at < end && done < end).then_some(if done == 0 { at & !4095 } else { done })
+}
+
 /// The system allocator, with huge pages asked for every block of
-/// `ADVISE_BYTES` (4 MiB) or more (and for a block grown to that size). A bake
-/// at 2048 allocates over 100 MB that it touches once; in 4 KiB pages the
-/// kernel's page faults took a quarter of the whole process's CPU time on
-/// the benchmark machine, in 2 MiB pages a fifth of that. Install it with
+/// `ADVISE_BYTES` (4 MiB) or more (and for a block grown to that size), and
+/// with glibc, for its heap as it grows (`advise_heap`). A bake at 2048
+/// allocates over 100 MB that it touches once; in 4 KiB pages the kernel's
+/// page faults took a quarter of the whole process's CPU time on the
+/// benchmark machine, in 2 MiB pages a fifth of that. Install it with
 /// `#[global_allocator]`; the contents of memory never change.
 pub struct HugePageAlloc;
 
@@ -111,6 +170,7 @@ unsafe impl GlobalAlloc for HugePageAlloc {
             let p = System.alloc(layout);
             if !p.is_null() {
                 advise(p, layout.size());
+                advise_heap(p, layout.size());
             }
             p
         }
@@ -122,6 +182,7 @@ unsafe impl GlobalAlloc for HugePageAlloc {
             let p = System.alloc_zeroed(layout);
             if !p.is_null() {
                 advise(p, layout.size());
+                advise_heap(p, layout.size());
             }
             p
         }
@@ -138,6 +199,7 @@ unsafe impl GlobalAlloc for HugePageAlloc {
             let p = System.realloc(ptr, layout, new_size);
             if !p.is_null() {
                 advise(p, new_size);
+                advise_heap(p, new_size);
             }
             p
         }
@@ -147,6 +209,21 @@ unsafe impl GlobalAlloc for HugePageAlloc {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_heap_is_advised_from_its_first_block_as_it_grows() {
+        let (heap_end, block) = (0x5000_0000, 0x4000_1234);
+        // The first block: from its page to the heap's end.
+        assert_eq!(heap_to_advise(block, heap_end, 0), Some(0x4000_1000));
+        // Grown since: from where the last advice ended.
+        assert_eq!(
+            heap_to_advise(block, heap_end + 0x10_0000, heap_end),
+            Some(heap_end)
+        );
+        // Nothing new, or a block mapped on its own above the heap.
+        assert_eq!(heap_to_advise(block, heap_end, heap_end), None);
+        assert_eq!(heap_to_advise(0x7f00_0000_0000, heap_end, 0), None);
+    }
 
     #[test]
     fn filled_holds_its_values_small_and_large() {

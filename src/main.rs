@@ -41,12 +41,16 @@ fn main() -> ExitCode {
 }
 
 /// Lets the C allocator keep the memory a stage frees for the next stage
-/// (blocks up to 32 MiB from its heaps, none trimmed back), rather than
+/// (blocks up to 32 MiB from its heap, none trimmed back), rather than
 /// hand it back to the system and fault fresh, zeroed pages in again: on
 /// the benchmark machine each fresh 4 KiB page costs microseconds, and
 /// reading the bunny pair allocates and frees tens of megabytes
-/// (`reports/bench-e2e.md`: load and tree 42 -> 32 ms). Only how memory is
-/// recycled changes; the peak stays the same.
+/// (`reports/bench-e2e.md`: load and tree 42 -> 32 ms). One heap for all
+/// threads (the worker threads' own arenas would fault their own pages),
+/// grown 64 MiB at a time, which [`dispbake::HugePageAlloc`] backs with
+/// huge pages as it grows: the bunny's load 22.6 -> 18.0 ms and the whole
+/// process 132 -> 125 ms (medians of 60 interleaved runs). Only how memory
+/// is recycled changes; the peak stays the same.
 fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only sets glibc's tuning parameters, here before any
@@ -54,7 +58,8 @@ fn keep_freed_memory() {
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
         libc::mallopt(libc::M_TRIM_THRESHOLD, 512 << 20);
-        libc::mallopt(libc::M_TOP_PAD, 16 << 20);
+        libc::mallopt(libc::M_TOP_PAD, 64 << 20);
+        libc::mallopt(libc::M_ARENA_MAX, 1);
     }
 }
 
