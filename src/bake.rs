@@ -145,6 +145,23 @@ pub struct Bake {
     pub warnings: Vec<String>,
 }
 
+impl Bake {
+    /// The map, leaving in its place one of no texels (with the same `D`):
+    /// for a caller done with the per-texel values before it is done with
+    /// the rest, so that their memory (12 bytes a texel) can be freed.
+    pub fn take_map(&mut self) -> TexelMap {
+        let none = TexelMap {
+            width: 0,
+            height: 0,
+            max_dist: self.map.max_dist,
+            owner: Arc::default(),
+            winner: Vec::new(),
+            depth: Vec::new(),
+        };
+        std::mem::replace(&mut self.map, none)
+    }
+}
+
 /// Above this share of low triangles owning no texel, a bake warns.
 pub const WARN_SKIPPED_SHARE: f64 = 0.05;
 
@@ -425,4 +442,24 @@ fn warnings(skips: &LowSkips, low: usize, counts: &TexelCounts) -> Vec<String> {
 /// Milliseconds since `start`.
 pub(crate) fn ms(start: Instant) -> f64 {
     start.elapsed().as_secs_f64() * 1e3
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_taken_map_is_the_bakes_and_leaves_no_texels() {
+        let (high, low) = crate::samples::sphere_pair_sized(16, 8);
+        let baker = Baker::new(Pair::new(&high, &low).unwrap(), TreeKind::Octree);
+        let mut bake = baker.bake(&BakeParams::new(32, 32, 0.1)).unwrap();
+        let whole = bake.map.clone();
+        let map = bake.take_map();
+        assert_eq!(map, whole);
+        let left = &bake.map;
+        assert_eq!((left.width, left.height, left.max_dist), (0, 0, 0.1));
+        assert!(left.winner.is_empty() && left.depth.is_empty() && left.owner.is_empty());
+        // What the report reads stays.
+        assert_eq!(bake.counts.total, 32 * 32);
+    }
 }

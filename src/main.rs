@@ -110,34 +110,44 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         BakeBackend::Gpu => Backend::GPU,
         BakeBackend::GpuExact => Backend::GPU_EXACT,
     };
-    let baked = baker.bake_with_progress(backend, &params, &|n| bar.set_position(n))?;
+    let mut baked = baker.bake_with_progress(backend, &params, &|n| bar.set_position(n))?;
     bar.finish_and_clear();
     for w in &baked.warnings {
         eprintln!("warning: {w}");
     }
 
     let start = Instant::now();
-    let padded = baked.map.padded(args.padding);
+    let map = baked.take_map();
+    let image = map.padded_image(args.padding);
     let padding_ms = ms(start);
+    // Past padding only `--maps` and `--quality` read the map: without
+    // them its values and the baker's owner map (16 bytes a texel) are
+    // freed before the encoders allocate (`reports/bench-e2e.md`).
+    let map = (args.maps || args.quality).then_some(map);
+    if map.is_none() {
+        baker.forget_setup();
+    }
     let encode = Instant::now();
     let mut files = OutputSet::in_folder(&args.out);
     let compression = args.exr_compression.into();
+    let d = params.max_dist;
     dispbake::bake_outputs(
-        &baked.map,
-        &padded,
-        args.maps,
+        &image,
+        d,
+        map.as_ref().filter(|_| args.maps),
         compression,
         &args.out,
         &mut files,
     )?;
     let encode_ms = ms(encode);
-    let quality = if args.quality {
-        let (q, picture) = dispbake::QualityReport::measure(baker.pair(), &baked.map, &padded)?;
-        files.encode(&args.out, "coverage.png", picture)?;
-        eprintln!("{}", q.summary());
-        Some(q)
-    } else {
-        None
+    let quality = match map.as_ref().filter(|_| args.quality) {
+        Some(map) => {
+            let (q, picture) = dispbake::QualityReport::measure(baker.pair(), map, &image.data)?;
+            files.encode(&args.out, "coverage.png", picture)?;
+            eprintln!("{}", q.summary());
+            Some(q)
+        }
+        None => None,
     };
     let mut outputs = files.names();
     outputs.push("report.json".into());

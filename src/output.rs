@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use crate::limits::NONE;
 use crate::map::TexelMap;
 use crate::projection::displacement;
+use crate::quality::DisplacementImage;
 
 impl TexelMap {
     /// The displacement image with `passes` rings of padding: each pass
@@ -53,6 +54,16 @@ impl TexelMap {
         // SAFETY: the bands cover the rows 0..h, each written whole above.
         unsafe { out.set_len(w * h) };
         out
+    }
+
+    /// [`TexelMap::padded`] as an image of the map's size.
+    #[must_use]
+    pub fn padded_image(&self, passes: u32) -> DisplacementImage {
+        DisplacementImage {
+            width: self.width,
+            height: self.height,
+            data: self.padded(passes),
+        }
     }
 
     /// Rows `rows` of the unpadded displacement image into `scratch`, with
@@ -779,10 +790,11 @@ mod tests {
     fn sets_written_as_files_are_added_leave_whole_files_or_nothing() {
         let dir = folder("streamed");
         let map = scattered_map(5, 70, 40);
-        let padded = map.padded(3);
+        let image = map.padded_image(3);
         let mut set = OutputSet::in_folder(&dir);
         set.add("first.txt", b"first".to_vec());
-        bake_outputs(&map, &padded, true, ExrCompression::Rle, &dir, &mut set).unwrap();
+        let (d, rle) = (map.max_dist, ExrCompression::Rle);
+        bake_outputs(&image, d, Some(&map), rle, &dir, &mut set).unwrap();
         let want = [
             "first.txt",
             "displacement.exr",
@@ -797,7 +809,7 @@ mod tests {
         sorted.sort();
         assert_eq!(listing(&dir), sorted);
         assert_eq!(std::fs::read(dir.join("first.txt")).unwrap(), b"first");
-        let exr = encode_exr_with(70, 40, &padded, ExrCompression::Rle).unwrap();
+        let exr = encode_exr_with(70, 40, &image.data, ExrCompression::Rle).unwrap();
         assert_eq!(std::fs::read(dir.join("displacement.exr")).unwrap(), exr);
 
         let mut set = OutputSet::in_folder(&dir);
@@ -1527,21 +1539,23 @@ fn backup_name(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.{}.old", std::process::id()))
 }
 
-/// The outputs of one bake: the padded displacement as EXR (with
-/// `compression`) and PNG16, and with `maps` the owner, winner and hit
-/// maps; encoded in parallel with each other.
+/// The outputs of one bake: the padded displacement image as EXR (with
+/// `compression`) and PNG16 (of `[-D, D]`, `D = max_dist`), and with
+/// `maps` the owner, winner and hit maps of the bake's map; encoded in
+/// parallel with each other. The map is not needed for the displacement
+/// alone, so that a caller may free its per-texel values first.
 ///
 /// # Errors
 /// [`Error::Output`] when an encoder fails.
 pub fn bake_outputs(
-    map: &TexelMap,
-    padded: &[f32],
-    maps: bool,
+    image: &DisplacementImage,
+    max_dist: f64,
+    maps: Option<&TexelMap>,
     compression: ExrCompression,
     dir: &Path,
     set: &mut OutputSet,
 ) -> Result<()> {
-    let (w, h) = (map.width, map.height);
+    let (w, h, padded) = (image.width, image.height, image.data.as_slice());
     type Encode<'a> = Box<dyn FnOnce() -> std::result::Result<Vec<u8>, String> + Send + 'a>;
     let mut jobs: Vec<(&str, Encode<'_>)> = vec![
         (
@@ -1554,12 +1568,12 @@ pub fn bake_outputs(
                 // Each row's samples are made where the row is coded.
                 let row = (w as usize).max(1);
                 encode_png16_rows(w, h, |y, out| {
-                    png16_row(&padded[y * row..(y + 1) * row], map.max_dist, out);
+                    png16_row(&padded[y * row..(y + 1) * row], max_dist, out);
                 })
             }),
         ),
     ];
-    if maps {
+    if let Some(map) = maps {
         jobs.push((
             "owner.exr",
             Box::new(move || encode_exr_u32(w, h, "owner", &map.owner)),

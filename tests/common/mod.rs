@@ -291,10 +291,10 @@ pub const HIGH_OBJ: &str = "v -1 -1 0.1\nv 2 -1 0.1\nv 2 2 0.1\nv -1 2 0.1\nf 1 
 /// Writes a bake's outputs (16 rings of padding, the default EXR
 /// compression) into `dir`, as the command line does.
 pub fn write_outputs(map: &TexelMap, dir: &std::path::Path) {
-    let padded = map.padded(16);
+    let image = map.padded_image(16);
     let mut set = dispbake::OutputSet::new();
     let compression = dispbake::ExrCompression::default();
-    dispbake::bake_outputs(map, &padded, false, compression, dir, &mut set).unwrap();
+    dispbake::bake_outputs(&image, map.max_dist, None, compression, dir, &mut set).unwrap();
     set.write(dir).unwrap();
 }
 
