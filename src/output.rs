@@ -988,8 +988,12 @@ pub fn png16_value(d: f32, max_dist: f64) -> u16 {
     // fraction it leaves are exact.
     #[allow(clippy::manual_clamp)] // `clamp` would keep a NaN
     let x = x.max(0.0).min(65535.0);
-    let t = x as u32;
-    (t + u32::from(x - f64::from(t) >= 0.5)) as u16
+    // SAFETY: `x` is a number in `0..=65535` (a NaN became 0 above), so
+    // the truncation is exact; unchecked (and to `i32`, not `u32`) it is
+    // one vector instruction for four values, where the checked cast
+    // converts one at a time.
+    let t = unsafe { x.to_int_unchecked::<i32>() };
+    (t + i32::from(x - f64::from(t) >= 0.5)) as u16
 }
 
 /// A row of displacements as 16-bit PNG samples, big-endian

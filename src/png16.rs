@@ -76,39 +76,72 @@ const fn canonical_codes() -> [u16; 286] {
 }
 
 /// A string of bits, least significant first, as deflate packs them.
+/// Whole bytes go out as soon as they are made: after each write at most
+/// 7 bits wait in `buffer`, so that a write of up to 56 bits fits in it
+/// with no test for overflow, and the bytes are stored eight at a time
+/// past the end of `bytes` (into room reserved for them) whatever their
+/// count.
 #[derive(Default)]
 struct Bits {
     bytes: Vec<u8>,
     buffer: u64,
-    nbits: u8,
+    nbits: u32,
 }
 
+/// The most bits one [`Bits::write`] takes.
+const WRITE_BITS: u32 = 56;
+
 impl Bits {
+    /// Appends the low `nbits` bits of `bits` (the others 0).
     #[inline(always)]
-    fn write(&mut self, bits: u64, nbits: u8) {
-        debug_assert!(nbits <= 64);
-        self.buffer |= bits.checked_shl(u32::from(self.nbits)).unwrap_or(0);
+    fn write(&mut self, bits: u64, nbits: u32) {
+        debug_assert!(nbits <= WRITE_BITS && (nbits == 64 || bits >> nbits == 0));
+        self.buffer |= bits << self.nbits;
         self.nbits += nbits;
-        if self.nbits >= 64 {
-            self.bytes.extend_from_slice(&self.buffer.to_le_bytes());
-            self.nbits -= 64;
-            self.buffer = bits.checked_shr(u32::from(nbits - self.nbits)).unwrap_or(0);
+        let len = self.bytes.len();
+        self.bytes.reserve(8);
+        // SAFETY: the 8 bytes from `len` are reserved just above; the
+        // first `nbits / 8` of them are whole bytes of the string.
+        unsafe {
+            let end = self.bytes.as_mut_ptr().add(len);
+            end.cast::<u64>().write_unaligned(self.buffer.to_le());
+            self.bytes.set_len(len + (self.nbits / 8) as usize);
         }
+        // At most 63 bits were held: the shift is below 64.
+        self.buffer >>= self.nbits & !7;
+        self.nbits &= 7;
     }
 
     #[inline(always)]
     fn literal(&mut self, b: u8) {
-        self.write(u64::from(CODES[b as usize]), LENGTHS[b as usize]);
+        self.write(u64::from(CODES[b as usize]), u32::from(LENGTHS[b as usize]));
+    }
+
+    /// The bytes `data` as literals, four codes (at most 48 bits) a write.
+    #[inline(always)]
+    fn literals(&mut self, data: &[u8]) {
+        for four in data.chunks(4) {
+            let (mut bits, mut n) = (0u64, 0u32);
+            for &b in four {
+                bits |= u64::from(CODES[b as usize]) << n;
+                n += u32::from(LENGTHS[b as usize]);
+            }
+            self.write(bits, n);
+        }
     }
 
     /// Another string's bits after these.
     fn append(&mut self, other: &Bits) {
-        let mut words = other.bytes.chunks_exact(8);
-        for w in &mut words {
-            self.write(u64::from_le_bytes(w.try_into().unwrap()), 64);
-        }
-        for &b in words.remainder() {
-            self.write(u64::from(b), 8);
+        if self.nbits == 0 {
+            self.bytes.extend_from_slice(&other.bytes);
+        } else {
+            let mut words = other.bytes.chunks_exact(4);
+            for w in &mut words {
+                self.write(u64::from(u32::from_le_bytes(w.try_into().unwrap())), 32);
+            }
+            for &b in words.remainder() {
+                self.write(u64::from(b), 8);
+            }
         }
         if other.nbits > 0 {
             self.write(other.buffer, other.nbits);
@@ -122,18 +155,18 @@ impl Bits {
         self.literal(0);
         run -= 1;
         while run >= 258 {
-            self.write(u64::from(CODES[285]), LENGTHS[285] + 1);
+            self.write(u64::from(CODES[285]), u32::from(LENGTHS[285]) + 1);
             run -= 258;
         }
         if run > 4 {
             let k = LENGTH_BASE.partition_point(|&b| u32::from(b) <= run) - 1;
             let symbol = 257 + k;
-            self.write(u64::from(CODES[symbol]), LENGTHS[symbol]);
+            self.write(u64::from(CODES[symbol]), u32::from(LENGTHS[symbol]));
             let extra = u64::from(run - u32::from(LENGTH_BASE[k]));
-            self.write(extra, LENGTH_EXTRA[k] + 1);
+            self.write(extra, u32::from(LENGTH_EXTRA[k]) + 1);
         } else {
             debug_assert_eq!(CODES[0], 0);
-            self.write(0, run as u8 * LENGTHS[0]);
+            self.write(0, run * u32::from(LENGTHS[0]));
         }
     }
 
@@ -153,45 +186,29 @@ impl Bits {
                 run = 0;
                 if run_extra > 0 {
                     run = word.leading_zeros() / 8;
-                    for &b in &chunk[run_extra as usize..8 - run as usize] {
-                        self.literal(b);
-                    }
+                    self.literals(&chunk[run_extra as usize..8 - run as usize]);
                     continue;
                 }
             }
             let run_start = word.leading_zeros() / 8;
             if run_start > 0 {
-                for &b in &chunk[..8 - run_start as usize] {
-                    self.literal(b);
-                }
+                self.literals(&chunk[..8 - run_start as usize]);
                 run = run_start;
                 continue;
             }
-            for half in [&chunk[..4], &chunk[4..]] {
-                let (mut bits, mut n) = (0u64, 0u8);
-                for &b in half {
-                    bits |= u64::from(CODES[b as usize]) << n;
-                    n += LENGTHS[b as usize];
-                }
-                self.write(bits, n);
-            }
+            self.literals(chunk);
         }
         if run > 0 {
             self.run(run);
         }
-        for &b in chunks.remainder() {
-            self.literal(b);
-        }
+        self.literals(chunks.remainder());
     }
 
     /// Pads the last byte with zeros and returns the bytes.
     fn into_bytes(mut self) -> Vec<u8> {
-        if self.nbits % 8 != 0 {
-            self.write(0, 8 - self.nbits % 8);
+        if self.nbits > 0 {
+            self.bytes.push(self.buffer as u8);
         }
-        let tail = self.buffer.to_le_bytes();
-        self.bytes
-            .extend_from_slice(&tail[..self.nbits as usize / 8]);
         self.bytes
     }
 }
@@ -200,27 +217,38 @@ impl Bits {
 #[inline(always)]
 fn paeth(row: &[u8], prior: &[u8], out: &mut [u8]) {
     const BPP: usize = 2;
-    for i in 0..row.len() {
-        let (a, c) = if i >= BPP {
-            (row[i - BPP], prior[i - BPP])
-        } else {
-            (0, 0)
-        };
-        let b = prior[i];
-        let p = i16::from(a) + i16::from(b) - i16::from(c);
-        let (pa, pb, pc) = (
-            (p - i16::from(a)).abs(),
-            (p - i16::from(b)).abs(),
-            (p - i16::from(c)).abs(),
-        );
-        let predicted = if pa <= pb && pa <= pc {
-            a
-        } else if pb <= pc {
-            b
-        } else {
-            c
-        };
-        out[i] = row[i].wrapping_sub(predicted);
+    let n = row.len().min(BPP);
+    for i in 0..n {
+        out[i] = row[i].wrapping_sub(paeth_predictor(0, prior[i], 0));
+    }
+    if row.len() <= BPP {
+        return;
+    }
+    // The bytes a pixel to the left: no dependence from one byte to the
+    // next, so the rest converts in vectors.
+    let left = row.iter().zip(&prior[..row.len()]);
+    let here = row[BPP..].iter().zip(&prior[BPP..row.len()]);
+    for (o, ((&x, &b), (&a, &c))) in out[BPP..].iter_mut().zip(here.zip(left)) {
+        *o = x.wrapping_sub(paeth_predictor(a, b, c));
+    }
+}
+
+/// The Paeth predictor of a byte from the bytes left `a`, above `b` and
+/// above left `c`.
+#[inline(always)]
+fn paeth_predictor(a: u8, b: u8, c: u8) -> u8 {
+    let p = i16::from(a) + i16::from(b) - i16::from(c);
+    let (pa, pb, pc) = (
+        (p - i16::from(a)).abs(),
+        (p - i16::from(b)).abs(),
+        (p - i16::from(c)).abs(),
+    );
+    if pa <= pb && pa <= pc {
+        a
+    } else if pb <= pc {
+        b
+    } else {
+        c
     }
 }
 
@@ -266,7 +294,7 @@ where
         let rows = BAND_ROWS.min(height - k * BAND_ROWS);
         adler = adler_join(adler, *band_adler, rows * (row + 1));
     }
-    stream.write(u64::from(CODES[256]), LENGTHS[256]);
+    stream.write(u64::from(CODES[256]), u32::from(LENGTHS[256]));
     let mut bytes = stream.into_bytes();
     bytes.extend_from_slice(&adler.to_be_bytes());
     let raw = (row + 1) * height;
