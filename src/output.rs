@@ -1359,8 +1359,9 @@ pub struct OutputSet {
 enum Body {
     /// Held in memory.
     Bytes(Vec<u8>),
-    /// Being written to its temporary name.
-    Writing(std::thread::JoinHandle<std::io::Result<()>>),
+    /// Being written to its temporary name (the file, when written, to be
+    /// synced with the others).
+    Writing(std::thread::JoinHandle<std::io::Result<std::fs::File>>),
 }
 
 impl OutputSet {
@@ -1386,7 +1387,7 @@ impl OutputSet {
         let body = match &self.folder {
             Some(dir) => {
                 let tmp = temp_name(&dir.join(&name));
-                Body::Writing(std::thread::spawn(move || write_synced(&tmp, &bytes)))
+                Body::Writing(std::thread::spawn(move || write_unsynced(&tmp, &bytes)))
             }
             None => Body::Bytes(bytes),
         };
@@ -1444,19 +1445,34 @@ impl OutputSet {
             path: path.into(),
             message: e.to_string(),
         };
-        // The temporary files are written (and synced) in parallel, or
-        // waited for; the first failure in the set's order is the one
-        // reported.
-        let written: Vec<std::io::Result<()>> = std::mem::take(&mut self.files)
+        // The temporary files are written in parallel, or waited for, then
+        // synced together (one journal commit for all where the file
+        // system batches them; the first file's sync no longer waits for
+        // the last to be written); the first failure in the set's order
+        // is the one reported.
+        let written: Vec<std::io::Result<std::fs::File>> = std::mem::take(&mut self.files)
             .into_par_iter()
             .zip(&temps)
             .map(|((_, body), tmp)| match body {
-                Body::Bytes(bytes) => write_synced(tmp, &bytes),
+                Body::Bytes(bytes) => write_unsynced(tmp, &bytes),
                 Body::Writing(thread) => thread
                     .join()
                     .unwrap_or_else(|_| Err(std::io::Error::other("the writing thread failed"))),
             })
             .collect();
+        let written: Vec<std::io::Result<()>> = std::thread::scope(|s| {
+            let syncs: Vec<_> = written
+                .into_iter()
+                .map(|w| s.spawn(move || w?.sync_all()))
+                .collect();
+            syncs
+                .into_iter()
+                .map(|t| {
+                    t.join()
+                        .unwrap_or_else(|_| Err(std::io::Error::other("the syncing thread failed")))
+                })
+                .collect()
+        });
         if let Some((k, Err(e))) = written.iter().enumerate().find(|(_, r)| r.is_err()) {
             clean(&temps);
             return Err(fail(&temps[k], e));
@@ -1527,10 +1543,20 @@ fn replaceable(path: &Path) -> std::result::Result<(), String> {
     }
 }
 
-fn write_synced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+/// Writes `bytes` to a new file at `path` and asks the system to start
+/// writing it to the disk (Linux), without waiting: the set syncs its
+/// files together once all are written.
+fn write_unsynced(path: &Path, bytes: &[u8]) -> std::io::Result<std::fs::File> {
     let mut f = std::fs::File::create(path)?;
     f.write_all(bytes)?;
-    f.sync_all()
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::fd::AsRawFd;
+        // SAFETY: `f` is an open file; SYNC_FILE_RANGE_WRITE only starts
+        // the writeback of its pages (a failure leaves it to the sync).
+        unsafe { libc::sync_file_range(f.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE) };
+    }
+    Ok(f)
 }
 
 /// Where [`OutputSet::write`] keeps an old file while it renames the new
