@@ -145,7 +145,7 @@ def main():
             lines.append(f"| {s} | {stages[s]:.1f} |")
         lines.append(f"| whole process (wall) | {med:.1f} |")
     lines.append("")
-    lines.append("`output` is padding plus encoding; each file is written to its temporary name (and synced) by a thread of its own as soon as it is encoded, so `encode` holds part of the writing; the rest (the report, the renames) is in the wall time only.")
+    lines.append("`output` is padding plus encoding; each file is written to its temporary name by a thread of its own as soon as it is encoded, so `encode` holds part of the writing; the rest (the report, syncing the files together, the renames, removing the set they replace) is in the wall time only.")
     if blender:
         bmed = statistics.median(blender)
         lines += ["", f"Blender 3.4's whole process on the same pair and machine (`tools/blender_bake.py`, the same size, median of {len(blender)} runs): **{bmed:.0f} ms**, {bmed / med:.1f} times dispbake's."]

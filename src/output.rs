@@ -1344,8 +1344,9 @@ pub fn json_bytes(path: &Path, value: &impl serde::Serialize) -> Result<Vec<u8>>
 /// old set back and leaves no temporary file.
 ///
 /// A set made [`OutputSet::in_folder`] starts each temporary file (written
-/// and synced by a thread of its own) as the file is added, so that the
-/// disk works while the program encodes the rest; one made
+/// by a thread of its own, its writeback begun) as the file is added, so
+/// that the disk works while the program encodes the rest, and syncs them
+/// all together before the renames; one made
 /// [`OutputSet::new`] keeps its files in memory until
 /// [`OutputSet::write`].
 #[derive(Debug, Default)]
