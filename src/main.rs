@@ -118,15 +118,17 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
 
     let start = Instant::now();
     let map = baked.take_map();
-    let image = map.padded_image(args.padding);
-    let padding_ms = ms(start);
     // Past padding only `--maps` and `--quality` read the map: without
-    // them its values and the baker's owner map (16 bytes a texel) are
-    // freed before the encoders allocate (`reports/bench-e2e.md`).
-    let map = (args.maps || args.quality).then_some(map);
-    if map.is_none() {
+    // them the image is padded in the memory of its winners, and its
+    // depths and the baker's owner map (12 bytes a texel) are freed
+    // before the encoders allocate (`reports/bench-e2e.md`).
+    let (image, map) = if args.maps || args.quality {
+        (map.padded_image(args.padding), Some(map))
+    } else {
         baker.forget_setup();
-    }
+        (map.into_padded(args.padding), None)
+    };
+    let padding_ms = ms(start);
     let encode = Instant::now();
     let mut files = OutputSet::in_folder(&args.out);
     let compression = args.exr_compression.into();

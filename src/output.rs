@@ -3,6 +3,7 @@
 //! interrupted or failed run leaves the previous set as it was.
 
 use std::io::Write;
+use std::mem::MaybeUninit;
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
@@ -27,21 +28,71 @@ impl TexelMap {
     /// to stay in cache (about 3 MB at 2048), in buffers each thread reuses.
     #[must_use]
     pub fn padded(&self, passes: u32) -> Vec<f32> {
-        let (w, h) = (self.width as usize, self.height as usize);
-        if passes == 0 || w == 0 || h == 0 {
+        let n = self.winner.len();
+        if passes == 0 || self.width == 0 || self.height == 0 {
             return self.displacement_f32();
         }
+        // Not cleared first: every row is written once, by its band.
+        let mut out: Vec<f32> = Vec::with_capacity(n);
+        self.pad_bands(
+            passes,
+            Some(&self.winner),
+            &mut out.spare_capacity_mut()[..n],
+        );
+        // SAFETY: the bands cover every row, each written whole.
+        unsafe { out.set_len(n) };
+        out
+    }
+
+    /// [`TexelMap::padded_image`] made in the memory of the map's winners,
+    /// which padding does not read here: a texel is filled where its depth
+    /// is a number, as it is exactly where it has a winner in a map that a
+    /// backend made. One image's worth of fresh memory less (16 MiB at
+    /// 2048), for a caller done with the map.
+    #[must_use]
+    pub fn into_padded(mut self, passes: u32) -> DisplacementImage {
+        let winner = std::mem::take(&mut self.winner);
+        let mut winner = std::mem::ManuallyDrop::new(winner);
+        let (ptr, len, cap) = (winner.as_mut_ptr(), winner.len(), winner.capacity());
+        // SAFETY: the allocation of a `Vec<u32>`, handed over whole: `f32`
+        // has `u32`'s size and alignment, and every bit pattern is an `f32`.
+        let mut out = unsafe { Vec::from_raw_parts(ptr.cast::<f32>(), len, cap) };
+        if passes == 0 || self.width == 0 || self.height == 0 {
+            let max_dist = self.max_dist;
+            out.par_iter_mut().zip(&self.depth).for_each(|(o, &z)| {
+                *o = if z.is_nan() {
+                    0.0
+                } else {
+                    displacement(z, max_dist) as f32
+                };
+            });
+        } else {
+            // SAFETY: `MaybeUninit<f32>` has the layout of `f32`; what the
+            // bands write over is initialized already.
+            let view =
+                unsafe { &mut *(out.as_mut_slice() as *mut [f32] as *mut [MaybeUninit<f32>]) };
+            self.pad_bands(passes, None, view);
+        }
+        DisplacementImage {
+            width: self.width,
+            height: self.height,
+            data: out,
+        }
+    }
+
+    /// The padded image into `out` (the map's size), in bands in parallel;
+    /// a texel is filled where `winner` has one, else (without it) where
+    /// its depth is a number.
+    fn pad_bands(&self, passes: u32, winner: Option<&[u32]>, out: &mut [MaybeUninit<f32>]) {
+        let (w, h) = (self.width as usize, self.height as usize);
         let halo = (passes as usize).min(h);
         let band = (4 * halo).max(PAD_BAND_ROWS);
-        // Not cleared first: every row is written once, by its band.
-        let mut out: Vec<f32> = Vec::with_capacity(w * h);
-        out.spare_capacity_mut()[..w * h]
-            .par_chunks_mut(band * w)
-            .enumerate()
-            .for_each_init(Scratch::default, |scratch, (b, out)| {
+        out.par_chunks_mut(band * w).enumerate().for_each_init(
+            Scratch::default,
+            |scratch, (b, out)| {
                 let (y0, y1) = (b * band, (b * band + band).min(h));
                 let (l0, l1) = (y0.saturating_sub(halo), (y1 + halo).min(h));
-                self.band_into(scratch, l0..l1);
+                self.band_into(scratch, l0..l1, winner);
                 scratch.pad(passes);
                 let stride = w + 2;
                 for (k, row) in out.chunks_mut(w).enumerate() {
@@ -50,10 +101,8 @@ impl TexelMap {
                         o.write(v);
                     }
                 }
-            });
-        // SAFETY: the bands cover the rows 0..h, each written whole above.
-        unsafe { out.set_len(w * h) };
-        out
+            },
+        );
     }
 
     /// [`TexelMap::padded`] as an image of the map's size.
@@ -70,7 +119,12 @@ impl TexelMap {
     /// a border of one unfilled, never empty texel all round, so that every
     /// texel of the copy has its eight neighbours; and which of its texels
     /// are filled (hit) and empty (unowned).
-    fn band_into(&self, scratch: &mut Scratch, rows: std::ops::Range<usize>) {
+    fn band_into(
+        &self,
+        scratch: &mut Scratch,
+        rows: std::ops::Range<usize>,
+        winner: Option<&[u32]>,
+    ) {
         let w = self.width as usize;
         let stride = w + 2;
         let words = stride / 64 + 2;
@@ -104,7 +158,7 @@ impl TexelMap {
             (vals[0], vals[w + 1], hit[0], hit[w + 1]) = (0.0, 0.0, 0, 0);
             band_row(
                 Row {
-                    winner: &self.winner[span.clone()],
+                    winner: winner.map(|winner| &winner[span.clone()]),
                     owner: &self.owner[span.clone()],
                     depth: &self.depth[span],
                     max_dist,
@@ -126,7 +180,8 @@ impl TexelMap {
 /// One row of a map, as [`TexelMap::band_into`] reads it.
 #[derive(Clone, Copy)]
 struct Row<'a> {
-    winner: &'a [u32],
+    /// Where it is not given, a texel is filled where its depth is a number.
+    winner: Option<&'a [u32]>,
     owner: &'a [u32],
     depth: &'a [f64],
     max_dist: f64,
@@ -153,15 +208,26 @@ unsafe fn band_row_avx2(row: Row<'_>, vals: &mut [f32], hit: &mut [u8], empty: &
 #[inline(always)]
 fn band_row_with(row: Row<'_>, vals: &mut [f32], hit: &mut [u8], empty: &mut [u8]) {
     let n = vals.len();
-    let (winner, owner, depth) = (&row.winner[..n], &row.owner[..n], &row.depth[..n]);
+    let (owner, depth) = (&row.owner[..n], &row.depth[..n]);
     let (hit, empty) = (&mut hit[..n], &mut empty[..n]);
-    for x in 0..n {
-        // Masks, not branches: hits and misses interleave.
-        let filled = winner[x] != NONE;
+    // Masks, not branches: hits and misses interleave.
+    let mut texel = |x: usize, filled: bool| {
         let d = displacement(depth[x], row.max_dist) as f32;
         vals[x] = f32::from_bits(d.to_bits() & u32::from(filled).wrapping_neg());
         hit[x] = u8::from(filled);
         empty[x] = u8::from(!filled & (owner[x] == NONE));
+    };
+    match row.winner {
+        Some(winner) => {
+            for (x, &h) in winner[..n].iter().enumerate() {
+                texel(x, h != NONE);
+            }
+        }
+        None => {
+            for (x, &z) in depth.iter().enumerate() {
+                texel(x, !z.is_nan());
+            }
+        }
     }
 }
 
@@ -945,6 +1011,24 @@ mod tests {
                 }
                 let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&got), bits(&want), "{len} texels from {start}");
+            }
+        }
+    }
+
+    /// Padding in the winners' memory, reading filled texels off the
+    /// depths, is the padding of the map, bit for bit (a map's depth is a
+    /// number exactly where it has a winner).
+    #[test]
+    fn padding_a_map_in_its_own_memory_is_its_padding() {
+        for seed in 0..12u64 {
+            let (w, h) = (1 + (seed * 37 % 70) as u32, 1 + (seed * 53 % 40) as u32);
+            let m = scattered_map(200 + seed, w, h);
+            for passes in [0, 1, 3, 16] {
+                let want = m.padded(passes);
+                let got = m.clone().into_padded(passes);
+                assert_eq!((got.width, got.height), (w, h));
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got.data), bits(&want), "{w}x{h}, {passes} passes");
             }
         }
     }
