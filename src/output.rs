@@ -52,6 +52,10 @@ impl TexelMap {
     #[must_use]
     pub fn into_padded(mut self, passes: u32) -> DisplacementImage {
         let winner = std::mem::take(&mut self.winner);
+        debug_assert!(winner
+            .iter()
+            .zip(&self.depth)
+            .all(|(&h, z)| (h == NONE) == z.is_nan()));
         let mut winner = std::mem::ManuallyDrop::new(winner);
         let (ptr, len, cap) = (winner.as_mut_ptr(), winner.len(), winner.capacity());
         // SAFETY: the allocation of a `Vec<u32>`, handed over whole: `f32`
