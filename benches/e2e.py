@@ -14,7 +14,6 @@ The pair is the bunny of tests/data (69451 / 1698), default padding.
 import argparse
 import json
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -52,14 +51,20 @@ def commit(report):
 
 
 def run_once(size, out, binary=BIN):
+    """Wall time (ms), the stage times of report.json and the process's
+    peak resident set (MiB)."""
     start = time.perf_counter()
-    p = subprocess.run([binary, "bake", "--high", HIGH, "--low", LOW, "--size", str(size),
-                        "--out", out], capture_output=True, text=True)
+    p = subprocess.Popen([binary, "bake", "--high", HIGH, "--low", LOW, "--size", str(size),
+                          "--out", out], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         text=True)
+    stderr = p.stderr.read()
+    _, status, usage = os.wait4(p.pid, 0)
     wall = (time.perf_counter() - start) * 1e3
+    p.returncode = os.waitstatus_to_exitcode(status)
     if p.returncode != 0:
-        sys.exit(f"dispbake failed: {p.stderr}")
+        sys.exit(f"dispbake failed: {stderr}")
     with open(os.path.join(out, "report.json")) as f:
-        return wall, json.load(f)["timings_ms"]
+        return wall, json.load(f)["timings_ms"], usage.ru_maxrss / 1024
 
 
 def base_label(path):
@@ -101,15 +106,14 @@ def main():
             runs.append(run_once(a.size, out))
             if a.baseline:
                 base_runs.append(run_once(a.size, out, a.baseline))
-        walls = [w for w, _ in runs]
-        stages = {s: statistics.median(t.get(s, 0.0) for _, t in runs) for s in STAGES}
+        walls = [w for w, _, _ in runs]
+        stages = {s: statistics.median(t.get(s, 0.0) for _, t, _ in runs) for s in STAGES}
+        peak = max(m for _, _, m in runs)
         base = None
         if base_runs:
-            base = ([w for w, _ in base_runs],
-                    {s: statistics.median(t.get(s, 0.0) for _, t in base_runs) for s in STAGES})
-        # The largest peak resident set of any run so far (KiB), before
-        # Blender's runs join the children (with a baseline, of both).
-        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+            base = ([w for w, _, _ in base_runs],
+                    {s: statistics.median(t.get(s, 0.0) for _, t, _ in base_runs) for s in STAGES},
+                    max(m for _, _, m in base_runs))
         blender = None
         if a.blender:
             blender_once(min(a.size, 256), tmp)
@@ -123,14 +127,14 @@ def main():
         f"- Machine: {machine()}",
         f"- Pair: the bunny of `tests/data` (69451 / 1698 triangles), {a.size}x{a.size}, default padding (16 rings), default outputs (EXR RLE, PNG16, JSON).",
         f"- Wall time of the process, median of {a.runs} runs after a warm-up: **{med:.0f} ms** (min {min(walls):.0f}, max {max(walls):.0f}).",
-        f"- Peak resident set, the largest of the runs{' (of both binaries)' if base else ''}: **{peak:.0f} MiB**.",
+        f"- Peak resident set, the largest of the runs: **{peak:.0f} MiB**.",
         "",
     ]
     if base:
-        bwalls, bstages = base
+        bwalls, bstages, bpeak = base
         bmed0 = statistics.median(bwalls)
         lines += [
-            f"- Baseline: `{base_label(a.baseline)}`, its runs interleaved with these: median **{bmed0:.0f} ms** (min {min(bwalls):.0f}, max {max(bwalls):.0f}); this commit takes **{med / bmed0:.2f}** of its time.",
+            f"- Baseline: `{base_label(a.baseline)}`, its runs interleaved with these: median **{bmed0:.0f} ms** (min {min(bwalls):.0f}, max {max(bwalls):.0f}); this commit takes **{med / bmed0:.2f}** of its time. Its peak resident set: {bpeak:.0f} MiB.",
             "",
             "| stage (report.json `timings_ms`, medians) | baseline ms | ms | ratio |",
             "| --- | --- | --- | --- |",
