@@ -95,7 +95,7 @@ impl Bits {
     /// Appends the low `nbits` bits of `bits` (the others 0).
     #[inline(always)]
     fn write(&mut self, bits: u64, nbits: u32) {
-        debug_assert!(nbits <= WRITE_BITS && (nbits == 64 || bits >> nbits == 0));
+        debug_assert!(nbits <= WRITE_BITS && bits >> nbits == 0);
         self.buffer |= bits << self.nbits;
         self.nbits += nbits;
         let len = self.bytes.len();

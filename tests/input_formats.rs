@@ -597,3 +597,28 @@ fn gltf_strips_and_fans_read_as_the_specification_says() {
     let e = message(as_mode(1));
     assert!(e.contains("no triangles"), "{e}");
 }
+
+/// The meshes of a pair are read side by side; where both fail, the high
+/// mesh's error is the one given, as when they were read in turn.
+#[test]
+fn a_pair_that_fails_twice_names_the_high_mesh() {
+    let dir = std::env::temp_dir().join(format!("dispbake-pair-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (high, low) = (dir.join("high.obj"), dir.join("low.obj"));
+    std::fs::write(&high, "v 0 0 0\nf 1 2 3\n").unwrap();
+    std::fs::write(&low, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    for _ in 0..20 {
+        let e = Pair::load(&high, &dir.join("missing.obj"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("high.obj"), "{e}");
+        let e = Pair::load(&dir.join("missing.obj"), &low)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing.obj"), "{e}");
+    }
+    // The low mesh's own error where the high mesh reads.
+    let e = Pair::load(Path::new("tests/data/stanford-bunny.obj"), &low).unwrap_err();
+    assert!(e.to_string().contains("no UVs"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -430,12 +430,14 @@ impl Pair {
         })
     }
 
-    /// Reads both meshes and validates the pair.
+    /// Reads both meshes (side by side) and validates the pair.
     ///
     /// # Errors
-    /// As [`Mesh::load`] and [`Pair::new`].
+    /// As [`Mesh::load`] (the high mesh's error first, where both fail) and
+    /// [`Pair::new`].
     pub fn load(high: &Path, low: &Path) -> Result<Pair> {
-        Pair::new(&Mesh::load(high)?, &Mesh::load(low)?)
+        let (high, low) = rayon::join(|| Mesh::load(high), || Mesh::load(low));
+        Pair::new(&high?, &low?)
     }
 
     /// The default `D` (SPEC 1): 2% of the high mesh's bounding-box diagonal.
