@@ -75,10 +75,7 @@ fn run_length(d: &[u8], start: usize, limit: usize) -> usize {
     let mut k = start;
     while k + 16 <= limit {
         let w: &[u8; 16] = d[k..k + 16].try_into().unwrap();
-        let mut differ = 0u32;
-        for (j, &c) in w.iter().enumerate() {
-            differ |= u32::from(c != b) << j;
-        }
+        let differ = !equal_to(w, b) & 0xffff;
         if differ != 0 {
             return k - start + differ.trailing_zeros() as usize;
         }
@@ -96,10 +93,7 @@ fn run_start(d: &[u8], from: usize, stop: usize) -> usize {
     let mut k = from;
     while k + 16 <= last {
         let w: &[u8; 18] = d[k..k + 18].try_into().unwrap();
-        let mut mask = 0u32;
-        for j in 0..16 {
-            mask |= u32::from((w[j] == w[j + 1]) & (w[j + 1] == w[j + 2])) << j;
-        }
+        let mask = threes(w);
         if mask != 0 {
             return k + mask.trailing_zeros() as usize;
         }
@@ -108,6 +102,55 @@ fn run_start(d: &[u8], from: usize, stop: usize) -> usize {
     (k..last)
         .find(|&k| d[k] == d[k + 1] && d[k + 1] == d[k + 2])
         .unwrap_or(stop)
+}
+
+/// Bit `j` set where `w[j] == b`.
+#[inline(always)]
+fn equal_to(w: &[u8; 16], b: u8) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of every x86-64; the load reads `w`'s 16
+        // bytes, unaligned.
+        unsafe {
+            let v = _mm_loadu_si128(w.as_ptr().cast());
+            _mm_movemask_epi8(_mm_cmpeq_epi8(v, _mm_set1_epi8(b as i8))) as u32
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let mut mask = 0u32;
+        for (j, &c) in w.iter().enumerate() {
+            mask |= u32::from(c == b) << j;
+        }
+        mask
+    }
+}
+
+/// Bit `j` set where `w[j]`, `w[j + 1]` and `w[j + 2]` are equal.
+#[inline(always)]
+fn threes(w: &[u8; 18]) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of every x86-64; the loads read 16 bytes
+        // each from offsets 0, 1 and 2 of `w`'s 18.
+        unsafe {
+            let x = _mm_loadu_si128(w.as_ptr().cast());
+            let y = _mm_loadu_si128(w.as_ptr().add(1).cast());
+            let z = _mm_loadu_si128(w.as_ptr().add(2).cast());
+            let both = _mm_and_si128(_mm_cmpeq_epi8(x, y), _mm_cmpeq_epi8(y, z));
+            _mm_movemask_epi8(both) as u32
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let mut mask = 0u32;
+        for j in 0..16 {
+            mask |= u32::from((w[j] == w[j + 1]) & (w[j + 1] == w[j + 2])) << j;
+        }
+        mask
+    }
 }
 
 #[cfg(test)]
@@ -148,6 +191,23 @@ mod tests {
             }
         }
         compressed_le
+    }
+
+    /// The vector masks are the byte-by-byte comparisons.
+    #[test]
+    fn masks_are_the_bytewise_comparisons() {
+        let mut rng = crate::samples::Rng::new(3);
+        for _ in 0..20_000 {
+            let alphabet = 1 + rng.next_u64() % 4;
+            let w: [u8; 18] = std::array::from_fn(|_| (rng.next_u64() % alphabet) as u8 * 85);
+            let (head, b) = (<&[u8; 16]>::try_from(&w[..16]).unwrap(), w[0]);
+            let equal: u32 = (0..16).map(|j| u32::from(w[j] == b) << j).sum();
+            let threes: u32 = (0..16)
+                .map(|j| u32::from(w[j] == w[j + 1] && w[j + 1] == w[j + 2]) << j)
+                .sum();
+            assert_eq!(equal_to(head, b), equal, "{w:?}");
+            assert_eq!(super::threes(&w), threes, "{w:?}");
+        }
     }
 
     #[test]
