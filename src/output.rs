@@ -61,16 +61,9 @@ impl TexelMap {
         // SAFETY: the allocation of a `Vec<u32>`, handed over whole: `f32`
         // has `u32`'s size and alignment, and every bit pattern is an `f32`.
         let mut out = unsafe { Vec::from_raw_parts(ptr.cast::<f32>(), len, cap) };
-        if passes == 0 || self.width == 0 || self.height == 0 {
-            let max_dist = self.max_dist;
-            out.par_iter_mut().zip(&self.depth).for_each(|(o, &z)| {
-                *o = if z.is_nan() {
-                    0.0
-                } else {
-                    displacement(z, max_dist) as f32
-                };
-            });
-        } else {
+        // Zero passes too go through the bands (the copy into them is the
+        // unpadded image); an empty map has no band.
+        if !out.is_empty() {
             // SAFETY: `MaybeUninit<f32>` has the layout of `f32`; what the
             // bands write over is initialized already.
             let view =
