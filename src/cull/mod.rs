@@ -67,6 +67,32 @@ pub(crate) type PlaneMask = u8;
 #[derive(Clone, Debug)]
 pub struct Prism {
     planes: Vec<Plane>,
+    /// The planes again, a lane each, for [`Prism::straddled_avx2`].
+    lanes: Lanes,
+}
+
+/// A prism's planes as arrays of their terms, plane `k` in lane `k`; the
+/// lanes beyond the last plane are zeros (and never asked about).
+#[derive(Clone, Debug, Default)]
+struct Lanes {
+    g: [[f64; 8]; 3],
+    g_abs: [[f64; 8]; 3],
+    g0: [f64; 8],
+    margin: [f64; 8],
+}
+
+impl Lanes {
+    fn new(planes: &[Plane]) -> Lanes {
+        let mut l = Lanes::default();
+        for (k, p) in planes.iter().enumerate() {
+            for a in 0..3 {
+                l.g[a][k] = p.g[a];
+                l.g_abs[a][k] = p.g_abs[a];
+            }
+            (l.g0[k], l.margin[k]) = (p.g0, p.margin);
+        }
+        l
+    }
 }
 
 impl Prism {
@@ -113,7 +139,8 @@ impl Prism {
         let np0 = lp.n.dot(lp.p0);
         planes.push(Plane::new(-lp.n, max_dist + np0, m));
         planes.push(Plane::new(lp.n, max_dist - np0, m));
-        Prism { planes }
+        let lanes = Lanes::new(&planes);
+        Prism { planes, lanes }
     }
 
     /// Classifies the box of centre `c` and half extent `h`.
@@ -167,6 +194,44 @@ impl Prism {
             }
         }
         Some(out)
+    }
+
+    /// [`Prism::straddled`] for every plane at once, four a vector: the
+    /// same products and sums for each plane, so the same answers, without
+    /// a branch a plane.
+    ///
+    /// # Safety
+    /// The processor has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(crate) unsafe fn straddled_avx2(
+        &self,
+        c: [f64; 3],
+        h: [f64; 3],
+        mask: PlaneMask,
+    ) -> Option<PlaneMask> {
+        use std::arch::x86_64::*;
+        let l = &self.lanes;
+        let (mut outside, mut straddled) = (0, 0);
+        for half in [0, 4] {
+            // SAFETY: each array holds eight lanes.
+            let at = |a: &[f64; 8]| unsafe { _mm256_loadu_pd(a.as_ptr().add(half)) };
+            // `(gx x + gy y) + gz z`: `DVec3::dot`'s order.
+            let dot = |g: &[[f64; 8]; 3], v: [f64; 3]| {
+                let t = |a: usize| _mm256_mul_pd(at(&g[a]), _mm256_set1_pd(v[a]));
+                _mm256_add_pd(_mm256_add_pd(t(0), t(1)), t(2))
+            };
+            let mid = _mm256_add_pd(dot(&l.g, c), at(&l.g0));
+            let reach = dot(&l.g_abs, h);
+            let margin = at(&l.margin);
+            let minus = _mm256_sub_pd(_mm256_setzero_pd(), margin);
+            let out = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_add_pd(mid, reach), minus);
+            let cut = _mm256_cmp_pd::<_CMP_LT_OQ>(_mm256_sub_pd(mid, reach), margin);
+            outside |= (_mm256_movemask_pd(out) as u8) << half;
+            straddled |= (_mm256_movemask_pd(cut) as u8) << half;
+        }
+        (outside & mask == 0).then_some(straddled & mask)
     }
 
     /// [`Prism::may_touch_within`] for the `len` (at most 32) triangles

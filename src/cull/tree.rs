@@ -156,7 +156,30 @@ impl Tree {
     /// Calls `f(t)` for the tree-order position `t` of every triangle
     /// [`Tree::query`] hands out.
     #[inline(always)]
-    fn walk(&self, prism: &Prism, mut f: impl FnMut(usize)) {
+    fn walk(&self, prism: &Prism, f: impl FnMut(usize)) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2.
+            return unsafe { self.walk_avx2(prism, f) };
+        }
+        self.walk_with::<false>(prism, f);
+    }
+
+    /// [`Tree::walk`] with each node's planes tested in vectors
+    /// ([`Prism::straddled_avx2`]).
+    ///
+    /// # Safety
+    /// The processor has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn walk_avx2(&self, prism: &Prism, f: impl FnMut(usize)) {
+        self.walk_with::<true>(prism, f);
+    }
+
+    /// [`Tree::walk`], testing nodes with [`Prism::straddled_avx2`] where
+    /// `AVX2` (the caller's promise that the processor has it).
+    #[inline(always)]
+    fn walk_with<const AVX2: bool>(&self, prism: &Prism, mut f: impl FnMut(usize)) {
         if self.nodes.is_empty() {
             return;
         }
@@ -166,7 +189,16 @@ impl Tree {
         stack.push((0u32, prism.all_planes()));
         while let Some((n, mask)) = stack.pop() {
             let node = &self.nodes[n as usize];
-            match prism.straddled(node.centre, node.half, mask) {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `AVX2` only where the processor has it (the callers).
+            let side = if AVX2 {
+                unsafe { prism.straddled_avx2(node.centre, node.half, mask) }
+            } else {
+                prism.straddled(node.centre, node.half, mask)
+            };
+            #[cfg(not(target_arch = "x86_64"))]
+            let side = prism.straddled(node.centre, node.half, mask);
+            match side {
                 None => {}
                 Some(0) => node.run().for_each(&mut f),
                 Some(mask) if node.is_leaf() => {
@@ -395,6 +427,59 @@ mod tests {
             }
         }
         out
+    }
+
+    /// The node test in vectors answers as the plain one, for every node
+    /// of both trees and every set of planes, for boxes of every size
+    /// down to points on the triangles' corners; and the walks built on
+    /// each hand out the same triangles. (Where the processor lacks AVX2,
+    /// the vector test is never used, and there is nothing to compare.)
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn node_tests_in_vectors_are_the_plain_ones() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let (high, low) = samples::random_pair(11, 30, 2000);
+        let pair = crate::Pair::new(&high, &low).unwrap();
+        let (mut outside, mut straddled) = (0, 0);
+        for kind in [TreeKind::Octree, TreeKind::Bvh] {
+            let tree = Tree::build(&pair.high, kind).unwrap();
+            for (i, tri) in pair.low.iter().enumerate() {
+                let Ok(lp) = crate::projection::LowProjection::new(tri, 128, 128) else {
+                    continue;
+                };
+                let d = pair.default_max_dist() * [0.05, 1.0, 20.0][i % 3];
+                let prism = Prism::new(&lp, d, pair.high.coordinate_bound());
+                let points = tree
+                    .tris
+                    .iter()
+                    .flatten()
+                    .map(|p| (p.map(f64::from), [0.0; 3]));
+                let boxes = tree.nodes.iter().map(|n| (n.centre, n.half));
+                for (c, h) in boxes.chain(points.step_by(7)) {
+                    for mask in 0..=prism.all_planes() {
+                        let want = prism.straddled(c, h, mask);
+                        // SAFETY: the processor has AVX2 (tested above).
+                        let got = unsafe { prism.straddled_avx2(c, h, mask) };
+                        assert_eq!(
+                            got, want,
+                            "{kind:?}, low {i}, box {c:?} {h:?}, planes {mask:b}"
+                        );
+                        outside += usize::from(want.is_none());
+                        straddled += usize::from(want.is_some_and(|m| m != 0));
+                    }
+                }
+                let (mut plain, mut vector) = (Vec::new(), Vec::new());
+                tree.walk_with::<false>(&prism, |t| plain.push(t));
+                tree.walk(&prism, |t| vector.push(t));
+                assert_eq!(plain, vector, "{kind:?}, low {i}");
+            }
+        }
+        assert!(
+            outside > 10_000 && straddled > 10_000,
+            "{outside} {straddled}"
+        );
     }
 
     #[test]
