@@ -26,16 +26,18 @@ fn bench(c: &mut Criterion) {
         let baker = Baker::new(Arc::new(pair), TreeKind::Octree);
         for size in [512u32, 2048] {
             let params = BakeParams::new(size, size, d);
+            // Each bake writes into the map of the bake before, as the
+            // table's cells do (`Baker::recycle`).
             g.bench_function(format!("bake_{size}"), |b| {
                 b.iter(|| {
                     baker.forget_setup();
-                    baker.bake(&params).unwrap()
+                    baker.recycle(baker.bake(&params).unwrap().map);
                 })
             });
             let params = BakeParams::new(size, size, 0.5 * d);
             drop(baker.low_setup(size, size));
             g.bench_function(format!("rebake_{size}"), |b| {
-                b.iter(|| baker.bake(&params).unwrap())
+                b.iter(|| baker.recycle(baker.bake(&params).unwrap().map))
             });
         }
         g.finish();

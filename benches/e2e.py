@@ -102,9 +102,13 @@ def main():
         runs, base_runs = [], []
         if a.baseline:
             run_once(a.size, out, a.baseline)
-        for _ in range(a.runs):
+        for i in range(a.runs):
+            # Each binary goes first in every other pair of runs: the
+            # first of two runs in a row is the slower on this machine.
+            if a.baseline and i % 2:
+                base_runs.append(run_once(a.size, out, a.baseline))
             runs.append(run_once(a.size, out))
-            if a.baseline:
+            if a.baseline and not i % 2:
                 base_runs.append(run_once(a.size, out, a.baseline))
         walls = [w for w, _, _ in runs]
         stages = {s: statistics.median(t.get(s, 0.0) for _, t, _ in runs) for s in STAGES}
@@ -134,7 +138,7 @@ def main():
         bwalls, bstages, bpeak = base
         bmed0 = statistics.median(bwalls)
         lines += [
-            f"- Baseline: `{base_label(a.baseline)}`, its runs interleaved with these: median **{bmed0:.0f} ms** (min {min(bwalls):.0f}, max {max(bwalls):.0f}); this commit takes **{med / bmed0:.2f}** of its time. Its peak resident set: {bpeak:.0f} MiB.",
+            f"- Baseline: `{base_label(a.baseline)}`, its runs interleaved with these (each going first in every other pair): median **{bmed0:.0f} ms** (min {min(bwalls):.0f}, max {max(bwalls):.0f}); this commit takes **{med / bmed0:.2f}** of its time. Its peak resident set: {bpeak:.0f} MiB.",
             "",
             "| stage (report.json `timings_ms`, medians) | baseline ms | ms | ratio |",
             "| --- | --- | --- | --- |",

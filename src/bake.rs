@@ -177,6 +177,8 @@ pub struct Baker {
     kind: TreeKind,
     tree_ms: f64,
     setup: Mutex<Option<Arc<LowSetup>>>,
+    /// The depths and winners of the map last handed back.
+    spare: Mutex<Option<(Vec<f64>, Vec<u32>)>>,
     oracle: OnceLock<backend::ray::RayOracle>,
     #[cfg(feature = "gpu")]
     gpu: OnceLock<Arc<backend::gpu::Gpu>>,
@@ -205,6 +207,7 @@ impl Baker {
             tree,
             kind,
             setup: Mutex::new(None),
+            spare: Mutex::new(None),
             oracle: OnceLock::new(),
             #[cfg(feature = "gpu")]
             gpu: OnceLock::new(),
@@ -253,6 +256,18 @@ impl Baker {
     /// (what a first bake at a size costs, as the table measures it).
     pub fn forget_setup(&self) {
         *self.setup.lock().unwrap_or_else(|e| e.into_inner()) = None;
+    }
+
+    /// Hands a map back for the next CPU bake to write into, in place of
+    /// fresh buffers: its depths' and winners' memory is in use already,
+    /// where a fresh map's is faulted in and zeroed by the system page by
+    /// page first (a fifth of the CPU time of a bunny bake at 2048 on the
+    /// benchmark machine). For sessions that bake a pair again and again
+    /// and are done with each map: what the map holds is not read, only
+    /// the last map handed back is kept, and the next bake takes it, on
+    /// any backend.
+    pub fn recycle(&self, map: TexelMap) {
+        *self.spare.lock().unwrap_or_else(|e| e.into_inner()) = Some((map.depth, map.winner));
     }
 
     /// The GPU device the GPU backends use: the one given to
@@ -343,9 +358,15 @@ impl Baker {
             cull_backfaces: params.cull_backfaces,
             progress,
         };
+        // A map handed back serves this bake, or no other: only the CPU
+        // backend writes into one.
+        let mut spare = self.spare.lock().unwrap_or_else(|e| e.into_inner()).take();
+        if backend != Backend::Cpu {
+            spare = None;
+        }
         let start = Instant::now();
         let (map, gpu, ray, overlap) = match backend {
-            Backend::Cpu => (backend::cpu::bake(&job), None, None, setup.overlap),
+            Backend::Cpu => (backend::cpu::bake(&job, spare), None, None, setup.overlap),
             Backend::Gpu(mode) => {
                 let (m, report, overlap) = self.bake_gpu(mode, &job)?;
                 (m, Some(report), None, overlap)
@@ -447,6 +468,37 @@ pub(crate) fn ms(start: Instant) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A bake into a map handed back is the bake into fresh buffers, bit
+    /// for bit, whatever the map held and whatever its size: a larger
+    /// map's memory is used, a smaller one's is not.
+    #[test]
+    fn bakes_into_maps_handed_back_are_fresh_bakes() {
+        let (high, low) = crate::samples::random_pair(4, 30, 2000);
+        let baker = Baker::new(Pair::new(&high, &low).unwrap(), TreeKind::Octree);
+        let d = baker.pair().default_max_dist();
+        let params = BakeParams::new(64, 48, d);
+        let want = baker.bake(&params).unwrap().map;
+        assert!(want.counts().hit > 500);
+        let bits = |m: &TexelMap| m.depth.iter().map(|z| z.to_bits()).collect::<Vec<_>>();
+        for (w, h, dist) in [
+            (64, 48, 3.0 * d),
+            (64, 48, d),
+            (100, 90, 0.3 * d),
+            (20, 20, d),
+        ] {
+            let other = baker.bake(&BakeParams::new(w, h, dist)).unwrap().map;
+            let room = other.depth.capacity() >= 64 * 48;
+            baker.recycle(other);
+            let got = baker.bake(&params).unwrap().map;
+            assert_eq!(bits(&got), bits(&want), "after a {w}x{h} map at D {dist}");
+            assert_eq!(got.winner, want.winner, "after a {w}x{h} map at D {dist}");
+            assert_eq!(got.fingerprint(), want.fingerprint());
+            // The larger buffers were written into, not fresh ones.
+            assert_eq!(got.depth.capacity() >= 100 * 90, w == 100, "{w}x{h}");
+            assert!(room || got.depth.capacity() == 64 * 48);
+        }
+    }
 
     #[test]
     fn a_taken_map_is_the_bakes_and_leaves_no_texels() {

@@ -22,6 +22,27 @@ pub(crate) fn filled<T: Copy + Send + Sync>(n: usize, value: T) -> Vec<T> {
     filled_by_chunks(n, 1 << 16, value, |_, _| ()).0
 }
 
+/// [`filled`] in `v`'s memory where it has room for `n` (the buffer of an
+/// earlier bake, handed back: its pages are in memory already, where fresh
+/// ones are faulted in and zeroed by the system one by one), else in a
+/// fresh vector.
+pub(crate) fn refilled<T: Copy + Send + Sync>(v: Option<Vec<T>>, n: usize, value: T) -> Vec<T> {
+    let Some(mut v) = v.filter(|v| v.capacity() >= n) else {
+        return filled(n, value);
+    };
+    v.clear();
+    v.spare_capacity_mut()[..n]
+        .par_chunks_mut(1 << 16)
+        .for_each(|part| {
+            for slot in part {
+                slot.write(value);
+            }
+        });
+    // SAFETY: the first `n` elements were written just above.
+    unsafe { v.set_len(n) };
+    v
+}
+
 /// [`filled`], and more work on each chunk while it is in cache: chunk
 /// `k` (the vector's elements from `k * chunk`, `chunk` of them but the
 /// last) is filled with `value` and handed to `work(k, chunk)` by the

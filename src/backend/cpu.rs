@@ -527,15 +527,17 @@ fn bake_low(
     batch.flush(target, keep);
 }
 
-/// Bakes every owned texel on the CPU.
+/// Bakes every owned texel on the CPU, into `spare`'s depths and winners
+/// where they have room (see [`crate::Baker::recycle`]).
 #[must_use]
-pub(crate) fn bake(job: &Job<'_>) -> TexelMap {
+pub(crate) fn bake(job: &Job<'_>, spare: Option<(Vec<f64>, Vec<u32>)>) -> TexelMap {
     let setup = job.setup;
     let (width, height) = (setup.width, setup.height);
     let n = width as usize * height as usize;
+    let (depth_buf, winner) = spare.unzip();
     let (mut depth_buf, mut winner) = rayon::join(
-        || crate::buffers::filled(n, f64::NAN),
-        || crate::buffers::filled(n, NONE),
+        || crate::buffers::refilled(depth_buf, n, f64::NAN),
+        || crate::buffers::refilled(winner, n, NONE),
     );
     let out = Out {
         depth: depth_buf.as_mut_ptr(),

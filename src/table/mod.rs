@@ -4,7 +4,10 @@
 //! tree, `R` bakes without it, `RT` with it, at 512 and 2048. A bake cell
 //! includes the low set-up (projections and owner map) that a first bake at
 //! a size needs; the re-bake cells reuse it, as `Baker` does when only `D`
-//! or the back-face setting changes. A cell is the median of `repeats`
+//! or the back-face setting changes. Each bake's map is handed back for the
+//! next to write into (`Baker::recycle`), as a session re-baking a pair
+//! does: the cells time the bake, not the system's first touches of fresh
+//! buffers (what a one-off bake pays, `reports/bench-e2e.md` times). A cell is the median of `repeats`
 //! runs after one warm-up, except that a cell whose warm-up takes longer
 //! than [`SLOW_CELL_MS`] is that one run.
 
@@ -216,10 +219,15 @@ pub(crate) fn cell(repeats: usize, mut f: impl FnMut()) -> (f64, f64) {
 }
 
 /// A first bake at `size`: the low set-up included, as a bake at a new
-/// size costs it.
+/// size costs it. A CPU bake's map is handed back for the next to write
+/// into (`Baker::recycle`), as a session baking a pair again and again
+/// does.
 pub(crate) fn first_bake(baker: &Baker, backend: Backend, size: u32, d: f64) -> Result<()> {
     baker.forget_setup();
-    std::hint::black_box(baker.bake_with(backend, &BakeParams::new(size, size, d))?);
+    let bake = std::hint::black_box(baker.bake_with(backend, &BakeParams::new(size, size, d))?);
+    if backend == Backend::Cpu {
+        baker.recycle(bake.map);
+    }
     Ok(())
 }
 
@@ -294,7 +302,7 @@ fn cpu_tree_row(
     }
     let rebake = |p: BakeParams| {
         try_cell(r, || {
-            std::hint::black_box(baker.bake(&p)?);
+            baker.recycle(std::hint::black_box(baker.bake(&p)?).map);
             Ok(())
         })
         .map(|c| c.0)
@@ -347,13 +355,17 @@ fn gpu_row(
 pub fn measure(model: &Model, opts: &Options<'_>, log: &dyn Fn(&str)) -> Result<Vec<Row>> {
     let d = model.pair.default_max_dist();
     let r = opts.repeats;
-    // The CPU without a tree: one set of R cells for every CPU row.
-    let brute = Baker::new(Arc::clone(&model.pair), TreeKind::None);
+    // The CPU without a tree: one set of R cells for every CPU row. Its
+    // baker, and the map it keeps for the next bake, go before the next
+    // row's cells.
     let mut none = new_row(model, "cpu", "none");
-    for (size, name) in [(512u32, "r512"), (2048, "r2048")] {
-        let (ms, mib) = try_cell(r, || first_bake(&brute, Backend::Cpu, size, d))?;
-        set_cell(&mut none, name, ms, mib);
-        log(&format!("{} cpu {name}: {ms:.1} ms", model.name));
+    {
+        let brute = Baker::new(Arc::clone(&model.pair), TreeKind::None);
+        for (size, name) in [(512u32, "r512"), (2048, "r2048")] {
+            let (ms, mib) = try_cell(r, || first_bake(&brute, Backend::Cpu, size, d))?;
+            set_cell(&mut none, name, ms, mib);
+            log(&format!("{} cpu {name}: {ms:.1} ms", model.name));
+        }
     }
     let mut rows = Vec::new();
     for kind in [TreeKind::Octree, TreeKind::Bvh] {
