@@ -89,8 +89,11 @@ impl OwnedRuns {
             for (i, is_whole, range) in runs {
                 let i = *i as usize;
                 whole[i] &= is_whole;
-                for &[y, _, _] in &rows[range.clone()] {
-                    span[i] = [span[i][0].min(y), span[i][1].max(y + 1)];
+                // A band's rows of a triangle come in order.
+                if let (Some(first), Some(last)) =
+                    (rows[range.clone()].first(), rows[range.clone()].last())
+                {
+                    span[i] = [span[i][0].min(first[0]), span[i][1].max(last[0] + 1)];
                 }
             }
         }
