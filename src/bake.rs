@@ -261,11 +261,11 @@ impl Baker {
     /// Hands a map back for the next CPU bake to write into, in place of
     /// fresh buffers: its depths' and winners' memory is in use already,
     /// where a fresh map's is faulted in and zeroed by the system page by
-    /// page first (a fifth of the CPU time of a bunny bake at 2048 on the
-    /// benchmark machine). For sessions that bake a pair again and again
-    /// and are done with each map: what the map holds is not read, only
-    /// the last map handed back is kept, and the next bake takes it, on
-    /// any backend.
+    /// page first (with glibc's default settings, a sixth of a bunny
+    /// bake's time at 2048 on the benchmark machine). For sessions that
+    /// bake a pair again and again and are done with each map: what the
+    /// map holds is not read, only the last map handed back is kept, and
+    /// the next bake takes it, on any backend.
     pub fn recycle(&self, map: TexelMap) {
         *self.spare.lock().unwrap_or_else(|e| e.into_inner()) = Some((map.depth, map.winner));
     }
