@@ -365,6 +365,32 @@ mod tests {
     use super::*;
     use crate::samples;
 
+    /// `f(kind, tree, i, prism)` for both trees of `pair`'s high mesh and
+    /// the prism of each low triangle `i` projected at `size`, thin and
+    /// thick in turn: the caps cut some nodes, not others.
+    fn each_prism(
+        (high, low): (crate::Mesh, crate::Mesh),
+        size: u32,
+        mut f: impl FnMut(TreeKind, &Tree, usize, &Prism),
+    ) {
+        let pair = crate::Pair::new(&high, &low).unwrap();
+        for kind in [TreeKind::Octree, TreeKind::Bvh] {
+            let tree = Tree::build(&pair.high, kind).unwrap();
+            for (i, tri) in pair.low.iter().enumerate() {
+                let Ok(lp) = crate::projection::LowProjection::new(tri, size, size) else {
+                    continue;
+                };
+                let d = pair.default_max_dist() * [0.05, 1.0, 20.0][i % 3];
+                f(
+                    kind,
+                    &tree,
+                    i,
+                    &Prism::new(&lp, d, pair.high.coordinate_bound()),
+                );
+            }
+        }
+    }
+
     fn trees() -> (HighMesh, Vec<Tree>) {
         let (high, low) = samples::random_pair(3, 4, 500);
         let high = crate::Pair::new(&high, &low).unwrap().high;
@@ -440,22 +466,13 @@ mod tests {
         if !std::arch::is_x86_feature_detected!("avx2") {
             return;
         }
-        let (high, low) = samples::random_pair(11, 30, 2000);
-        let pair = crate::Pair::new(&high, &low).unwrap();
         let (mut outside, mut straddled) = (0, 0);
-        for kind in [TreeKind::Octree, TreeKind::Bvh] {
-            let tree = Tree::build(&pair.high, kind).unwrap();
-            for (i, tri) in pair.low.iter().enumerate() {
-                let Ok(lp) = crate::projection::LowProjection::new(tri, 128, 128) else {
-                    continue;
-                };
-                let d = pair.default_max_dist() * [0.05, 1.0, 20.0][i % 3];
-                let prism = Prism::new(&lp, d, pair.high.coordinate_bound());
-                let points = tree
-                    .tris
-                    .iter()
-                    .flatten()
-                    .map(|p| (p.map(f64::from), [0.0; 3]));
+        each_prism(
+            samples::random_pair(11, 30, 2000),
+            128,
+            |kind, tree, i, prism| {
+                let points = tree.tris.iter().flatten();
+                let points = points.map(|p| (p.map(f64::from), [0.0; 3]));
                 let boxes = tree.nodes.iter().map(|n| (n.centre, n.half));
                 for (c, h) in boxes.chain(points.step_by(7)) {
                     for mask in 0..=prism.all_planes() {
@@ -471,11 +488,11 @@ mod tests {
                     }
                 }
                 let (mut plain, mut vector) = (Vec::new(), Vec::new());
-                tree.walk_with::<false>(&prism, |t| plain.push(t));
-                tree.walk(&prism, |t| vector.push(t));
+                tree.walk_with::<false>(prism, |t| plain.push(t));
+                tree.walk(prism, |t| vector.push(t));
                 assert_eq!(plain, vector, "{kind:?}, low {i}");
-            }
-        }
+            },
+        );
         assert!(
             outside > 10_000 && straddled > 10_000,
             "{outside} {straddled}"
@@ -484,37 +501,30 @@ mod tests {
 
     #[test]
     fn plane_masks_deliver_what_every_plane_would() {
-        let (high, low) = samples::random_pair(5, 40, 3000);
-        let pair = crate::Pair::new(&high, &low).unwrap();
         let (mut delivered, mut culled) = (0, 0);
-        for kind in [TreeKind::Octree, TreeKind::Bvh] {
-            let tree = Tree::build(&pair.high, kind).unwrap();
-            for (i, tri) in pair.low.iter().enumerate() {
-                let Ok(lp) = crate::projection::LowProjection::new(tri, 256, 256) else {
-                    continue;
-                };
-                // Thin and thick prisms: the caps cut some nodes, not others.
-                let d = pair.default_max_dist() * [0.05, 1.0, 20.0][i % 3];
-                let prism = Prism::new(&lp, d, pair.high.coordinate_bound());
+        each_prism(
+            samples::random_pair(5, 40, 3000),
+            256,
+            |kind, tree, i, prism| {
                 let mut got = Vec::new();
-                tree.query(&prism, |_, k| got.push(k));
+                tree.query(prism, |_, k| got.push(k));
                 // Four triangles a step and one at a time, on runs of every
                 // length and start, with every plane.
                 let all = prism.all_planes();
                 for (start, len) in [(0, 32), (i % 29, 1 + i % 32), (7, 3), (1, 4)] {
                     if start + len <= tree.tris.len() {
                         assert_eq!(
-                            tree.leaf_touches(&prism, all, start, len),
-                            tree.leaf_touches_plain(&prism, all, start, len)
+                            tree.leaf_touches(prism, all, start, len),
+                            tree.leaf_touches_plain(prism, all, start, len)
                         );
                     }
                 }
-                let want = query_every_plane(&tree, &prism);
+                let want = query_every_plane(tree, prism);
                 assert_eq!(got, want, "{kind:?}, low triangle {i}");
                 delivered += got.len();
-                culled += pair.high.tris.len() - got.len();
-            }
-        }
+                culled += tree.tris.len() - got.len();
+            },
+        );
         assert!(
             delivered > 1000 && culled > 10 * delivered,
             "{delivered} {culled}"
