@@ -360,10 +360,8 @@ impl Baker {
         };
         // A map handed back serves this bake, or no other: only the CPU
         // backend writes into one.
-        let mut spare = self.spare.lock().unwrap_or_else(|e| e.into_inner()).take();
-        if backend != Backend::Cpu {
-            spare = None;
-        }
+        let spare = self.spare.lock().unwrap_or_else(|e| e.into_inner()).take();
+        let spare = spare.filter(|_| backend == Backend::Cpu);
         let start = Instant::now();
         let (map, gpu, ray, overlap) = match backend {
             Backend::Cpu => (backend::cpu::bake(&job, spare), None, None, setup.overlap),

@@ -16,34 +16,17 @@ use rayon::prelude::*;
 /// most one whole huge page).
 const ADVISE_BYTES: usize = 4 << 20;
 
-/// A vector of `n` copies of `value`, filled in parallel, on huge pages
-/// where the system gives them.
-pub(crate) fn filled<T: Copy + Send + Sync>(n: usize, value: T) -> Vec<T> {
-    filled_by_chunks(n, 1 << 16, value, |_, _| ()).0
-}
-
-/// [`filled`] in `v`'s memory where it has room for `n` (the buffer of an
-/// earlier bake, handed back: its pages are in memory already, where fresh
-/// ones are faulted in and zeroed by the system one by one), else in a
-/// fresh vector.
+/// A vector of `n` copies of `value`, filled in parallel: in `v`'s memory
+/// where it has room for `n` (the buffer of an earlier bake, handed back:
+/// its pages are in memory already, where fresh ones are faulted in and
+/// zeroed by the system one by one), else in a fresh vector, on huge
+/// pages where the system gives them.
 pub(crate) fn refilled<T: Copy + Send + Sync>(v: Option<Vec<T>>, n: usize, value: T) -> Vec<T> {
-    let Some(mut v) = v.filter(|v| v.capacity() >= n) else {
-        return filled(n, value);
-    };
-    v.clear();
-    v.spare_capacity_mut()[..n]
-        .par_chunks_mut(1 << 16)
-        .for_each(|part| {
-            for slot in part {
-                slot.write(value);
-            }
-        });
-    // SAFETY: the first `n` elements were written just above.
-    unsafe { v.set_len(n) };
-    v
+    fill_chunks(room(v, n), n, 1 << 16, value, |_, _| ()).0
 }
 
-/// [`filled`], and more work on each chunk while it is in cache: chunk
+/// [`refilled`] in a fresh vector, and more work on each chunk while it
+/// is in cache: chunk
 /// `k` (the vector's elements from `k * chunk`, `chunk` of them but the
 /// last) is filled with `value` and handed to `work(k, chunk)` by the
 /// thread that filled it. A buffer filled first and worked on in a second
@@ -60,8 +43,39 @@ where
     R: Send,
     F: Fn(usize, &mut [T]) -> R + Sync,
 {
-    let mut v = Vec::with_capacity(n);
-    advise_huge_pages(&mut v);
+    fill_chunks(room(None, n), n, chunk, value, work)
+}
+
+/// `v` emptied, where it has room for `n`; else an empty vector of that
+/// capacity, on huge pages where the system gives them.
+fn room<T>(v: Option<Vec<T>>, n: usize) -> Vec<T> {
+    match v.filter(|v| v.capacity() >= n) {
+        Some(mut v) => {
+            v.clear();
+            v
+        }
+        None => {
+            let mut v = Vec::with_capacity(n);
+            advise_huge_pages(&mut v);
+            v
+        }
+    }
+}
+
+/// [`filled_by_chunks`] into `v`, empty with room for `n`.
+fn fill_chunks<T, R, F>(
+    mut v: Vec<T>,
+    n: usize,
+    chunk: usize,
+    value: T,
+    work: F,
+) -> (Vec<T>, Vec<R>)
+where
+    T: Copy + Send + Sync,
+    R: Send,
+    F: Fn(usize, &mut [T]) -> R + Sync,
+{
+    debug_assert!(v.is_empty() && v.capacity() >= n);
     let results = v.spare_capacity_mut()[..n]
         .par_chunks_mut(chunk.max(1))
         .enumerate()
@@ -249,9 +263,18 @@ mod tests {
     #[test]
     fn filled_holds_its_values_small_and_large() {
         for n in [0, 1, 1000, 3 << 20] {
-            let v = filled(n, 7u32);
+            let v = refilled(None, n, 7u32);
             assert_eq!(v.len(), n);
             assert!(v.iter().all(|&x| x == 7));
+            // Again in the same memory, and in fresh memory where it has
+            // no room.
+            let (ptr, cap) = (v.as_ptr(), v.capacity());
+            let v = refilled(Some(v), n / 2, 9u32);
+            assert_eq!((v.len(), v.as_ptr(), v.capacity()), (n / 2, ptr, cap));
+            assert!(v.iter().all(|&x| x == 9));
+            let v = refilled(Some(v), cap + 1, 5u32);
+            assert_eq!(v.len(), cap + 1);
+            assert!(v.iter().all(|&x| x == 5));
         }
     }
 }

@@ -35,11 +35,11 @@ pub fn markdown(rows: &[Row], models: &[Model], header: &str) -> String {
     s.push_str(
         "\nEach cell: this machine's median in ms (the paper's figure, and how many times faster \
          this machine is). `T tree` builds the tree; `R` bakes without it, `RT` with the row's \
-         tree; bakes include the low set-up a first bake at a size needs, and write into the \
-         map buffers of the bake before (`Baker::recycle`, as a session re-baking a pair does). \
-         The re-bake columns keep the set-up and the tree at 2048 and change `D` (halved) or \
-         turn back-face culling on. Peak RSS: the process's largest peak resident set over the row's bake cells, the \
-         loaded meshes and trees included. `-`: not measured (see the notes).\n\n",
+         tree; bakes include the low set-up a first bake at a size needs, and CPU bakes write \
+         into the map buffers of the bake before (`Baker::recycle`, as a session re-baking a \
+         pair does). The re-bake columns keep the set-up and the tree at 2048 and change `D` \
+         (halved) or turn back-face culling on. Peak RSS: the process's largest peak resident \
+         set over the row's bake cells, the loaded meshes and trees included. `-`: not measured (see the notes).\n\n",
     );
     s.push_str("| model | H | L | backend | tree | T tree | R 512 | RT 512 | R 2048 | RT 2048 | re-bake D | re-bake cull | peak RSS |\n");
     s.push_str("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");

@@ -4,12 +4,12 @@
 //! tree, `R` bakes without it, `RT` with it, at 512 and 2048. A bake cell
 //! includes the low set-up (projections and owner map) that a first bake at
 //! a size needs; the re-bake cells reuse it, as `Baker` does when only `D`
-//! or the back-face setting changes. Each bake's map is handed back for the
-//! next to write into (`Baker::recycle`), as a session re-baking a pair
+//! or the back-face setting changes. Each CPU bake's map is handed back for
+//! the next to write into (`Baker::recycle`), as a session re-baking a pair
 //! does: the cells time the bake, not the system's first touches of fresh
-//! buffers (what a one-off bake pays, `reports/bench-e2e.md` times). A cell is the median of `repeats`
-//! runs after one warm-up, except that a cell whose warm-up takes longer
-//! than [`SLOW_CELL_MS`] is that one run.
+//! buffers (what a one-off bake pays, `reports/bench-e2e.md` times). A cell
+//! is the median of `repeats` runs after one warm-up, except that a cell
+//! whose warm-up takes longer than [`SLOW_CELL_MS`] is that one run.
 
 mod markdown;
 mod plot;
