@@ -22,17 +22,17 @@ const ADVISE_BYTES: usize = 4 << 20;
 /// zeroed by the system one by one), else in a fresh vector, on huge
 /// pages where the system gives them.
 pub(crate) fn refilled<T: Copy + Send + Sync>(v: Option<Vec<T>>, n: usize, value: T) -> Vec<T> {
-    fill_chunks(room(v, n), n, 1 << 16, value, |_, _| ()).0
+    filled_by_chunks(v, n, 1 << 16, value, |_, _| ()).0
 }
 
-/// [`refilled`] in a fresh vector, and more work on each chunk while it
-/// is in cache: chunk
+/// [`refilled`], and more work on each chunk while it is in cache: chunk
 /// `k` (the vector's elements from `k * chunk`, `chunk` of them but the
 /// last) is filled with `value` and handed to `work(k, chunk)` by the
 /// thread that filled it. A buffer filled first and worked on in a second
 /// pass is read from memory twice. Returns the vector and what `work`
 /// returned for each chunk, in order.
 pub(crate) fn filled_by_chunks<T, R, F>(
+    v: Option<Vec<T>>,
     n: usize,
     chunk: usize,
     value: T,
@@ -43,39 +43,7 @@ where
     R: Send,
     F: Fn(usize, &mut [T]) -> R + Sync,
 {
-    fill_chunks(room(None, n), n, chunk, value, work)
-}
-
-/// `v` emptied, where it has room for `n`; else an empty vector of that
-/// capacity, on huge pages where the system gives them.
-fn room<T>(v: Option<Vec<T>>, n: usize) -> Vec<T> {
-    match v.filter(|v| v.capacity() >= n) {
-        Some(mut v) => {
-            v.clear();
-            v
-        }
-        None => {
-            let mut v = Vec::with_capacity(n);
-            advise_huge_pages(&mut v);
-            v
-        }
-    }
-}
-
-/// [`filled_by_chunks`] into `v`, empty with room for `n`.
-fn fill_chunks<T, R, F>(
-    mut v: Vec<T>,
-    n: usize,
-    chunk: usize,
-    value: T,
-    work: F,
-) -> (Vec<T>, Vec<R>)
-where
-    T: Copy + Send + Sync,
-    R: Send,
-    F: Fn(usize, &mut [T]) -> R + Sync,
-{
-    debug_assert!(v.is_empty() && v.capacity() >= n);
+    let mut v = room(v, n);
     let results = v.spare_capacity_mut()[..n]
         .par_chunks_mut(chunk.max(1))
         .enumerate()
@@ -93,6 +61,22 @@ where
     // (had `work` panicked, the length would have stayed 0).
     unsafe { v.set_len(n) };
     (v, results)
+}
+
+/// `v` emptied, where it has room for `n`; else an empty vector of that
+/// capacity, on huge pages where the system gives them.
+fn room<T>(v: Option<Vec<T>>, n: usize) -> Vec<T> {
+    match v.filter(|v| v.capacity() >= n) {
+        Some(mut v) => {
+            v.clear();
+            v
+        }
+        None => {
+            let mut v = Vec::with_capacity(n);
+            advise_huge_pages(&mut v);
+            v
+        }
+    }
 }
 
 /// Advises the kernel to back `v`'s (untouched) capacity with huge pages.

@@ -150,7 +150,7 @@ pub(crate) fn owner_map(
     // Per band: the texels covered more than once, and (low triangle,
     // texels covered, texels owned) for each triangle that covers any. Each
     // band is emptied (NONE) by the thread that scans it, in its cache.
-    let (owner, per_band) = crate::buffers::filled_by_chunks(n, band_len, NONE, |b, band| {
+    let (owner, per_band) = crate::buffers::filled_by_chunks(None, n, band_len, NONE, |b, band| {
         let y0 = b as u32 * BAND_ROWS;
         let clip = Rect {
             x0: 0,
