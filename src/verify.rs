@@ -349,7 +349,8 @@ fn read_png(
 /// A TIFF's first image: grey, grey and alpha, RGB or RGBA, of 8-, 16- or
 /// 32-bit integers (fractions of their largest value, as a PNG's) or of
 /// 16-, 32- or 64-bit floats (as they are, as an EXR's), as xNormal,
-/// Substance and Marmoset write height maps.
+/// Substance and Marmoset write height maps; the samples interleaved or
+/// (planar) each channel a plane of its own.
 fn read_tiff(
     path: &Path,
     bytes: &[u8],
@@ -385,10 +386,17 @@ fn read_tiff(
     let mut limits = Limits::default();
     limits.decoding_buffer_size = usize::try_from(memory).unwrap_or(usize::MAX);
     let (chosen, mask_at) = pick_channels(path, "the TIFF", names, (channel, mask))?;
-    let image = decoder
+    let mut image = R::U8(Vec::new());
+    let layout = decoder
         .with_limits(limits)
-        .read_image()
+        .read_image_to_buffer(&mut image)
         .map_err(unreadable)?;
+    // Every plane of a planar TIFF (a channel each, one after another), or
+    // the one plane of interleaved samples.
+    let planar = layout.planes > 1;
+    if image.as_buffer(0).as_bytes().len() < layout.complete_len {
+        return Err(too_large(path, layout.complete_len as u64, memory));
+    }
     let n = names.len();
     let stored = match &image {
         R::U8(_) => Samples::Fraction(8),
@@ -405,13 +413,16 @@ fn read_tiff(
             ))
         }
     };
+    let channel = |k: usize| (n, k, planar);
     let read = |k: usize| match &image {
-        R::U8(v) => channel_values(v, n, k, |s| f32::from(s) / 255.0),
-        R::U16(v) => channel_values(v, n, k, |s| f32::from(s) / 65535.0),
-        R::U32(v) => channel_values(v, n, k, |s| (f64::from(s) / f64::from(u32::MAX)) as f32),
-        R::F16(v) => channel_values(v, n, k, |s| s.to_f32()),
-        R::F32(v) => channel_values(v, n, k, |s| s),
-        R::F64(v) => channel_values(v, n, k, |s| s as f32),
+        R::U8(v) => tiff_channel(v, channel(k), |s| f32::from(s) / 255.0),
+        R::U16(v) => tiff_channel(v, channel(k), |s| f32::from(s) / 65535.0),
+        R::U32(v) => tiff_channel(v, channel(k), |s| {
+            (f64::from(s) / f64::from(u32::MAX)) as f32
+        }),
+        R::F16(v) => tiff_channel(v, channel(k), |s| s.to_f32()),
+        R::F32(v) => tiff_channel(v, channel(k), |s| s),
+        R::F64(v) => tiff_channel(v, channel(k), |s| s as f32),
         // Refused above.
         _ => Vec::new(),
     };
@@ -430,6 +441,21 @@ fn read_tiff(
         mask,
         samples: stored,
     })
+}
+
+/// Channel `k` of a TIFF's `n`: plane `k` of `n` of equal length where
+/// `planar` (PlanarConfiguration 2), else as [`channel_values`].
+fn tiff_channel<S: Copy>(
+    raw: &[S],
+    (n, k, planar): (usize, usize, bool),
+    f: impl Fn(S) -> f32,
+) -> Vec<f32> {
+    if planar {
+        let plane = raw.len() / n;
+        channel_values(&raw[k * plane..(k + 1) * plane], 1, 0, f)
+    } else {
+        channel_values(raw, n, k, f)
+    }
 }
 
 /// Channel `k` of pixels of `n` samples each, converted by `f`.

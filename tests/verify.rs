@@ -779,6 +779,85 @@ fn tiff_file<C: tiff::encoder::colortype::ColorType>(
         .unwrap();
 }
 
+/// An uncompressed little-endian RGB TIFF of 16-bit samples stored planar
+/// (PlanarConfiguration 2: each channel a strip of its own, one after
+/// another), which the `tiff` crate does not write.
+fn planar_rgb16_tiff(path: &std::path::Path, (w, h): (u32, u32), planes: [&[u16]; 3]) {
+    let plane_bytes = 2 * w * h;
+    // The header, then the IFD of 10 entries, then its arrays, then data.
+    let (ifd, arrays) = (8u32, 8 + 2 + 10 * 12 + 4);
+    let (bits_at, offsets_at, counts_at) = (arrays, arrays + 6, arrays + 18);
+    let data_at = arrays + 30;
+    let mut f: Vec<u8> = b"II".to_vec();
+    f.extend(42u16.to_le_bytes());
+    f.extend(ifd.to_le_bytes());
+    f.extend(10u16.to_le_bytes());
+    let (short, long) = (3u16, 4u16);
+    let entries: [(u16, u16, u32, u32); 10] = [
+        (256, long, 1, w),
+        (257, long, 1, h),
+        (258, short, 3, bits_at),
+        (259, short, 1, 1),
+        (262, short, 1, 2),
+        (273, long, 3, offsets_at),
+        (277, short, 1, 3),
+        (278, long, 1, h),
+        (279, long, 3, counts_at),
+        (284, short, 1, 2),
+    ];
+    for (tag, kind, count, value) in entries {
+        f.extend(tag.to_le_bytes());
+        f.extend(kind.to_le_bytes());
+        f.extend(count.to_le_bytes());
+        f.extend(value.to_le_bytes());
+    }
+    f.extend(0u32.to_le_bytes());
+    assert_eq!(f.len() as u32, bits_at);
+    f.extend([16u16; 3].iter().flat_map(|b| b.to_le_bytes()));
+    f.extend((0..3).flat_map(|k| (data_at + k * plane_bytes).to_le_bytes()));
+    f.extend([plane_bytes; 3].iter().flat_map(|c| c.to_le_bytes()));
+    assert_eq!(f.len() as u32, data_at);
+    for plane in planes {
+        assert_eq!(plane.len() as u32, w * h);
+        f.extend(plane.iter().flat_map(|s| s.to_le_bytes()));
+    }
+    std::fs::write(path, f).unwrap();
+}
+
+#[test]
+fn planar_tiffs_are_read_a_plane_a_channel() {
+    use tiff::encoder::{colortype, Compression};
+    let baker = bunny_baker();
+    let d = baker.pair().default_max_dist();
+    let dir = temp_dir("verify-planar-tiff");
+    written(&baker, Backend::Cpu, 128, &dir);
+    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    let size = (exr.width, exr.height);
+    let fraction = |v: f32| ((f64::from(v) + d) / (2.0 * d) * 65535.0).round() as u16;
+    let r: Vec<u16> = exr.values.iter().map(|&v| fraction(v)).collect();
+    let g: Vec<u16> = r.iter().map(|&s| s / 2).collect();
+    let b: Vec<u16> = r.iter().map(|&s| 65535 - s).collect();
+    // The same samples interleaved, as the crate writes them.
+    let chunky = dir.join("chunky.tif");
+    tiff_file::<colortype::RGB16>(&chunky, size, &exr.values, Compression::Uncompressed, |v| {
+        let s = fraction(v);
+        vec![s, s / 2, 65535 - s]
+    });
+    let planar = dir.join("planar.tif");
+    planar_rgb16_tiff(&planar, size, [&r, &g, &b]);
+    for channel in ["R", "G", "B"] {
+        let one = MapFile::read(&planar, Some(channel), None).unwrap();
+        let other = MapFile::read(&chunky, Some(channel), None).unwrap();
+        assert_eq!((one.width, one.height), size);
+        assert!(one.values == other.values, "channel {channel}");
+    }
+    let read = MapFile::read(&planar, None, None).unwrap();
+    let opts = options(&baker, Profile::Ray);
+    assert!(baker.verify(&read, &opts).unwrap().within_bounds);
+    let mirror = MapFile::read(&planar, Some("B"), None).unwrap();
+    assert!(!baker.verify(&mirror, &opts).unwrap().within_bounds);
+}
+
 #[test]
 fn tiffs_are_read_as_floats_in_world_units_or_integer_fractions() {
     use tiff::encoder::{colortype, Compression};
