@@ -233,7 +233,9 @@ fn check_size(path: &Path, width: usize, height: usize) -> Result<()> {
 
 /// Which of a file's channels, by `names`, hold the displacement and the
 /// mask: `channel`, else `Y`, else `R`, else one layer's `Y` or `R`
-/// (`ViewLayer.Combined.R`), else the only one; the mask by its name.
+/// (`ViewLayer.Combined.R`), else the only one; the mask by its name. A
+/// name given is also found as the one layer's that has it (`Y` for
+/// `height.Y`).
 /// `file` names the file in the errors ("the PNG").
 fn pick_channels(
     path: &Path,
@@ -254,7 +256,7 @@ fn pick_channels(
     };
     let listed = names.join(", ");
     let chosen = match channel {
-        Some(n) => find(n),
+        Some(n) => find(n).or_else(|| in_a_layer(n)),
         None => find("Y")
             .or_else(|| find("R"))
             .or_else(|| in_a_layer("Y"))
@@ -266,7 +268,7 @@ fn pick_channels(
         Error::invalid(path, format!("no channel {wanted} ({file} has {listed})"))
     })?;
     let mask = match mask {
-        Some(n) => Some(find(n).ok_or_else(|| {
+        Some(n) => Some(find(n).or_else(|| in_a_layer(n)).ok_or_else(|| {
             Error::invalid(path, format!("no mask channel {n} ({file} has {listed})"))
         })?),
         None => None,
@@ -475,16 +477,27 @@ fn read_exr(
         .no_deep_data()
         .largest_resolution_level()
         .all_channels()
-        .first_valid_layer()
+        .all_layers()
         .all_attributes()
         .from_buffered(std::io::Cursor::new(bytes))
         .map_err(|e| crate::Error::invalid(path, format!("not a readable OpenEXR image: {e}")))?;
-    let layer = image.layer_data;
-    let list = &layer.channel_data.list;
-    let names: Vec<String> = list.iter().map(|c| c.name.to_string()).collect();
+    let (names, at) = exr_channel_names(&image.layer_data);
     let names: Vec<&str> = names.iter().map(String::as_str).collect();
     let (chosen, mask_at) = pick_channels(path, "the file", &names, (channel, mask))?;
-    let chosen = &list[chosen];
+    let (part, k) = at[chosen];
+    let mask_at = match mask_at {
+        Some(m) if at[m].0 != part => return Err(Error::invalid(
+            path,
+            format!(
+                "the mask channel {} lies in another part than {} (their data windows may differ)",
+                names[m], names[chosen]
+            ),
+        )),
+        m => m.map(|m| at[m].1),
+    };
+    let layer = &image.layer_data[part];
+    let list = &layer.channel_data.list;
+    let chosen = &list[k];
     let samples = match &chosen.sample_data {
         FlatSamples::F32(_) => Samples::F32,
         FlatSamples::F16(_) => Samples::F16,
@@ -538,6 +551,27 @@ fn read_exr(
         mask: Some(has),
         samples,
     })
+}
+
+/// The channels of an EXR's parts, each named as its part has it, after
+/// the part's name (`height.Y`) where the file has several parts; and
+/// where each lies (part, channel).
+fn exr_channel_names(
+    parts: &[exr::prelude::Layer<exr::prelude::AnyChannels<exr::prelude::FlatSamples>>],
+) -> (Vec<String>, Vec<(usize, usize)>) {
+    let mut names = Vec::new();
+    let mut at = Vec::new();
+    for (p, part) in parts.iter().enumerate() {
+        for (c, channel) in part.channel_data.list.iter().enumerate() {
+            let name = channel.name.to_string();
+            names.push(match &part.attributes.layer_name {
+                Some(part_name) if parts.len() > 1 => format!("{part_name}.{name}"),
+                _ => name,
+            });
+            at.push((p, c));
+        }
+    }
+    (names, at)
 }
 
 /// An EXR's headers before its samples are read: every part's data and

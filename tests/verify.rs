@@ -513,6 +513,62 @@ fn colour_pngs_are_read_by_channel_and_their_alpha_masks() {
     assert_eq!(file.values, want);
 }
 
+#[test]
+fn a_multi_part_exrs_channels_are_named_after_their_parts() {
+    use exr::prelude::*;
+    let baker = bunny_baker();
+    let dir = temp_dir("verify-multipart");
+    written(&baker, Backend::Cpu, 128, &dir);
+    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    let (w, h) = (exr.width as usize, exr.height as usize);
+    let junk: Vec<f32> = exr.values.iter().map(|v| v * 0.5 + 0.25).collect();
+    let part = |name: &str, channels: Vec<(&str, Vec<f32>)>| {
+        let list = channels
+            .into_iter()
+            .map(|(c, v)| AnyChannel::new(c, FlatSamples::F32(v)))
+            .collect();
+        Layer::new(
+            (w, h),
+            LayerAttributes::named(name),
+            Encoding::FAST_LOSSLESS,
+            AnyChannels::sort(list),
+        )
+    };
+    let beauty = part("beauty", vec![("R", junk.clone()), ("A", vec![1.0; w * h])]);
+    let height = part("height", vec![("Y", exr.values.clone())]);
+    let path = dir.join("parts.exr");
+    let parts: SmallVec<[_; 2]> = [beauty, height].into_iter().collect();
+    Image::from_layers(
+        ImageAttributes::new(IntegerBounds::from_dimensions((w, h))),
+        parts,
+    )
+    .write()
+    .to_file(&path)
+    .unwrap();
+
+    // The displacement in the second part is found, by default, by its
+    // full name or by the channel's own; the first part's channel is
+    // another map.
+    for channel in [None, Some("height.Y"), Some("Y")] {
+        let read = MapFile::read(&path, channel, None).unwrap();
+        assert!(read.values == exr.values, "{channel:?}");
+    }
+    let opts = options(&baker, Profile::Exact);
+    let read = MapFile::read(&path, None, None).unwrap();
+    assert!(baker.verify(&read, &opts).unwrap().within_bounds);
+    let other = MapFile::read(&path, Some("beauty.R"), Some("beauty.A")).unwrap();
+    assert!(other.values == junk && !baker.verify(&other, &opts).unwrap().within_bounds);
+    // A mask from another part is refused; a missing channel lists all.
+    let e = MapFile::read(&path, None, Some("A"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("another part"), "{e}");
+    let e = MapFile::read(&path, Some("Z"), None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("beauty.A, beauty.R, height.Y"), "{e}");
+}
+
 /// `values` (`w` wide) cut to the data window `x0..x1` by `y0..y1` and
 /// written at `at` in an EXR whose display window is `0..w` by `0..h`.
 fn cropped_exr(
