@@ -486,13 +486,15 @@ fn read_exr(
     let (chosen, mask_at) = pick_channels(path, "the file", &names, (channel, mask))?;
     let (part, k) = at[chosen];
     let mask_at = match mask_at {
-        Some(m) if at[m].0 != part => return Err(Error::invalid(
-            path,
-            format!(
+        Some(m) if at[m].0 != part => {
+            return Err(Error::invalid(
+                path,
+                format!(
                 "the mask channel {} lies in another part than {} (their data windows may differ)",
                 names[m], names[chosen]
             ),
-        )),
+            ))
+        }
         m => m.map(|m| at[m].1),
     };
     let layer = &image.layer_data[part];

@@ -79,7 +79,13 @@ fn glb(mesh: &Mesh, translation: [f32; 3]) -> Vec<u8> {
         hi[2],
         mesh.triangles.len() * 3
     );
-    let mut json = json.into_bytes();
+    pack_glb(&json, bin)
+}
+
+/// A binary glTF of a JSON chunk and a binary chunk, each padded to four
+/// bytes.
+fn pack_glb(json: &str, mut bin: Vec<u8>) -> Vec<u8> {
+    let mut json = json.as_bytes().to_vec();
     while json.len() % 4 != 0 {
         json.push(b' ');
     }
@@ -97,6 +103,57 @@ fn glb(mesh: &Mesh, translation: [f32; 3]) -> Vec<u8> {
     out.extend(0x004e_4942u32.to_le_bytes());
     out.extend(&bin);
     out
+}
+
+/// [`quad`] as gltfpack stores a mesh (KHR_mesh_quantization): positions
+/// as unnormalized 16-bit integers of twice their value under a node that
+/// scales by 1/2, UVs as unnormalized bytes (glTF's `v` down) that the
+/// material's texture transforms `uv_transforms` (the JSON of each
+/// texture's KHR_texture_transform, or "" for none) place.
+fn quantized_quad(uv_transforms: &[&str]) -> Vec<u8> {
+    let m = quad();
+    let mut bin = Vec::new();
+    for p in &m.positions {
+        // Attributes are aligned to four bytes: six bytes and two of padding.
+        p.iter()
+            .for_each(|c| bin.extend(((c * 2.0) as u16).to_le_bytes()));
+        bin.extend([0, 0]);
+    }
+    for t in m.uvs.as_ref().unwrap() {
+        bin.extend([t[0] as u8, (1.0 - t[1]) as u8, 0, 0]);
+    }
+    for t in &m.triangles {
+        t.iter().for_each(|&i| bin.extend((i as u16).to_le_bytes()));
+    }
+    let textures: Vec<String> = uv_transforms
+        .iter()
+        .map(|t| match t.is_empty() {
+            true => r#"{"index":0}"#.to_string(),
+            false => format!(r#"{{"index":0,"extensions":{{"KHR_texture_transform":{t}}}}}"#),
+        })
+        .collect();
+    let slots = ["baseColorTexture", "metallicRoughnessTexture"];
+    let pbr: Vec<String> = slots
+        .iter()
+        .zip(&textures)
+        .map(|(slot, t)| format!(r#""{slot}":{t}"#))
+        .collect();
+    let json = format!(
+        r#"{{"asset":{{"version":"2.0"}},"extensionsUsed":["KHR_mesh_quantization","KHR_texture_transform"],
+"extensionsRequired":["KHR_mesh_quantization"],"scene":0,"scenes":[{{"nodes":[0]}}],
+"nodes":[{{"mesh":0,"scale":[0.5,0.5,0.5]}}],
+"meshes":[{{"primitives":[{{"attributes":{{"POSITION":0,"TEXCOORD_0":1}},"indices":2,"material":0}}]}}],
+"materials":[{{"pbrMetallicRoughness":{{{}}}}}],
+"textures":[{{"source":0}}],"images":[{{"uri":"unread.png"}}],
+"buffers":[{{"byteLength":{}}}],
+"bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":32,"byteStride":8}},{{"buffer":0,"byteOffset":32,"byteLength":16,"byteStride":4}},{{"buffer":0,"byteOffset":48,"byteLength":12}}],
+"accessors":[{{"bufferView":0,"componentType":5123,"count":4,"type":"VEC3","min":[0,0,0],"max":[2,2,1]}},
+{{"bufferView":1,"componentType":5121,"count":4,"type":"VEC2"}},
+{{"bufferView":2,"componentType":5123,"count":6,"type":"SCALAR"}}]}}"#,
+        pbr.join(","),
+        bin.len()
+    );
+    pack_glb(&json, bin)
 }
 
 /// A binary glTF with its JSON chunk rewritten by `edit`.
@@ -218,6 +275,56 @@ fn glb_gives_the_same_mesh_placed_by_its_node() {
     let dir = temp_dir("glb");
     std::fs::write(dir.join("q.glb"), &bytes).unwrap();
     same(&m, &Mesh::load(&dir.join("q.glb")).unwrap(), [0.0; 3]);
+}
+
+#[test]
+fn quantized_gltf_reads_as_its_float_twin_placed_by_its_texture_transform() {
+    let read = |bytes: &[u8]| Mesh::from_bytes(Path::new("q.glb"), "glb", bytes);
+    // Offset and scale, the same on both textures: every UV at 1/4 + 1/2
+    // of the quad's.
+    let t = r#"{"offset":[0.25,0.25],"scale":[0.5,0.5]}"#;
+    let mut twin = quad();
+    for uv in twin.uvs.as_mut().unwrap() {
+        *uv = uv.map(|c| 0.25 + 0.5 * c);
+    }
+    same(&twin, &read(&quantized_quad(&[t, t])).unwrap(), [0.0; 3]);
+    // Without a transform, the integers as they are.
+    same(&quad(), &read(&quantized_quad(&[""])).unwrap(), [0.0; 3]);
+    // A rotation turns counter-clockwise: (1, 0) to (0, 1) in glTF's UVs,
+    // so the quad's (1, 1) (glTF (1, 0)) lands at ours (0, 0).
+    let turned = read(&quantized_quad(&[r#"{"rotation":1.5707963267948966}"#])).unwrap();
+    let uv = turned.uvs.unwrap()[2];
+    assert!(uv[0].abs() < 1e-6 && uv[1].abs() < 1e-6, "{uv:?}");
+    // Float UVs are taken as stored, as bakers take them: a texture
+    // transform on them tiles or moves the textures, not the layout.
+    let float = glb_json(&glb(&quad(), [0.0; 3]), |json| {
+        json.replacen(r#""indices":2"#, r#""indices":2,"material":0"#, 1)
+            .replacen(
+                r#""scene":0,"#,
+                &format!(
+                    r#""scene":0,"materials":[{{"pbrMetallicRoughness":{{"baseColorTexture":{{"index":0,"extensions":{{"KHR_texture_transform":{t}}}}}}}}}],"textures":[{{"source":0}}],"images":[{{"uri":"unread.png"}}],"#
+                ),
+                1,
+            )
+    });
+    same(&quad(), &read(&float).unwrap(), [0.0; 3]);
+    // Normalized signed positions are fractions of 32767.
+    let normalized = glb_json(&quantized_quad(&[""]), |json| {
+        json.replacen(
+            r#""componentType":5123,"count":4,"type":"VEC3""#,
+            r#""componentType":5122,"normalized":true,"count":4,"type":"VEC3""#,
+            1,
+        )
+    });
+    let mesh = read(&normalized).unwrap();
+    for (p, q) in quad().positions.iter().zip(&mesh.positions) {
+        for k in 0..3 {
+            assert!((p[k] / 32767.0 - q[k]).abs() < 1e-9, "{p:?} vs {q:?}");
+        }
+    }
+    // Textures that place the UVs differently leave no one answer.
+    let e = message(read(&quantized_quad(&[t, ""])));
+    assert!(e.contains("transform it differently"), "{e}");
 }
 
 #[test]

@@ -101,10 +101,30 @@ fn precheck(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
+/// Extensions read here that the `gltf` crate's validation refuses when a
+/// file requires them: KHR_mesh_quantization only widens the types a
+/// mesh's attributes may have (see [`vectors`]).
+const READ_HERE: &[&str] = &["KHR_mesh_quantization"];
+
+/// The document, validated as the `gltf` crate validates it but for the
+/// extensions of [`READ_HERE`], and the GLB's binary chunk.
+fn open(path: &Path, bytes: &[u8]) -> Result<gltf::Gltf> {
+    let mut gltf = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| bad(path, e))?;
+    let mut json = std::mem::replace(
+        &mut gltf.document,
+        gltf::Document::from_json_without_validation(gltf::json::Root::default()),
+    )
+    .into_json();
+    json.extensions_required
+        .retain(|e| !READ_HERE.contains(&e.as_str()));
+    gltf.document = gltf::Document::from_json(json).map_err(|e| bad(path, e))?;
+    Ok(gltf)
+}
+
 pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     precheck(path, bytes)?;
     let base = path.parent().unwrap_or(Path::new("."));
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| bad(path, e))?;
+    let gltf = open(path, bytes)?;
     let buffers = gltf::import_buffers(&gltf.document, Some(base), gltf.blob.clone())
         .map_err(|e| bad(path, e))?;
     collect(path, &gltf.document, &buffers)
@@ -112,7 +132,7 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
 
 pub(super) fn parse_slice(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     precheck(path, bytes)?;
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| bad(path, e))?;
+    let gltf = open(path, bytes)?;
     let mut buffers = Vec::new();
     for b in gltf.document.buffers() {
         match b.source() {
@@ -207,22 +227,36 @@ fn add_mesh(
         }
         check_accessors(path, &prim, &at())?;
         let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.0.as_slice()));
-        let positions: Vec<[f32; 3]> = reader
-            .read_positions()
+        let positions: Vec<[f32; 3]> = prim
+            .get(&gltf::mesh::Semantic::Positions)
+            .and_then(|a| vectors::<3>(&a, buffers))
             .ok_or_else(|| {
                 Error::invalid(
                     path,
                     format!("{}: no POSITION attribute or unreadable buffer", at()),
                 )
             })?
+            .into_iter()
             .map(|p| world.transform_point3(glam::Vec3::from(p)).to_array())
             .collect();
         let n = positions.len();
         let base = out.positions.len();
-        match reader.read_tex_coords(0) {
+        let uv = prim.get(&gltf::mesh::Semantic::TexCoords(0));
+        match uv.as_ref().and_then(|a| vectors::<2>(a, buffers)) {
             Some(t) => {
+                // Integer UVs (quantized) are placed by their material's
+                // texture transform, as its textures are sampled.
+                let quantized = uv.is_some_and(|a| a.data_type() != gltf::accessor::DataType::F32);
+                let m = match quantized {
+                    true => uv_transform(path, &prim, &at())?,
+                    false => None,
+                };
+                let place = |uv: [f32; 2]| match m {
+                    Some(m) => m.transform_point2(glam::Vec2::from(uv)).to_array(),
+                    None => uv,
+                };
                 if let Some(uvs) = &mut out.uvs {
-                    uvs.extend(t.into_f32().map(|[u, v]| [u, 1.0 - v]));
+                    uvs.extend(t.into_iter().map(place).map(|[u, v]| [u, 1.0 - v]));
                 }
             }
             None => {
@@ -267,6 +301,99 @@ fn add_mesh(
     Ok(())
 }
 
+/// An accessor's vectors of `N` as `f32`: floats as they are; integers
+/// (KHR_mesh_quantization's positions and UVs, core glTF's UVs) as their
+/// values, or where normalized as fractions (glTF 2.0, 3.11: `c / 255`,
+/// `max(c / 127, -1)`, and so on, each a product with the reciprocal as
+/// the `gltf` crate's readers make it). `None` where its buffer is
+/// missing.
+fn vectors<const N: usize>(
+    a: &gltf::Accessor,
+    buffers: &[gltf::buffer::Data],
+) -> Option<Vec<[f32; N]>>
+where
+    [f32; N]: gltf::accessor::Item,
+    [i8; N]: gltf::accessor::Item,
+    [u8; N]: gltf::accessor::Item,
+    [i16; N]: gltf::accessor::Item,
+    [u16; N]: gltf::accessor::Item,
+{
+    use gltf::accessor::{DataType as T, Item, Iter};
+    fn read<S: Item + Copy + Into<f32>, const N: usize>(
+        a: &gltf::Accessor,
+        buffers: &[gltf::buffer::Data],
+        unit: Option<f32>,
+    ) -> Option<Vec<[f32; N]>>
+    where
+        [S; N]: Item,
+    {
+        let get = |b: gltf::Buffer| buffers.get(b.index()).map(|d| d.0.as_slice());
+        let iter = Iter::<[S; N]>::new(a.clone(), get)?;
+        Some(match (unit, a.normalized()) {
+            (Some(unit), true) => iter
+                .map(|v| v.map(|c| (c.into() * unit.recip()).max(-1.0)))
+                .collect(),
+            _ => iter.map(|v| v.map(Into::into)).collect(),
+        })
+    }
+    match a.data_type() {
+        T::F32 => read::<f32, N>(a, buffers, None),
+        T::I8 => read::<i8, N>(a, buffers, Some(127.0)),
+        T::U8 => read::<u8, N>(a, buffers, Some(255.0)),
+        T::I16 => read::<i16, N>(a, buffers, Some(32767.0)),
+        T::U16 => read::<u16, N>(a, buffers, Some(65535.0)),
+        // Refused by `check_accessors`.
+        T::U32 => None,
+    }
+}
+
+/// The KHR_texture_transform by which a primitive's material samples
+/// TEXCOORD_0 (offset, rotation and scale, `T * R * S` as the extension
+/// defines them), which quantized UVs need to be placed as their textures
+/// are: gltfpack stores a UV's place in its range as an integer and the
+/// range as this transform. `None` where no texture of the material
+/// reading TEXCOORD_0 has one; an error where its textures differ.
+fn uv_transform(path: &Path, prim: &gltf::Primitive, at: &str) -> Result<Option<glam::Mat3>> {
+    let material = prim.material();
+    let pbr = material.pbr_metallic_roughness();
+    let infos = [
+        pbr.base_color_texture(),
+        pbr.metallic_roughness_texture(),
+        material.emissive_texture(),
+    ];
+    let mut found: Option<Option<glam::Mat3>> = None;
+    for info in infos.into_iter().flatten() {
+        let t = info.texture_transform();
+        if t.as_ref()
+            .and_then(|t| t.tex_coord())
+            .unwrap_or(info.tex_coord())
+            != 0
+        {
+            continue;
+        }
+        let m = t.map(|t| {
+            glam::Mat3::from_scale_angle_translation(
+                t.scale().into(),
+                t.rotation(),
+                t.offset().into(),
+            )
+        });
+        match found {
+            Some(seen) if seen != m => {
+                return Err(Error::invalid(
+                    path,
+                    format!(
+                        "{at}: TEXCOORD_0 is quantized, and the textures of material {} transform it differently (KHR_texture_transform), so where its UVs lie is not one answer",
+                        material.index().map_or("(default)".to_string(), |i| i.to_string())
+                    ),
+                ))
+            }
+            _ => found = Some(m),
+        }
+    }
+    Ok(found.flatten())
+}
+
 /// The triangles of a primitive as a list, from the modes glTF 2.0 allows
 /// (3.7.2.1): strips alternate their winding so that every triangle keeps
 /// the first one's, fans turn about their first vertex.
@@ -290,8 +417,8 @@ fn triangle_list(mode: gltf::mesh::Mode, i: Vec<u32>) -> Vec<u32> {
 }
 
 /// Refuses accessors of types the `gltf` crate's readers do not handle (they
-/// panic, 1.4.1: float indices, found by fuzzing; integer UV types other
-/// than 8 and 16 bits).
+/// panic, 1.4.1: float indices, found by fuzzing) and attributes of 32-bit
+/// integers, which neither glTF nor KHR_mesh_quantization allows.
 fn check_accessors(path: &Path, prim: &gltf::Primitive, at: &str) -> Result<()> {
     use gltf::accessor::{DataType as T, Dimensions as D};
     use gltf::mesh::Semantic;
@@ -306,13 +433,15 @@ fn check_accessors(path: &Path, prim: &gltf::Primitive, at: &str) -> Result<()> 
             ),
         ))
     };
+    // Floats, or the integers of KHR_mesh_quantization.
+    let read = |a: &gltf::Accessor| !matches!(a.data_type(), T::U32);
     if let Some(a) = prim.get(&Semantic::Positions) {
-        if (a.data_type(), a.dimensions()) != (T::F32, D::Vec3) {
+        if !read(&a) || a.dimensions() != D::Vec3 {
             return refuse("the POSITION", &a);
         }
     }
     if let Some(a) = prim.get(&Semantic::TexCoords(0)) {
-        if !matches!(a.data_type(), T::U8 | T::U16 | T::F32) || a.dimensions() != D::Vec2 {
+        if !read(&a) || a.dimensions() != D::Vec2 {
             return refuse("the TEXCOORD_0", &a);
         }
     }
