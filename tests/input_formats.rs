@@ -322,6 +322,19 @@ fn quantized_gltf_reads_as_its_float_twin_placed_by_its_texture_transform() {
             assert!((p[k] / 32767.0 - q[k]).abs() < 1e-9, "{p:?} vs {q:?}");
         }
     }
+    // An extension required and not read is named as such.
+    let compressed = glb_json(&quantized_quad(&[""]), |json| {
+        json.replacen(
+            r#""extensionsRequired":["KHR_mesh_quantization"]"#,
+            r#""extensionsRequired":["KHR_mesh_quantization","EXT_meshopt_compression"]"#,
+            1,
+        )
+    });
+    let e = message(read(&compressed));
+    assert!(
+        e.contains("requires the glTF extension EXT_meshopt_compression"),
+        "{e}"
+    );
     // Textures that place the UVs differently leave no one answer.
     let e = message(read(&quantized_quad(&[t, ""])));
     assert!(e.contains("transform it differently"), "{e}");

@@ -117,6 +117,20 @@ fn open(path: &Path, bytes: &[u8]) -> Result<gltf::Gltf> {
     .into_json();
     json.extensions_required
         .retain(|e| !READ_HERE.contains(&e.as_str()));
+    // Not malformed, as the crate's validation would call it: unread.
+    let enabled = gltf::json::extensions::ENABLED_EXTENSIONS;
+    if let Some(e) = json
+        .extensions_required
+        .iter()
+        .find(|e| !enabled.contains(&e.as_str()))
+    {
+        return Err(Error::Unsupported {
+            path: path.into(),
+            message: format!(
+                "the file requires the glTF extension {e}, which is not read here (of the extensions a file may require, KHR_mesh_quantization and KHR_texture_transform are)"
+            ),
+        });
+    }
     gltf.document = gltf::Document::from_json(json).map_err(|e| bad(path, e))?;
     Ok(gltf)
 }
