@@ -392,9 +392,21 @@ fn every_row_of_the_bad_input_table() {
         "five.obj",
         HIGH_OBJ.replace("v 2 2 0.1", "v 2 2 0.1 1 1").as_bytes(),
     );
+    let draco = w(
+        "draco.gltf",
+        br#"{"asset":{"version":"2.0"},"extensionsUsed":["KHR_draco_mesh_compression"],"extensionsRequired":["KHR_draco_mesh_compression"]}"#,
+    );
     let out = dir.join("out");
     let o = out.to_str().unwrap().to_string();
     let rows: Vec<(&str, Vec<&str>, Vec<&str>)> = vec![
+        (
+            "a glTF requiring an extension not read",
+            vec!["--high", &draco, "--low", &low],
+            vec![
+                "draco.gltf",
+                "requires the glTF extension KHR_draco_mesh_compression",
+            ],
+        ),
         (
             "low mesh with UVs on some faces",
             vec!["--high", &high, "--low", &gap],
