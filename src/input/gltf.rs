@@ -430,6 +430,36 @@ fn triangle_list(mode: gltf::mesh::Mode, i: Vec<u32>) -> Vec<u32> {
     }
 }
 
+/// Where an accessor's elements (or its sparse indices or values) are
+/// strided closer than their size, which glTF forbids (3.6.2.4) and the
+/// `gltf` crate's readers panic on (1.4.1; found by fuzzing): what is
+/// wrong.
+fn short_stride(a: &gltf::Accessor) -> Option<String> {
+    let short = |view: Option<gltf::buffer::View>, size: usize, what: &str| {
+        let stride = view.and_then(|v| v.stride())?;
+        (stride < size).then(|| {
+            format!("its {what} are {size} bytes, strided {stride} bytes apart (overlapping)")
+        })
+    };
+    let sparse = a.sparse();
+    short(a.view(), a.size(), "elements")
+        .or_else(|| {
+            let indices = sparse.as_ref()?.indices();
+            short(
+                Some(indices.view()),
+                indices.index_type().size(),
+                "sparse indices",
+            )
+        })
+        .or_else(|| {
+            short(
+                Some(sparse.as_ref()?.values().view()),
+                a.size(),
+                "sparse values",
+            )
+        })
+}
+
 /// Refuses accessors of types the `gltf` crate's readers do not handle (they
 /// panic, 1.4.1: float indices, found by fuzzing) and attributes of 32-bit
 /// integers, which neither glTF nor KHR_mesh_quantization allows.
@@ -447,6 +477,21 @@ fn check_accessors(path: &Path, prim: &gltf::Primitive, at: &str) -> Result<()> 
             ),
         ))
     };
+    for a in [
+        prim.get(&Semantic::Positions),
+        prim.get(&Semantic::TexCoords(0)),
+        prim.indices(),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        if let Some(short) = short_stride(&a) {
+            return Err(Error::invalid(
+                path,
+                format!("{at}: accessor {}: {short}", a.index()),
+            ));
+        }
+    }
     // Floats, or the integers of KHR_mesh_quantization.
     let read = |a: &gltf::Accessor| !matches!(a.data_type(), T::U32);
     if let Some(a) = prim.get(&Semantic::Positions) {
