@@ -31,6 +31,16 @@ fn written(baker: &Baker, backend: Backend, size: u32, dir: &std::path::Path) {
     write_outputs(&baker.bake_with(backend, &p).unwrap().map, dir);
 }
 
+/// The bunny's baker, its CPU map at 128 written (EXR, PNG) into a fresh
+/// folder `name`, and the EXR read back.
+fn bunny_map_128(name: &str) -> (Baker, std::path::PathBuf, MapFile) {
+    let baker = bunny_baker();
+    let dir = temp_dir(name);
+    written(&baker, Backend::Cpu, 128, &dir);
+    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    (baker, dir, exr)
+}
+
 #[test]
 fn the_projects_own_maps_pass_their_profiles() {
     let baker = bunny_baker();
@@ -156,10 +166,7 @@ fn a_mutated_map_fails_and_says_where() {
 
 #[test]
 fn conventions_read_the_other_way_are_named_in_the_hint() {
-    let baker = bunny_baker();
-    let dir = temp_dir("verify-conventions");
-    written(&baker, Backend::Cpu, 128, &dir);
-    let good = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    let (baker, _, good) = bunny_map_128("verify-conventions");
     let (w, h) = (good.width as usize, good.height as usize);
     let mut flipped = good.clone();
     for y in 0..h {
@@ -516,10 +523,7 @@ fn colour_pngs_are_read_by_channel_and_their_alpha_masks() {
 #[test]
 fn a_multi_part_exrs_channels_are_named_after_their_parts() {
     use exr::prelude::*;
-    let baker = bunny_baker();
-    let dir = temp_dir("verify-multipart");
-    written(&baker, Backend::Cpu, 128, &dir);
-    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    let (baker, dir, exr) = bunny_map_128("verify-multipart");
     let (w, h) = (exr.width as usize, exr.height as usize);
     let junk: Vec<f32> = exr.values.iter().map(|v| v * 0.5 + 0.25).collect();
     let part = |name: &str, channels: Vec<(&str, Vec<f32>)>| {
@@ -600,10 +604,7 @@ fn cropped_exr(
 
 #[test]
 fn maps_are_told_apart_by_content_and_cropped_exrs_are_placed() {
-    let baker = bunny_baker();
-    let dir = temp_dir("verify-formats");
-    written(&baker, Backend::Cpu, 128, &dir);
-    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
+    let (baker, dir, exr) = bunny_map_128("verify-formats");
     let png = MapFile::read(&dir.join("displacement.png"), None, None).unwrap();
 
     // A PNG named .exr is a PNG; a file that is neither is refused.
@@ -685,11 +686,8 @@ fn maps_are_told_apart_by_content_and_cropped_exrs_are_placed() {
 
 #[test]
 fn a_map_normalized_to_a_range_of_its_own_is_hinted_and_read_with_it() {
-    let baker = bunny_baker();
+    let (baker, dir, exr) = bunny_map_128("verify-range");
     let d = baker.pair().default_max_dist();
-    let dir = temp_dir("verify-range");
-    written(&baker, Backend::Cpu, 128, &dir);
-    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
     // As a baker that normalizes to the range it found: 0 at `lo`, 1 at
     // `hi`, in 16 bits.
     let (lo, hi) = (-0.6 * d, 0.35 * d);
@@ -764,11 +762,8 @@ fn a_map_normalized_to_a_range_of_its_own_is_hinted_and_read_with_it() {
 
 #[test]
 fn coarse_samples_are_named_with_the_tolerance_that_allows_for_them() {
-    let baker = bunny_baker();
+    let (baker, dir, exr) = bunny_map_128("verify-coarse");
     let d = baker.pair().default_max_dist();
-    let dir = temp_dir("verify-coarse");
-    written(&baker, Backend::Cpu, 128, &dir);
-    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
     // The map in 8 bits, rounded as the PNG's formula does in 16.
     let grey: Vec<u8> = exr
         .values
@@ -883,11 +878,8 @@ fn planar_rgb16_tiff(path: &std::path::Path, (w, h): (u32, u32), planes: [&[u16]
 #[test]
 fn planar_tiffs_are_read_a_plane_a_channel() {
     use tiff::encoder::{colortype, Compression};
-    let baker = bunny_baker();
+    let (baker, dir, exr) = bunny_map_128("verify-planar-tiff");
     let d = baker.pair().default_max_dist();
-    let dir = temp_dir("verify-planar-tiff");
-    written(&baker, Backend::Cpu, 128, &dir);
-    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
     let size = (exr.width, exr.height);
     let fraction = |v: f32| ((f64::from(v) + d) / (2.0 * d) * 65535.0).round() as u16;
     let r: Vec<u16> = exr.values.iter().map(|&v| fraction(v)).collect();
@@ -917,11 +909,8 @@ fn planar_tiffs_are_read_a_plane_a_channel() {
 #[test]
 fn tiffs_are_read_as_floats_in_world_units_or_integer_fractions() {
     use tiff::encoder::{colortype, Compression};
-    let baker = bunny_baker();
+    let (baker, dir, exr) = bunny_map_128("verify-tiff");
     let d = baker.pair().default_max_dist();
-    let dir = temp_dir("verify-tiff");
-    written(&baker, Backend::Cpu, 128, &dir);
-    let exr = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
     let size = (exr.width, exr.height);
     let judge = |file: &MapFile, profile| baker.verify(file, &options(&baker, profile)).unwrap();
 
