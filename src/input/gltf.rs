@@ -241,7 +241,7 @@ fn add_mesh(
         }
         check_accessors(path, &prim, &at())?;
         let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.0.as_slice()));
-        let positions: Vec<[f32; 3]> = prim
+        let mut positions: Vec<[f32; 3]> = prim
             .get(&gltf::mesh::Semantic::Positions)
             .and_then(|a| vectors::<3>(&a, buffers))
             .ok_or_else(|| {
@@ -249,10 +249,10 @@ fn add_mesh(
                     path,
                     format!("{}: no POSITION attribute or unreadable buffer", at()),
                 )
-            })?
-            .into_iter()
-            .map(|p| world.transform_point3(glam::Vec3::from(p)).to_array())
-            .collect();
+            })?;
+        for p in &mut positions {
+            *p = world.transform_point3(glam::Vec3::from(*p)).to_array();
+        }
         let n = positions.len();
         let base = out.positions.len();
         let uv = prim.get(&gltf::mesh::Semantic::TexCoords(0));
