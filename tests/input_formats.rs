@@ -108,9 +108,9 @@ fn pack_glb(json: &str, mut bin: Vec<u8>) -> Vec<u8> {
 /// [`quad`] as gltfpack stores a mesh (KHR_mesh_quantization): positions
 /// as unnormalized 16-bit integers of twice their value under a node that
 /// scales by 1/2, UVs as unnormalized bytes (glTF's `v` down) that the
-/// material's texture transforms `uv_transforms` (the JSON of each
-/// texture's KHR_texture_transform, or "" for none) place.
-fn quantized_quad(uv_transforms: &[&str]) -> Vec<u8> {
+/// material's `textures` place: each a slot (`normalTexture`) and the JSON
+/// of its KHR_texture_transform, or "" for none.
+fn quantized_quad(textures: &[(&str, &str)]) -> Vec<u8> {
     let m = quad();
     let mut bin = Vec::new();
     for p in &m.positions {
@@ -125,25 +125,22 @@ fn quantized_quad(uv_transforms: &[&str]) -> Vec<u8> {
     for t in &m.triangles {
         t.iter().for_each(|&i| bin.extend((i as u16).to_le_bytes()));
     }
-    let textures: Vec<String> = uv_transforms
-        .iter()
-        .map(|t| match t.is_empty() {
-            true => r#"{"index":0}"#.to_string(),
-            false => format!(r#"{{"index":0,"extensions":{{"KHR_texture_transform":{t}}}}}"#),
-        })
-        .collect();
-    let slots = ["baseColorTexture", "metallicRoughnessTexture"];
-    let pbr: Vec<String> = slots
-        .iter()
-        .zip(&textures)
-        .map(|(slot, t)| format!(r#""{slot}":{t}"#))
-        .collect();
+    // Each texture in its place: the base colour and metallic-roughness
+    // within pbrMetallicRoughness, the others on the material.
+    let entry = |(slot, t): &(&str, &str)| match t.is_empty() {
+        true => format!(r#""{slot}":{{"index":0}}"#),
+        false => format!(r#""{slot}":{{"index":0,"extensions":{{"KHR_texture_transform":{t}}}}}"#),
+    };
+    let in_pbr =
+        |(slot, _): &&(&str, &str)| slot.ends_with("olorTexture") || slot.starts_with("metallic");
+    let pbr: Vec<String> = textures.iter().filter(in_pbr).map(entry).collect();
+    let own: Vec<String> = textures.iter().filter(|t| !in_pbr(t)).map(entry).collect();
     let json = format!(
         r#"{{"asset":{{"version":"2.0"}},"extensionsUsed":["KHR_mesh_quantization","KHR_texture_transform"],
 "extensionsRequired":["KHR_mesh_quantization"],"scene":0,"scenes":[{{"nodes":[0]}}],
 "nodes":[{{"mesh":0,"scale":[0.5,0.5,0.5]}}],
 "meshes":[{{"primitives":[{{"attributes":{{"POSITION":0,"TEXCOORD_0":1}},"indices":2,"material":0}}]}}],
-"materials":[{{"pbrMetallicRoughness":{{{}}}}}],
+"materials":[{{"pbrMetallicRoughness":{{{}}}{}}}],
 "textures":[{{"source":0}}],"images":[{{"uri":"unread.png"}}],
 "buffers":[{{"byteLength":{}}}],
 "bufferViews":[{{"buffer":0,"byteOffset":0,"byteLength":32,"byteStride":8}},{{"buffer":0,"byteOffset":32,"byteLength":16,"byteStride":4}},{{"buffer":0,"byteOffset":48,"byteLength":12}}],
@@ -151,6 +148,7 @@ fn quantized_quad(uv_transforms: &[&str]) -> Vec<u8> {
 {{"bufferView":1,"componentType":5121,"count":4,"type":"VEC2"}},
 {{"bufferView":2,"componentType":5123,"count":6,"type":"SCALAR"}}]}}"#,
         pbr.join(","),
+        own.iter().map(|t| format!(",{t}")).collect::<String>(),
         bin.len()
     );
     pack_glb(&json, bin)
@@ -277,6 +275,9 @@ fn glb_gives_the_same_mesh_placed_by_its_node() {
     same(&m, &Mesh::load(&dir.join("q.glb")).unwrap(), [0.0; 3]);
 }
 
+const BASE: &str = "baseColorTexture";
+const ROUGH: &str = "metallicRoughnessTexture";
+
 #[test]
 fn quantized_gltf_reads_as_its_float_twin_placed_by_its_texture_transform() {
     let read = |bytes: &[u8]| Mesh::from_bytes(Path::new("q.glb"), "glb", bytes);
@@ -287,12 +288,24 @@ fn quantized_gltf_reads_as_its_float_twin_placed_by_its_texture_transform() {
     for uv in twin.uvs.as_mut().unwrap() {
         *uv = uv.map(|c| 0.25 + 0.5 * c);
     }
-    same(&twin, &read(&quantized_quad(&[t, t])).unwrap(), [0.0; 3]);
+    same(
+        &twin,
+        &read(&quantized_quad(&[(BASE, t), (ROUGH, t)])).unwrap(),
+        [0.0; 3],
+    );
     // Without a transform, the integers as they are.
-    same(&quad(), &read(&quantized_quad(&[""])).unwrap(), [0.0; 3]);
+    same(
+        &quad(),
+        &read(&quantized_quad(&[(BASE, "")])).unwrap(),
+        [0.0; 3],
+    );
     // A rotation turns counter-clockwise: (1, 0) to (0, 1) in glTF's UVs,
     // so the quad's (1, 1) (glTF (1, 0)) lands at ours (0, 0).
-    let turned = read(&quantized_quad(&[r#"{"rotation":1.5707963267948966}"#])).unwrap();
+    let turned = read(&quantized_quad(&[(
+        BASE,
+        r#"{"rotation":1.5707963267948966}"#,
+    )]))
+    .unwrap();
     let uv = turned.uvs.unwrap()[2];
     assert!(uv[0].abs() < 1e-6 && uv[1].abs() < 1e-6, "{uv:?}");
     // Float UVs are taken as stored, as bakers take them: a texture
@@ -309,7 +322,7 @@ fn quantized_gltf_reads_as_its_float_twin_placed_by_its_texture_transform() {
     });
     same(&quad(), &read(&float).unwrap(), [0.0; 3]);
     // Normalized signed positions are fractions of 32767.
-    let normalized = glb_json(&quantized_quad(&[""]), |json| {
+    let normalized = glb_json(&quantized_quad(&[(BASE, "")]), |json| {
         json.replacen(
             r#""componentType":5123,"count":4,"type":"VEC3""#,
             r#""componentType":5122,"normalized":true,"count":4,"type":"VEC3""#,
@@ -323,7 +336,7 @@ fn quantized_gltf_reads_as_its_float_twin_placed_by_its_texture_transform() {
         }
     }
     // An extension required and not read is named as such.
-    let compressed = glb_json(&quantized_quad(&[""]), |json| {
+    let compressed = glb_json(&quantized_quad(&[(BASE, "")]), |json| {
         json.replacen(
             r#""extensionsRequired":["KHR_mesh_quantization"]"#,
             r#""extensionsRequired":["KHR_mesh_quantization","EXT_meshopt_compression"]"#,
@@ -335,8 +348,31 @@ fn quantized_gltf_reads_as_its_float_twin_placed_by_its_texture_transform() {
         e.contains("requires the glTF extension EXT_meshopt_compression"),
         "{e}"
     );
+    // A normal map's transform places them as a base colour's does; an
+    // occlusion map without one disagrees.
+    let normal = read(&quantized_quad(&[("normalTexture", t)])).unwrap();
+    same(&twin, &normal, [0.0; 3]);
+    let e = message(read(&quantized_quad(&[
+        ("normalTexture", t),
+        ("occlusionTexture", ""),
+    ])));
+    assert!(e.contains("transform it differently"), "{e}");
+    // The transform may be required; a malformed one is named.
+    let required = glb_json(&quantized_quad(&[(BASE, t)]), |json| {
+        json.replacen(
+            r#""extensionsRequired":["KHR_mesh_quantization"]"#,
+            r#""extensionsRequired":["KHR_mesh_quantization","KHR_texture_transform"]"#,
+            1,
+        )
+    });
+    same(&twin, &read(&required).unwrap(), [0.0; 3]);
+    let e = message(read(&quantized_quad(&[(BASE, r#"{"scale":"big"}"#)])));
+    assert!(
+        e.contains("KHR_texture_transform") && e.contains("material 0"),
+        "{e}"
+    );
     // Textures that place the UVs differently leave no one answer.
-    let e = message(read(&quantized_quad(&[t, ""])));
+    let e = message(read(&quantized_quad(&[(BASE, t), (ROUGH, "")])));
     assert!(e.contains("transform it differently"), "{e}");
 }
 

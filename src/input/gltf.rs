@@ -103,8 +103,9 @@ fn precheck(path: &Path, bytes: &[u8]) -> Result<()> {
 
 /// Extensions read here that the `gltf` crate's validation refuses when a
 /// file requires them: KHR_mesh_quantization only widens the types a
-/// mesh's attributes may have (see [`vectors`]).
-const READ_HERE: &[&str] = &["KHR_mesh_quantization"];
+/// mesh's attributes may have (see [`vectors`]); KHR_texture_transform
+/// places quantized UVs (see [`uv_transform`]).
+const READ_HERE: &[&str] = &["KHR_mesh_quantization", "KHR_texture_transform"];
 
 /// The document, validated as the `gltf` crate validates it but for the
 /// extensions of [`READ_HERE`], and the GLB's binary chunk.
@@ -127,7 +128,8 @@ fn open(path: &Path, bytes: &[u8]) -> Result<gltf::Gltf> {
         return Err(Error::Unsupported {
             path: path.into(),
             message: format!(
-                "the file requires the glTF extension {e}, which is not read here (of the extensions a file may require, KHR_mesh_quantization and KHR_texture_transform are)"
+                "the file requires the glTF extension {e}, which is not read here (of the extensions a file may require, {} are)",
+                READ_HERE.join(" and ")
             ),
         });
     }
@@ -368,37 +370,50 @@ where
 /// range as this transform. `None` where no texture of the material
 /// reading TEXCOORD_0 has one; an error where its textures differ.
 fn uv_transform(path: &Path, prim: &gltf::Primitive, at: &str) -> Result<Option<glam::Mat3>> {
+    const KEY: &str = "KHR_texture_transform";
     let material = prim.material();
     let pbr = material.pbr_metallic_roughness();
-    let infos = [
-        pbr.base_color_texture(),
-        pbr.metallic_roughness_texture(),
-        material.emissive_texture(),
+    let info = |i: gltf::texture::Info| (i.tex_coord(), i.extension_value(KEY).cloned());
+    // Each texture's set and transform (its JSON): the extension on every
+    // kind of texture reference, read alike.
+    let textures = [
+        pbr.base_color_texture().map(info),
+        pbr.metallic_roughness_texture().map(info),
+        material.emissive_texture().map(info),
+        material
+            .normal_texture()
+            .map(|t| (t.tex_coord(), t.extension_value(KEY).cloned())),
+        material
+            .occlusion_texture()
+            .map(|t| (t.tex_coord(), t.extension_value(KEY).cloned())),
     ];
+    let which = || {
+        material
+            .index()
+            .map_or("(default)".to_string(), |i| i.to_string())
+    };
     let mut found: Option<Option<glam::Mat3>> = None;
-    for info in infos.into_iter().flatten() {
-        let t = info.texture_transform();
-        if t.as_ref()
-            .and_then(|t| t.tex_coord())
-            .unwrap_or(info.tex_coord())
-            != 0
-        {
+    for (set, json) in textures.into_iter().flatten() {
+        let t = match json.map(serde_json::from_value::<TextureTransform>) {
+            Some(Ok(t)) => Some(t),
+            Some(Err(e)) => {
+                return Err(bad(path, format!("material {}: {KEY}: {e}", which())));
+            }
+            None => None,
+        };
+        if t.as_ref().and_then(|t| t.tex_coord).unwrap_or(set) != 0 {
             continue;
         }
         let m = t.map(|t| {
-            glam::Mat3::from_scale_angle_translation(
-                t.scale().into(),
-                t.rotation(),
-                t.offset().into(),
-            )
+            glam::Mat3::from_scale_angle_translation(t.scale.into(), t.rotation, t.offset.into())
         });
         match found {
             Some(seen) if seen != m => {
                 return Err(Error::invalid(
                     path,
                     format!(
-                        "{at}: TEXCOORD_0 is quantized, and the textures of material {} transform it differently (KHR_texture_transform), so where its UVs lie is not one answer",
-                        material.index().map_or("(default)".to_string(), |i| i.to_string())
+                        "{at}: TEXCOORD_0 is quantized, and the textures of material {} transform it differently ({KEY}), so where its UVs lie is not one answer",
+                        which()
                     ),
                 ))
             }
@@ -406,6 +421,23 @@ fn uv_transform(path: &Path, prim: &gltf::Primitive, at: &str) -> Result<Option<
         }
     }
     Ok(found.flatten())
+}
+
+/// KHR_texture_transform's properties, with the extension's defaults.
+#[derive(serde::Deserialize)]
+struct TextureTransform {
+    #[serde(default)]
+    offset: [f32; 2],
+    #[serde(default)]
+    rotation: f32,
+    #[serde(default = "unit_scale")]
+    scale: [f32; 2],
+    #[serde(rename = "texCoord")]
+    tex_coord: Option<u32>,
+}
+
+fn unit_scale() -> [f32; 2] {
+    [1.0, 1.0]
 }
 
 /// The triangles of a primitive as a list, from the modes glTF 2.0 allows
