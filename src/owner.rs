@@ -90,9 +90,8 @@ impl OwnedRuns {
                 let i = *i as usize;
                 whole[i] &= is_whole;
                 // A band's rows of a triangle come in order.
-                if let (Some(first), Some(last)) =
-                    (rows[range.clone()].first(), rows[range.clone()].last())
-                {
+                let run = &rows[range.clone()];
+                if let (Some(first), Some(last)) = (run.first(), run.last()) {
                     span[i] = [span[i][0].min(first[0]), span[i][1].max(last[0] + 1)];
                 }
             }

@@ -131,8 +131,7 @@ fn quantized_quad(textures: &[(&str, &str)]) -> Vec<u8> {
         true => format!(r#""{slot}":{{"index":0}}"#),
         false => format!(r#""{slot}":{{"index":0,"extensions":{{"KHR_texture_transform":{t}}}}}"#),
     };
-    let in_pbr =
-        |(slot, _): &&(&str, &str)| slot.ends_with("olorTexture") || slot.starts_with("metallic");
+    let in_pbr = |(slot, _): &&(&str, &str)| [BASE, ROUGH].contains(slot);
     let pbr: Vec<String> = textures.iter().filter(in_pbr).map(entry).collect();
     let own: Vec<String> = textures.iter().filter(|t| !in_pbr(t)).map(entry).collect();
     let json = format!(

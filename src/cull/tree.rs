@@ -189,15 +189,15 @@ impl Tree {
         stack.push((0u32, prism.all_planes()));
         while let Some((n, mask)) = stack.pop() {
             let node = &self.nodes[n as usize];
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `AVX2` only where the processor has it (the callers).
-            let side = if AVX2 {
-                unsafe { prism.straddled_avx2(node.centre, node.half, mask) }
-            } else {
+            let side = 'side: {
+                #[cfg(target_arch = "x86_64")]
+                if AVX2 {
+                    // SAFETY: `AVX2` only where the processor has it (the
+                    // callers).
+                    break 'side unsafe { prism.straddled_avx2(node.centre, node.half, mask) };
+                }
                 prism.straddled(node.centre, node.half, mask)
             };
-            #[cfg(not(target_arch = "x86_64"))]
-            let side = prism.straddled(node.centre, node.half, mask);
             match side {
                 None => {}
                 Some(0) => node.run().for_each(&mut f),

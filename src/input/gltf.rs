@@ -110,12 +110,9 @@ const READ_HERE: &[&str] = &["KHR_mesh_quantization", "KHR_texture_transform"];
 /// The document, validated as the `gltf` crate validates it but for the
 /// extensions of [`READ_HERE`], and the GLB's binary chunk.
 fn open(path: &Path, bytes: &[u8]) -> Result<gltf::Gltf> {
-    let mut gltf = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| bad(path, e))?;
-    let mut json = std::mem::replace(
-        &mut gltf.document,
-        gltf::Document::from_json_without_validation(gltf::json::Root::default()),
-    )
-    .into_json();
+    let gltf::Gltf { document, blob } =
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| bad(path, e))?;
+    let mut json = document.into_json();
     json.extensions_required
         .retain(|e| !READ_HERE.contains(&e.as_str()));
     // Not malformed, as the crate's validation would call it: unread.
@@ -133,8 +130,8 @@ fn open(path: &Path, bytes: &[u8]) -> Result<gltf::Gltf> {
             ),
         });
     }
-    gltf.document = gltf::Document::from_json(json).map_err(|e| bad(path, e))?;
-    Ok(gltf)
+    let document = gltf::Document::from_json(json).map_err(|e| bad(path, e))?;
+    Ok(gltf::Gltf { document, blob })
 }
 
 pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
@@ -263,9 +260,10 @@ fn add_mesh(
                 // Integer UVs (quantized) are placed by their material's
                 // texture transform, as its textures are sampled.
                 let quantized = uv.is_some_and(|a| a.data_type() != gltf::accessor::DataType::F32);
-                let m = match quantized {
-                    true => uv_transform(path, &prim, &at())?,
-                    false => None,
+                let m = if quantized {
+                    uv_transform(path, &prim, &at())?
+                } else {
+                    None
                 };
                 let place = |uv: [f32; 2]| match m {
                     Some(m) => m.transform_point2(glam::Vec2::from(uv)).to_array(),
