@@ -500,6 +500,7 @@ fn bake_low(
     out: &Out,
 ) {
     let Scratch { codes, batch } = scratch;
+    prefetch_owned(target, out);
     let keep = |t: usize, z: f64, h: u32| {
         // SAFETY: texel t is owned by the target, and only its task
         // touches it.
@@ -525,6 +526,33 @@ fn bake_low(
         None => candidates(job, target.lp, pair),
     }
     batch.flush(target, keep);
+}
+
+/// Asks for the cache lines of the target's owned texels, depths and
+/// winners, before its candidates are gathered: the samples' first reads
+/// of a texel otherwise wait on memory (the map is larger than the
+/// caches). Only a hint: nothing is read or written.
+#[inline(always)]
+fn prefetch_owned(target: &Target<'_>, out: &Out) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(runs) = target.runs {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let w = target.width as usize;
+        for y in target.rect.y0..target.rect.y1 {
+            let [x0, x1] = runs.row(y).map(|x| x as usize);
+            let (a, b) = (y as usize * w + x0, y as usize * w + x1);
+            // SAFETY: prefetching never faults, and the addresses are
+            // within the map (the runs lie within it).
+            unsafe {
+                for t in (a..b).step_by(8) {
+                    _mm_prefetch::<_MM_HINT_T0>(out.depth.add(t).cast());
+                }
+                for t in (a..b).step_by(16) {
+                    _mm_prefetch::<_MM_HINT_T0>(out.winner.add(t).cast());
+                }
+            }
+        }
+    }
 }
 
 /// Bakes every owned texel on the CPU, into `spare`'s depths and winners
