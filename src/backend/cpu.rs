@@ -532,26 +532,32 @@ fn bake_low(
 /// winners, before its candidates are gathered: the samples' first reads
 /// of a texel otherwise wait on memory (the map is larger than the
 /// caches). Only a hint: nothing is read or written.
-#[inline(always)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(unused_variables))]
 fn prefetch_owned(target: &Target<'_>, out: &Out) {
     #[cfg(target_arch = "x86_64")]
     if let Some(runs) = target.runs {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
         let w = target.width as usize;
         for y in target.rect.y0..target.rect.y1 {
             let [x0, x1] = runs.row(y).map(|x| x as usize);
-            let (a, b) = (y as usize * w + x0, y as usize * w + x1);
-            // SAFETY: prefetching never faults, and the addresses are
-            // within the map (the runs lie within it).
-            unsafe {
-                for t in (a..b).step_by(8) {
-                    _mm_prefetch::<_MM_HINT_T0>(out.depth.add(t).cast());
-                }
-                for t in (a..b).step_by(16) {
-                    _mm_prefetch::<_MM_HINT_T0>(out.winner.add(t).cast());
-                }
+            if x0 < x1 {
+                let t = y as usize * w + x0;
+                prefetch_lines(out.depth.wrapping_add(t).cast(), (x1 - x0) * 8);
+                prefetch_lines(out.winner.wrapping_add(t).cast(), (x1 - x0) * 4);
             }
         }
+    }
+}
+
+/// Prefetches the cache lines of the `bytes` (at least one) from `start`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn prefetch_lines(start: *const u8, bytes: usize) {
+    use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+    let offset = start as usize % 64;
+    let line = start.wrapping_sub(offset);
+    for k in 0..(offset + bytes).div_ceil(64) {
+        // SAFETY: a prefetch is only a hint; it never faults.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(line.wrapping_add(64 * k).cast()) };
     }
 }
 
