@@ -306,25 +306,52 @@ const BELOW: u8 = 32;
 /// The projections are made in `f32`, eight vertices a vector, against
 /// bounds widened by what that rounding can move them ([`Bounds32`]); for
 /// coordinates too large for such bounds, in `bake_pair`'s own `f64`.
-fn outcodes(target: &Target<'_>, ix: &Indexed, codes: &mut Vec<u8>) {
+fn outcodes(
+    target: &Target<'_>,
+    ix: &Indexed,
+    codes: &mut Vec<u8>,
+    lanes: &mut [u64],
+    lane: usize,
+) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor has AVX2.
-        return unsafe { outcodes_avx2(target, ix, codes) };
+        return unsafe { outcodes_avx2(target, ix, codes, lanes, lane) };
     }
-    outcodes_with(target, ix, codes);
+    outcodes_with(target, ix, codes, lanes, lane);
 }
 
 /// [`outcodes`] in 256-bit vectors: the same operations on each vertex,
 /// so the same bits (no contraction into fused multiply-adds).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn outcodes_avx2(target: &Target<'_>, ix: &Indexed, codes: &mut Vec<u8>) {
-    outcodes_with(target, ix, codes);
+unsafe fn outcodes_avx2(
+    target: &Target<'_>,
+    ix: &Indexed,
+    codes: &mut Vec<u8>,
+    lanes: &mut [u64],
+    lane: usize,
+) {
+    outcodes_with(target, ix, codes, lanes, lane);
 }
 
 #[inline(always)]
-fn outcodes_with(target: &Target<'_>, ix: &Indexed, codes: &mut Vec<u8>) {
+fn outcodes_with(
+    target: &Target<'_>,
+    ix: &Indexed,
+    codes: &mut Vec<u8>,
+    lanes: &mut [u64],
+    lane: usize,
+) {
+    vertex_codes(target, ix, codes);
+    for (word, &c) in lanes.iter_mut().zip(codes.iter()) {
+        *word |= u64::from(c) << (8 * lane);
+    }
+}
+
+/// Each vertex's code into `codes`.
+#[inline(always)]
+fn vertex_codes(target: &Target<'_>, ix: &Indexed, codes: &mut Vec<u8>) {
     codes.clear();
     codes.resize(ix.xyz[0].len(), 0);
     let vertices = ix.xyz[0].iter().zip(&ix.xyz[1]).zip(&ix.xyz[2]);
@@ -472,60 +499,112 @@ pub(crate) fn keep_min(depth: &mut f64, winner: &mut u32, z: f64, h: u32) {
     }
 }
 
-/// A task's buffers, kept from one low triangle to the next.
-struct Scratch {
-    codes: Vec<u8>,
-    batch: Box<Batch<BATCH>>,
-}
-
 /// Pairs baked together (see [`Batch`]).
 const BATCH: usize = 64;
+
+/// Low triangles the brute force codes the high vertices for at once: a
+/// byte each in a word per vertex (see [`bake_block`]).
+const LANES: usize = 8;
+
+/// Every side marked: a lane without a low triangle, which no high
+/// triangle's corners then pass.
+const ALL_SIDES: u8 = BEFORE | BEYOND | LEFT | RIGHT | ABOVE | BELOW;
+
+/// A task's buffers, kept from one low triangle (or block of them) to the
+/// next.
+struct Scratch {
+    /// One low triangle's vertex codes (the brute force),
+    codes: Vec<u8>,
+    /// and the codes of a block's low triangles, a byte each per vertex.
+    lanes: Vec<u64>,
+    /// A batch per low triangle of a block (the tree uses the first).
+    batches: [Box<Batch<BATCH>>; LANES],
+}
 
 impl Scratch {
     fn new() -> Scratch {
         Scratch {
             codes: Vec::new(),
-            batch: Box::new(Batch::new()),
+            lanes: Vec::new(),
+            batches: std::array::from_fn(|_| Box::new(Batch::new())),
         }
     }
 }
 
-/// Bakes one low triangle's texels against its candidates (the tree's, or
-/// those the corners' codes leave of every high triangle).
-fn bake_low(
-    job: &Job<'_>,
-    target: &Target<'_>,
-    indexed: Option<&Indexed>,
-    scratch: &mut Scratch,
-    out: &Out,
-) {
-    let Scratch { codes, batch } = scratch;
-    prefetch_owned(target, out);
-    let keep = |t: usize, z: f64, h: u32| {
+/// The sample of a texel the target owns, kept where it wins.
+#[inline(always)]
+fn keep(out: &Out) -> impl Fn(usize, f64, u32) + '_ {
+    |t: usize, z: f64, h: u32| {
         // SAFETY: texel t is owned by the target, and only its task
         // touches it.
         unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) }
-    };
-    let mut pair = |tri: &[[f32; 3]; 3], h: u32| {
-        if batch.push(tri, h) {
-            batch.flush(target, keep);
-        }
-    };
-    match indexed {
-        Some(ix) => {
-            outcodes(target, ix, codes);
-            for (k, c) in ix.tris.iter().enumerate() {
-                // SAFETY: every index `Indexed::new` made is below the
-                // count of its vertices, one code each.
-                let code = |v: u32| unsafe { *codes.get_unchecked(v as usize) };
-                if code(c[0]) & code(c[1]) & code(c[2]) == 0 {
-                    pair(&job.high.tris[k], job.high.ids[k]);
-                }
-            }
-        }
-        None => candidates(job, target.lp, pair),
     }
-    batch.flush(target, keep);
+}
+
+/// Bakes one low triangle's texels against the tree's candidates.
+fn bake_low(job: &Job<'_>, target: &Target<'_>, scratch: &mut Scratch, out: &Out) {
+    let batch = &mut scratch.batches[0];
+    prefetch_owned(target, out);
+    candidates(job, target.lp, |tri, h| {
+        if batch.push(tri, h) {
+            batch.flush(target, keep(out));
+        }
+    });
+    batch.flush(target, keep(out));
+}
+
+/// Bakes up to [`LANES`] low triangles against every high triangle that
+/// the corners' codes leave (see [`outcodes`]). Each vertex's codes for
+/// the block are the bytes of one word, so a high triangle is tested
+/// against all of them with three loads: the lanes where the AND of its
+/// corners' words is zero. Each low triangle meets its pairs in the
+/// order of the high triangles, as one at a time it did.
+fn bake_block(
+    job: &Job<'_>,
+    ix: &Indexed,
+    targets: &[Target<'_>],
+    scratch: &mut Scratch,
+    out: &Out,
+) {
+    let Scratch {
+        codes,
+        lanes,
+        batches,
+    } = scratch;
+    let empty = u64::from_le_bytes(std::array::from_fn(|k| {
+        if k < targets.len() {
+            0
+        } else {
+            ALL_SIDES
+        }
+    }));
+    lanes.clear();
+    lanes.resize(ix.xyz[0].len(), empty);
+    for (k, target) in targets.iter().enumerate() {
+        prefetch_owned(target, out);
+        outcodes(target, ix, codes, lanes, k);
+    }
+    // Codes use the low six bits of a byte, so adding 0x7f to each sets
+    // its top bit, without a carry, exactly where it is not zero.
+    const LOW: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+    const TOP: u64 = 0x8080_8080_8080_8080;
+    for (h, c) in ix.tris.iter().enumerate() {
+        // SAFETY: every index `Indexed::new` made is below the count of
+        // its vertices, one word each.
+        let word = |v: u32| unsafe { *lanes.get_unchecked(v as usize) };
+        let shared = word(c[0]) & word(c[1]) & word(c[2]);
+        let mut open = !shared.wrapping_add(LOW) & TOP;
+        while open != 0 {
+            let k = open.trailing_zeros() as usize / 8;
+            if batches[k].push(&job.high.tris[h], job.high.ids[h]) {
+                batches[k].flush(&targets[k], keep(out));
+            }
+            open &= open - 1;
+        }
+    }
+    for (batch, target) in batches.iter_mut().zip(targets) {
+        batch.flush(target, keep(out));
+    }
 }
 
 /// Asks for the cache lines of the target's owned texels, depths and
@@ -578,32 +657,52 @@ pub(crate) fn bake(job: &Job<'_>, spare: Option<(Vec<f64>, Vec<u32>)>) -> TexelM
         winner: winner.as_mut_ptr(),
     };
     let done = AtomicU64::new(0);
+    let finished = |count: u64| {
+        let d = done.fetch_add(count, Ordering::Relaxed) + count;
+        if (d - count) / 64 != d / 64 {
+            (job.progress)(d);
+        }
+    };
     // Borrowed whole: the closure must capture the Sync wrapper, not its fields.
     let out = &out;
-    let indexed = job.tree.is_none().then(|| Indexed::new(&job.high.tris));
-    (0..setup.projections.len())
-        .into_par_iter()
-        .for_each_init(Scratch::new, |scratch, k| {
-            let i = setup.order[k] as usize;
-            let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) else {
-                return;
-            };
-            let target = Target {
-                lp,
-                i: i as u32,
-                rect,
-                width,
-                owner: &setup.owner,
-                runs: setup.runs.of(i),
-                max_dist: job.max_dist,
-                cull_backfaces: job.cull_backfaces,
-            };
-            bake_low(job, &target, indexed.as_ref(), scratch, out);
-            let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-            if d % 64 == 0 {
-                (job.progress)(d);
-            }
-        });
+    let target = |k: usize| {
+        let i = setup.order[k] as usize;
+        let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) else {
+            return None;
+        };
+        Some(Target {
+            lp,
+            i: i as u32,
+            rect,
+            width,
+            owner: &setup.owner,
+            runs: setup.runs.of(i),
+            max_dist: job.max_dist,
+            cull_backfaces: job.cull_backfaces,
+        })
+    };
+    let lows = setup.projections.len();
+    match job.tree {
+        Some(_) => (0..lows)
+            .into_par_iter()
+            .for_each_init(Scratch::new, |scratch, k| {
+                if let Some(target) = target(k) {
+                    bake_low(job, &target, scratch, out);
+                }
+                finished(1);
+            }),
+        None => {
+            let ix = Indexed::new(&job.high.tris);
+            (0..lows.div_ceil(LANES))
+                .into_par_iter()
+                .for_each_init(Scratch::new, |scratch, b| {
+                    let ks = b * LANES..(b * LANES + LANES).min(lows);
+                    let targets: Vec<Target<'_>> = ks.clone().filter_map(target).collect();
+                    bake_block(job, &ix, &targets, scratch, out);
+                    finished(ks.len() as u64);
+                });
+        }
+    }
     (job.progress)(setup.projections.len() as u64);
     TexelMap {
         width,
@@ -715,6 +814,8 @@ mod tests {
         assert!(kinds[3] > 500, "{kinds:?}");
     }
 
+    type OutcodesFn = fn(&Target<'_>, &Indexed, &mut Vec<u8>, &mut [u64], usize);
+
     /// Every pair the brute force skips by its corners' codes is one that
     /// `bake_pair` leaves without a sample; and it skips most of them.
     #[test]
@@ -762,12 +863,21 @@ mod tests {
                 })
                 .collect();
             let ix = Indexed::new(&tris);
-            let mut codes = Vec::new();
-            outcodes(&target, &ix, &mut codes);
+            // The codes, also given to one byte (the sixth) of each
+            // vertex's word, whose other bytes are left as they were.
+            let coded = |ix: &Indexed, f: OutcodesFn| {
+                const OTHERS: u64 = 0x3f3f_003f_3f3f_3f3f;
+                let (mut codes, mut words) = (Vec::new(), vec![OTHERS; ix.xyz[0].len()]);
+                f(&target, ix, &mut codes, &mut words, 5);
+                assert_eq!(codes.len(), words.len());
+                for (w, &c) in words.iter().zip(&codes) {
+                    assert_eq!(*w, OTHERS | u64::from(c) << 40);
+                }
+                codes
+            };
+            let codes = coded(&ix, outcodes);
             // The vector path where the processor has one, and the plain.
-            let mut plain = Vec::new();
-            outcodes_with(&target, &ix, &mut plain);
-            assert_eq!(codes, plain);
+            assert_eq!(codes, coded(&ix, outcodes_with));
             // The `f32` codes mark a side only where `bake_pair`'s `f64`
             // projection (taken for coordinates without a bound) is
             // beyond it, and miss one only within a hair of it.
@@ -775,7 +885,7 @@ mod tests {
                 bound: f64::INFINITY,
                 ..ix
             };
-            outcodes(&target, &exact, &mut plain);
+            let plain = coded(&exact, outcodes);
             for (v, (c, e)) in codes.iter().zip(&plain).enumerate() {
                 assert_eq!(c & !e, 0, "an f32 code {c:#b} beyond the f64 {e:#b}");
                 if c != e {
