@@ -244,7 +244,8 @@ fn scan_pair(target: &Target<'_>, v: [Fixed; 3], z: [f64; 3], mut sample: impl F
 /// Depths beyond this, at every corner, reject a pair.
 const FAR: f64 = 1.0 + 1e-9;
 
-/// The high mesh as distinct vertices (equal bits merged) and each
+/// The high mesh as distinct vertices (equal bits merged, within runs of
+/// [`INDEX_RUN`] triangles) and each
 /// triangle's indices into them, for the brute force: there every low
 /// triangle meets every high triangle, and almost all are rejected by where
 /// their corners lie, which [`outcodes`] then works out once per vertex
@@ -259,9 +260,38 @@ struct Indexed {
     bound: f64,
 }
 
+/// High triangles indexed together: equal corners are merged within such
+/// a run of the mesh (in the tree's order, so a run is a patch of the
+/// surface), whose table of corners stays in cache; a corner shared
+/// with the next run is coded twice, to the same code.
+const INDEX_RUN: usize = 4096;
+
 impl Indexed {
     fn new(tris: &[[[f32; 3]; 3]]) -> Indexed {
-        let mut at = std::collections::HashMap::with_capacity(tris.len());
+        let runs: Vec<Indexed> = tris.par_chunks(INDEX_RUN).map(Indexed::run).collect();
+        let mut xyz: [Vec<f32>; 3] = Default::default();
+        let mut all = Vec::with_capacity(tris.len());
+        for run in &runs {
+            let first = xyz[0].len() as u32;
+            all.extend(run.tris.iter().map(|t| t.map(|v| first + v)));
+            for (axis, part) in xyz.iter_mut().zip(&run.xyz) {
+                axis.extend_from_slice(part);
+            }
+        }
+        Indexed {
+            xyz,
+            tris: all,
+            bound: runs.iter().fold(0.0, |m, r| r.bound.max(m)),
+        }
+    }
+
+    /// One run's distinct corners (equal bits merged), in the order they
+    /// first appear.
+    fn run(tris: &[[[f32; 3]; 3]]) -> Indexed {
+        // A fast hash, seeded afresh by each process (SipHash took twice
+        // as long).
+        let mut at =
+            foldhash::HashMap::with_capacity_and_hasher(2 * tris.len(), Default::default());
         let mut xyz: [Vec<f32>; 3] = Default::default();
         let tris = tris
             .iter()
@@ -957,6 +987,17 @@ mod tests {
         let ix = Indexed::new(&[[a, b, z], [b, a, a]]);
         assert_eq!(ix.tris, vec![[0, 1, 2], [1, 0, 0]]);
         assert_eq!(ix.xyz[2], vec![2.0, 2.5, 2.0]);
+        // Within a run of triangles only: the next run's corners are its
+        // own, and every triangle keeps its coordinates.
+        let tris = vec![[a, b, z]; INDEX_RUN + 10];
+        let ix = Indexed::new(&tris);
+        assert_eq!(ix.xyz[0].len(), 6);
+        assert_eq!(ix.tris[INDEX_RUN - 1], [0, 1, 2]);
+        assert_eq!(ix.tris[INDEX_RUN], [3, 4, 5]);
+        for (t, c) in tris.iter().zip(&ix.tris) {
+            let at = |v: u32| ix.xyz.each_ref().map(|axis| axis[v as usize].to_bits());
+            assert_eq!(t.map(|p| p.map(f32::to_bits)), c.map(at));
+        }
     }
 
     /// A triangle's owned runs give the samples its owner test gives.
