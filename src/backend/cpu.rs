@@ -333,9 +333,11 @@ const BELOW: u8 = 32;
 /// round to zero, and above `2D (FAR + 1e-12)` one beyond `FAR` whatever
 /// the rounding of the product and the quotient.
 ///
-/// The projections are made in `f32`, eight vertices a vector, against
-/// bounds widened by what that rounding can move them ([`Bounds32`]); for
-/// coordinates too large for such bounds, in `bake_pair`'s own `f64`.
+/// The projections are made in `f32`, sixteen vertices a vector with
+/// AVX-512 and eight with AVX2, against bounds widened by what that
+/// rounding can move them ([`Bounds32`]); for coordinates too large for
+/// such bounds, in `bake_pair`'s own `f64`. The codes are written to
+/// `codes` and into byte `lane` of each vertex's word in `lanes`.
 fn outcodes(
     target: &Target<'_>,
     ix: &Indexed,
@@ -344,10 +346,31 @@ fn outcodes(
     lane: usize,
 ) {
     #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+    {
+        // SAFETY: the processor has AVX-512 F and BW.
+        return unsafe { outcodes_avx512(target, ix, codes, lanes, lane) };
+    }
+    #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the processor has AVX2.
         return unsafe { outcodes_avx2(target, ix, codes, lanes, lane) };
     }
+    outcodes_with(target, ix, codes, lanes, lane);
+}
+
+/// [`outcodes`] in 512-bit vectors: the same operations on each vertex,
+/// so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw")]
+unsafe fn outcodes_avx512(
+    target: &Target<'_>,
+    ix: &Indexed,
+    codes: &mut Vec<u8>,
+    lanes: &mut [u64],
+    lane: usize,
+) {
     outcodes_with(target, ix, codes, lanes, lane);
 }
 
