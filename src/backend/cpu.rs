@@ -261,9 +261,11 @@ struct Indexed {
 }
 
 /// High triangles indexed together: equal corners are merged within such
-/// a run of the mesh (in the tree's order, so a run is a patch of the
-/// surface), whose table of corners stays in cache; a corner shared
-/// with the next run is coded twice, to the same code.
+/// a run of the mesh's triangles, whose table of corners stays in cache;
+/// a corner shared with another run is coded once for each, to the same
+/// code. Files list neighbouring triangles near each other, so a run is
+/// mostly a patch of the surface; where they do not, runs merge less and
+/// code more vertices (at most three per triangle), with the same result.
 const INDEX_RUN: usize = 4096;
 
 impl Indexed {
