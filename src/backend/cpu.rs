@@ -245,11 +245,10 @@ fn scan_pair(target: &Target<'_>, v: [Fixed; 3], z: [f64; 3], mut sample: impl F
 const FAR: f64 = 1.0 + 1e-9;
 
 /// The high mesh as distinct vertices (equal bits merged, within runs of
-/// [`INDEX_RUN`] triangles) and each
-/// triangle's indices into them, for the brute force: there every low
-/// triangle meets every high triangle, and almost all are rejected by where
-/// their corners lie, which [`outcodes`] then works out once per vertex
-/// rather than once per corner.
+/// [`INDEX_RUN`] triangles) and each triangle's indices into them, for the
+/// brute force: there every low triangle meets every high triangle, and
+/// almost all are rejected by where their corners lie, which [`outcodes`]
+/// then works out once per vertex rather than once per corner.
 struct Indexed {
     /// The vertices' coordinates, a list per axis, so that the loop over
     /// them in [`outcodes`] runs in vector registers.
@@ -711,6 +710,7 @@ pub(crate) fn bake(job: &Job<'_>, spare: Option<(Vec<f64>, Vec<u32>)>) -> TexelM
         depth: depth_buf.as_mut_ptr(),
         winner: winner.as_mut_ptr(),
     };
+    let lows = setup.projections.len();
     let done = AtomicU64::new(0);
     let finished = |count: u64| {
         let d = done.fetch_add(count, Ordering::Relaxed) + count;
@@ -736,7 +736,6 @@ pub(crate) fn bake(job: &Job<'_>, spare: Option<(Vec<f64>, Vec<u32>)>) -> TexelM
             cull_backfaces: job.cull_backfaces,
         })
     };
-    let lows = setup.projections.len();
     match job.tree {
         Some(_) => (0..lows)
             .into_par_iter()
@@ -758,7 +757,7 @@ pub(crate) fn bake(job: &Job<'_>, spare: Option<(Vec<f64>, Vec<u32>)>) -> TexelM
                 });
         }
     }
-    (job.progress)(setup.projections.len() as u64);
+    (job.progress)(lows as u64);
     TexelMap {
         width,
         height,
