@@ -47,10 +47,12 @@
 //! as its rounding. A low triangle whose screen positions cancel from
 //! magnitudes beyond about 1e12 texels (a UV corner at 1e11 beside others near
 //! 0, a position at 4e11 beside others at 1e-14: fuzzing found both) has
-//! screen positions off by more than a snap unit in `f64` itself; the oracle's
-//! barycentric point is off likewise. There only the exact GPU mode can follow
-//! the CPU (bit for bit, and it does); the fuzz checks apply the portable and
-//! ray bounds only to well-conditioned layouts (`fuzzing::well_conditioned`),
+//! screen positions off by more than a snap unit in `f64` itself; a needle
+//! whose sharp first corner lies far from its short edge has heights off
+//! likewise (the normal's rounding times the distance). There only the exact
+//! GPU mode can follow the CPU (bit for bit, and it does); the fuzz checks
+//! apply the portable and ray bounds only to well-conditioned layouts (the
+//! `projection` scope rule in `fuzzing`),
 //! and the snapping allowance carries a few ulps of the projection's
 //! magnitudes so that the milder cases stay covered. Such triangles are
 //! corrupt data in practice; the tree stays conservative for them (the

@@ -354,12 +354,13 @@ fn surface_case(data: &[u8], max_size: u32, kind: TreeKind) -> Result<(Case, Bak
 /// stays in it.
 struct Scope {
     /// The CPU's `f64` projection is accurate to far below a snap unit: the
-    /// screen positions do not cancel from magnitudes beyond 1e11 texels.
+    /// screen positions do not cancel from magnitudes beyond 1e12 texels.
     /// Where they do (a corner at 4e11 beside others at 1e-14, UVs at
     /// -2.5e10: found by fuzzing), the CPU's answer and the oracle's
     /// barycentric point are off by more than the bounds allow, and only
-    /// the exact GPU mode can follow the CPU's rounding. The portable and
-    /// the ray bounds need it.
+    /// the exact GPU mode can follow the CPU's rounding. Nor do its heights
+    /// round by more than [`HEIGHT_ROUNDING`] of `D` ([`height_rounding`]).
+    /// The portable and the ray bounds need it.
     projection: Vec<Option<String>>,
     /// The corners lie within 1e9 times the high mesh's coordinates: beyond,
     /// the oracle's ray origins round by more than the surface's size, and
@@ -374,8 +375,9 @@ struct Scope {
     /// wide), every high edge runs almost along the line of texel centres
     /// it covers, within the snapping's reach of a large share of them, so
     /// the snapping alone flips the winner of more texels than SPEC 9's
-    /// 99.5% leaves room for. The ray shares need it; the allowance and
-    /// the GPU's checks do not.
+    /// 99.5% leaves room for. Nor does the map stretch one direction more
+    /// than [`STRETCH`] times the other. The ray shares need it; the
+    /// allowance and the GPU's checks do not.
     squeeze: Vec<Option<String>>,
 }
 
@@ -385,6 +387,17 @@ struct Scope {
 /// of an edge may change winner, so edges two texels apart leave about
 /// one texel in 500 exposed, the share's margin.
 pub const SQUEEZE_TEXELS: f64 = 2.0;
+
+/// The most a low triangle's map may stretch one direction over another
+/// for the CPU/ray winner share to mean the rasterizer (the `squeeze`
+/// scope rule): stretched `r` times, every high edge runs within about
+/// `1 / r` of the stretched direction, so where that is a row of texel
+/// centres an edge within the snapping's reach (1/512 texel) of the row
+/// stays within it for about `r / 512` texels, and the snapping alone
+/// flips their winner. At 1000, two texels; the fuzz find it was made for,
+/// stretched 2e6 times along the rows, flipped 111 texels of one row
+/// (97.97% where SPEC 9 asks 99.5%).
+pub const STRETCH: f64 = 1e3;
 
 /// The median edge length of the high mesh, in world units.
 fn median_edge(pair: &Pair) -> f64 {
@@ -404,18 +417,38 @@ fn median_edge(pair: &Pair) -> f64 {
     lengths.get(lengths.len() / 2).copied().unwrap_or(0.0)
 }
 
-/// The least scale of a low triangle's map (texels per world unit in its
-/// narrowest direction): the smaller singular value of the rows `rx`,
-/// `ry`.
-fn least_scale(lp: &crate::LowProjection) -> f64 {
+/// The largest rounding of the CPU's heights a low triangle's
+/// [`Scope::projection`] rule allows, as a share of `D`: under a third of
+/// the `1e-4 D` that the portable and the ray bounds allow, and the bound
+/// [`height_rounding`] gives is about four times the rounding measured on
+/// the needle it was made for.
+pub const HEIGHT_ROUNDING: f64 = 3e-5;
+
+/// How far `f64` rounding may move the CPU's height `c = N . (P - P0)` of
+/// a point within `reach` of `P0` (SPEC 3): the normal's direction, from
+/// the cross product of `E1` and `E2`, is off by about the machine epsilon
+/// over the sine of the angle between them, and the height multiplies that
+/// by the distance from `P0`. A needle whose sharp corner is `P0`, 3e6
+/// world units from its short edge, rounds its heights by 1e-3 (a fuzz
+/// find: 0.4% of `D` where the oracle, accurate there, was within 1e-10).
+fn height_rounding(lp: &crate::LowProjection, reach: f64) -> f64 {
+    let (e1, e2) = (lp.corners[1] - lp.corners[0], lp.corners[2] - lp.corners[0]);
+    let sine = e1.cross(e2).length() / (e1.length() * e2.length());
+    f64::EPSILON * reach / sine
+}
+
+/// The least and the largest scale of a low triangle's map (texels per
+/// world unit in its narrowest and its widest direction): the singular
+/// values of the rows `rx`, `ry`.
+fn scales(lp: &crate::LowProjection) -> (f64, f64) {
     let (a, b, c) = (lp.rx.dot(lp.rx), lp.rx.dot(lp.ry), lp.ry.dot(lp.ry));
     let mean = 0.5 * (a + c);
     let spread = (0.25 * (a - c) * (a - c) + b * b).sqrt();
-    (mean - spread).max(0.0).sqrt()
+    ((mean - spread).max(0.0).sqrt(), (mean + spread).sqrt())
 }
 
 impl Scope {
-    fn new(pair: &Pair, setup: &LowSetup) -> Scope {
+    fn new(pair: &Pair, setup: &LowSetup, max_dist: f64) -> Scope {
         let bound = pair.high.coordinate_bound();
         let edge = median_edge(pair);
         let (mut projection, mut origins, mut squeeze) = (Vec::new(), Vec::new(), Vec::new());
@@ -426,10 +459,14 @@ impl Scope {
                 squeeze.push(None);
                 continue;
             };
-            let least = least_scale(lp);
-            squeeze.push((least * edge < SQUEEZE_TEXELS).then(|| {
-                format!("low triangle {i}: {least:.2} texels per world unit across, the high edges (median {edge:.2e}) under {SQUEEZE_TEXELS} texels apart")
-            }));
+            let (least, most) = scales(lp);
+            squeeze.push(if least * edge < SQUEEZE_TEXELS {
+                Some(format!("low triangle {i}: {least:.2} texels per world unit across, the high edges (median {edge:.2e}) under {SQUEEZE_TEXELS} texels apart"))
+            } else if most.is_nan() || most > STRETCH * least {
+                Some(format!("low triangle {i}: one direction stretched {:.1e} times the other, beyond {STRETCH:.0e}", most / least))
+            } else {
+                None
+            });
             let reach = bound + lp.p0.abs().max_element();
             let magnitude =
                 lp.s.iter()
@@ -440,12 +477,17 @@ impl Scope {
                 .corners
                 .iter()
                 .fold(0f64, |m, c| m.max(c.abs().max_element()));
-            // 1e11: a layout at 2.4e11 broke the CPU/ray allowance by 1% of
-            // it (a fuzz find whose cause is not yet understood; kept as a
-            // regression). The rule was 1e12.
-            projection.push((magnitude >= 1e11).then(|| {
-                format!("low triangle {i}: screen positions from magnitudes of {magnitude:.1e} texels, beyond 1e11")
-            }));
+            // 1e12; a layout at 2.4e11 that once broke the CPU/ray allowance
+            // by 1% of it (kept as a regression) was the oracle's
+            // barycentric coordinates, taken from a far corner then.
+            let heights = height_rounding(lp, reach);
+            projection.push(if magnitude >= 1e12 {
+                Some(format!("low triangle {i}: screen positions from magnitudes of {magnitude:.1e} texels, beyond 1e12"))
+            } else if heights.is_nan() || heights >= HEIGHT_ROUNDING * max_dist {
+                Some(format!("low triangle {i}: heights rounded by up to {heights:.1e}, beyond {HEIGHT_ROUNDING:.0e} D"))
+            } else {
+                None
+            });
             origins.push((corners >= 1e9 * bound.max(1e-30)).then(|| {
                 format!("low triangle {i}: a corner at {corners:.1e}, beyond 1e9 times the high mesh's {bound:.1e}")
             }));
@@ -561,7 +603,7 @@ pub fn gpu_vs_cpu(gpu: &Arc<Gpu>, data: &[u8]) -> Outcome {
         .expect("the portable GPU bake runs");
     let (_, pairs) = gpu_shares(&g);
     let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
-    let scope = Scope::new(pair, &setup);
+    let scope = Scope::new(pair, &setup, p.max_dist);
     let rules: [&[Option<String>]; 1] = [&scope.projection];
     let keep = |o: u32| scope.projection[o as usize].is_none();
     let cmp = compare_where(&cpu, &g.map, pair, &setup, Bounds::PORTABLE, &keep);
@@ -624,7 +666,7 @@ pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
     };
     let ray = bake(RayWalk::Binned);
     let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
-    let scope = Scope::new(pair, &setup);
+    let scope = Scope::new(pair, &setup, p.max_dist);
     let mut record = Record::default();
     let origins = |o: u32| scope.origins[o as usize].is_none();
     let owned = |keep: &dyn Fn(u32) -> bool| cpu.owner.iter().any(|&o| o != NONE && keep(o));
@@ -881,7 +923,7 @@ mod tests {
             .unwrap()
             .map;
         let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
-        let scope = Scope::new(pair, &setup);
+        let scope = Scope::new(pair, &setup, p.max_dist);
         let out: Vec<usize> = (0..scope.squeeze.len())
             .filter(|&i| scope.squeeze[i].is_some())
             .collect();
@@ -895,6 +937,109 @@ mod tests {
         );
         let rest = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|o| o != 4);
         assert!(rest.within_bounds, "{:?}", rest.failures);
+    }
+
+    /// The stretch part of the `squeeze` rule leaves out exactly the UV
+    /// needle of its fuzz find, stretched 2e6 times along the rows, and
+    /// without the rule that input breaks the CPU/ray winner share.
+    #[test]
+    fn the_stretch_rule_leaves_out_the_needle_it_was_made_for() {
+        let data = include_bytes!(
+            "../fuzz/regressions/ray_vs_cpu/baked-uv-needle-stretched-2e6-times-along-the-rows.bin"
+        );
+        let (c, baker) = surface_case(data, 160, TreeKind::Bvh).ok().unwrap();
+        let p = c.params();
+        let cpu = baker.bake(&p).unwrap().map;
+        let ray = baker
+            .bake_with(Backend::Ray(RayWalk::Binned), &p)
+            .unwrap()
+            .map;
+        let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
+        let scope = Scope::new(pair, &setup, p.max_dist);
+        let out: Vec<usize> = (0..scope.squeeze.len())
+            .filter(|&i| scope.squeeze[i].is_some())
+            .collect();
+        assert_eq!(out, [3], "{:?}", scope.squeeze);
+        assert!(scope.squeeze[3].as_ref().unwrap().contains("stretched"));
+        let all = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|_| true);
+        assert!(all.hit_both >= RAY_SHARE_TEXELS, "{all:?}");
+        assert!(!all.within_bounds, "the stretch breaks the winner share");
+        assert!(
+            all.failures.iter().any(|f| f.contains("winner")),
+            "{:?}",
+            all.failures
+        );
+    }
+
+    /// The fuzz find of a needle whose sharp corner `P0` lies 3e6 world
+    /// units from its short edge, the only part on the map.
+    const NEEDLE: &[u8] = include_bytes!(
+        "../fuzz/regressions/ray_vs_cpu/baked-needle-3e6-from-its-short-edge-cpu-heights-and-oracle-origins.bin"
+    );
+
+    /// The ray bake of `c` with low triangle `i`'s corners listed from the
+    /// `turns`-th on (the same triangle, winding and normal).
+    fn ray_with_corners_rotated(c: &Case, i: usize, turns: usize) -> crate::TexelMap {
+        let mut low = c.low.clone();
+        low.triangles[i].rotate_left(turns);
+        let pair = Pair::new(&surface(c.seed), &low).unwrap();
+        Baker::new(pair, TreeKind::Bvh)
+            .bake_with(Backend::Ray(RayWalk::Binned), &c.params())
+            .unwrap()
+            .map
+    }
+
+    /// The oracle's rays do not depend on which corner a low triangle lists
+    /// first: on the needle, from its sharp corner 1e8 texels away, the
+    /// barycentric coordinates of a texel centre cancelled to a quarter of
+    /// a texel before they were taken from the corner opposite the longest
+    /// edge.
+    #[test]
+    fn the_oracles_rays_do_not_depend_on_the_first_corner() {
+        let c = case(NEEDLE, 160).unwrap();
+        let ray = ray_with_corners_rotated(&c, 3, 0);
+        let mut hits = 0;
+        for turns in [1, 2] {
+            let turned = ray_with_corners_rotated(&c, 3, turns);
+            for t in 0..ray.owner.len() {
+                if ray.owner[t] != 3 || ray.winner[t] == NONE {
+                    continue;
+                }
+                assert_eq!(turned.winner[t], ray.winner[t], "texel {t}");
+                let (a, b) = (turned.depth[t], ray.depth[t]);
+                assert!((a - b).abs() <= 1e-9, "texel {t}: depth {a} against {b}");
+                hits += 1;
+            }
+        }
+        assert!(hits > 0, "the needle's texels are hit");
+    }
+
+    /// The height rule leaves out exactly the needle, whose heights the
+    /// CPU rounds by 0.4% of `D`, and without the rule the needle breaks
+    /// the CPU/ray allowance.
+    #[test]
+    fn the_heights_rule_leaves_out_the_needle_it_was_made_for() {
+        let (c, baker) = surface_case(NEEDLE, 160, TreeKind::Bvh).ok().unwrap();
+        let p = c.params();
+        let cpu = baker.bake(&p).unwrap().map;
+        let ray = baker
+            .bake_with(Backend::Ray(RayWalk::Binned), &p)
+            .unwrap()
+            .map;
+        let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
+        let scope = Scope::new(pair, &setup, p.max_dist);
+        let out: Vec<usize> = (0..scope.projection.len())
+            .filter(|&i| scope.projection[i].is_some())
+            .collect();
+        assert_eq!(out, [3], "{:?}", scope.projection);
+        assert!(scope.projection[3].as_ref().unwrap().contains("heights"));
+        let all = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|_| true);
+        assert!(
+            all.owned > 0 && all.disp_within < all.winner_agree,
+            "{all:?}"
+        );
+        let rest = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|o| o != 3);
+        assert_eq!(rest.disp_within, rest.winner_agree, "{:?}", rest.failures);
     }
 
     /// Inputs read on the map cover it: a grid of 8 low triangles after

@@ -33,8 +33,8 @@ fn cpu_maps_are_pinned() {
 #[test]
 fn ray_maps_are_pinned() {
     for (name, pair, size, want) in [
-        ("bunny", bunny_pair(), 512, 0x33b7_e3ef_1d64_96c3u64),
-        ("sphere", sphere_pair(), 256, 0x625e_1ba8_8ed0_b03d),
+        ("bunny", bunny_pair(), 512, 0xbc47_63d1_93e6_f038u64),
+        ("sphere", sphere_pair(), 256, 0x2f5c_b2ec_fca1_c3c0),
     ] {
         let d = pair.default_max_dist();
         let baker = Baker::new(pair, TreeKind::None);

@@ -109,13 +109,27 @@ fn hit(o: DVec3, t: &[DVec3; 3]) -> Option<f64> {
     Some((u * a.z + v * b.z + w * c.z) / det)
 }
 
+/// The corner of a screen triangle opposite its longest edge (the first
+/// such where two are equally long).
+fn longest_edge_opposite(s: &[glam::DVec2; 3]) -> usize {
+    let opposite = |k: usize| s[(k + 1) % 3].distance_squared(s[(k + 2) % 3]);
+    (0..3).fold(0, |best, k| {
+        if opposite(k) > opposite(best) {
+            k
+        } else {
+            best
+        }
+    })
+}
+
 /// The rays of one low triangle, all along `-N`: the shared frame, and the
 /// origin of the ray through texel `(x, y)` (`p + D N` of SPEC 5) as an
 /// affine function of `(x, y)`, in the frame and in the world. Both ways of
 /// finding candidates cast exactly these rays.
 struct LowRays {
     shear: Shear,
-    /// The frame's reference point: the triangle's `P0 + D N`.
+    /// The frame's reference point: `Pk + D N`, `k` the corner opposite the
+    /// longest screen edge.
     reference: DVec3,
     /// Origins in the frame: at texel `(0, 0)`, and per texel in `x`, `y`.
     frame: [DVec3; 3],
@@ -126,22 +140,26 @@ struct LowRays {
 impl LowRays {
     fn new(lp: &crate::projection::LowProjection, max_dist: f64) -> LowRays {
         let shear = Shear::new(-lp.n);
-        // Barycentric coordinates of a screen position in S0 S1 S2, and the
-        // point of the triangle there, relative to P0: affine in the
-        // position, so a texel centre's is the one at (0.5, 0.5) plus its
-        // steps.
+        // Barycentric coordinates of a screen position, and the point of the
+        // triangle there, relative to the corner `k` opposite the longest
+        // screen edge: affine in the position, so a texel centre's is the
+        // one at (0.5, 0.5) plus its steps. That corner has the largest
+        // angle, so its two edges are far from parallel and the coordinates
+        // do not cancel; from a corner of a needle's sharp tip 1e8 texels
+        // away they would be a quarter of a texel off (a fuzz find).
         let s = lp.s;
-        let area = (s[1] - s[0]).perp_dot(s[2] - s[0]);
-        let (e1, e2) = (lp.corners[1] - lp.corners[0], lp.corners[2] - lp.corners[0]);
-        let at = |c: glam::DVec2| {
-            let b1 = (c - s[0]).perp_dot(s[2] - s[0]) / area;
-            let b2 = (s[1] - s[0]).perp_dot(c - s[0]) / area;
-            b1 * e1 + b2 * e2
-        };
-        let centre = at(glam::DVec2::splat(0.5));
-        let step = |c: glam::DVec2| at(c) - at(glam::DVec2::ZERO);
-        let (dx, dy) = (step(glam::DVec2::X), step(glam::DVec2::Y));
-        let reference = lp.corners[0] + max_dist * lp.n;
+        let k = longest_edge_opposite(&s);
+        let (k1, k2) = ((k + 1) % 3, (k + 2) % 3);
+        let (d1, d2) = (s[k1] - s[k], s[k2] - s[k]);
+        let area = d1.perp_dot(d2);
+        let (e1, e2) = (
+            lp.corners[k1] - lp.corners[k],
+            lp.corners[k2] - lp.corners[k],
+        );
+        let linear = |c: glam::DVec2| (c.perp_dot(d2) / area) * e1 + (d1.perp_dot(c) / area) * e2;
+        let centre = linear(glam::DVec2::splat(0.5) - s[k]);
+        let (dx, dy) = (linear(glam::DVec2::X), linear(glam::DVec2::Y));
+        let reference = lp.corners[k] + max_dist * lp.n;
         LowRays {
             shear,
             reference,
