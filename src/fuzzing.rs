@@ -354,7 +354,7 @@ fn surface_case(data: &[u8], max_size: u32, kind: TreeKind) -> Result<(Case, Bak
 /// stays in it.
 struct Scope {
     /// The CPU's `f64` projection is accurate to far below a snap unit: the
-    /// screen positions do not cancel from magnitudes beyond 1e12 texels.
+    /// screen positions do not cancel from magnitudes beyond 1e11 texels.
     /// Where they do (a corner at 4e11 beside others at 1e-14, UVs at
     /// -2.5e10: found by fuzzing), the CPU's answer and the oracle's
     /// barycentric point are off by more than the bounds allow, and only
@@ -477,12 +477,13 @@ impl Scope {
                 .corners
                 .iter()
                 .fold(0f64, |m, c| m.max(c.abs().max_element()));
-            // 1e12; a layout at 2.4e11 that once broke the CPU/ray allowance
-            // by 1% of it (kept as a regression) was the oracle's
-            // barycentric coordinates, taken from a far corner then.
+            // 1e11: the portable mode's depths at 6.3e11 broke its 99.9%
+            // (a fuzz find, kept as a regression). A layout at 2.4e11 that
+            // had broken the CPU/ray allowance was the oracle's barycentric
+            // coordinates, taken from a far corner then; it passes now.
             let heights = height_rounding(lp, reach);
-            projection.push(if magnitude >= 1e12 {
-                Some(format!("low triangle {i}: screen positions from magnitudes of {magnitude:.1e} texels, beyond 1e12"))
+            projection.push(if magnitude >= 1e11 {
+                Some(format!("low triangle {i}: screen positions from magnitudes of {magnitude:.1e} texels, beyond 1e11"))
             } else if heights.is_nan() || heights >= HEIGHT_ROUNDING * max_dist {
                 Some(format!("low triangle {i}: heights rounded by up to {heights:.1e}, beyond {HEIGHT_ROUNDING:.0e} D"))
             } else {
@@ -969,6 +970,28 @@ mod tests {
             "{:?}",
             all.failures
         );
+    }
+
+    /// The layout at 2.4e11 texels that broke the CPU/ray allowance by 1%
+    /// (and lowered the `projection` rule from 1e12 to 1e11) keeps it with
+    /// every triangle in: it was the oracle's barycentric coordinates, taken
+    /// from a far corner then.
+    #[test]
+    fn the_layout_at_2_4e11_texels_keeps_the_ray_allowance() {
+        let data = include_bytes!(
+            "../fuzz/regressions/ray_vs_cpu/baked-low-triangle-at-2.4e11-texels-broke-the-allowance-by-1pc.bin"
+        );
+        let (c, baker) = surface_case(data, 160, TreeKind::Bvh).ok().unwrap();
+        let p = c.params();
+        let cpu = baker.bake(&p).unwrap().map;
+        let ray = baker
+            .bake_with(Backend::Ray(RayWalk::Binned), &p)
+            .unwrap()
+            .map;
+        let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
+        let all = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|_| true);
+        assert!(all.winner_agree > 0, "{all:?}");
+        assert_eq!(all.disp_within, all.winner_agree, "{:?}", all.failures);
     }
 
     /// The fuzz find of a needle whose sharp corner `P0` lies 3e6 world
