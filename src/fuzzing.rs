@@ -909,34 +909,65 @@ pub fn bake_cli(bin: &std::path::Path, work: &std::path::Path, data: &[u8]) -> O
 mod tests {
     use super::*;
 
+    /// A `ray_vs_cpu` input baked on the CPU and by the oracle, with its
+    /// scope rules.
+    struct Replay {
+        baker: Baker,
+        setup: std::sync::Arc<LowSetup>,
+        scope: Scope,
+        cpu: crate::TexelMap,
+        ray: crate::TexelMap,
+    }
+
+    impl Replay {
+        fn new(data: &[u8]) -> Replay {
+            let (c, baker) = surface_case(data, 160, TreeKind::Bvh).ok().unwrap();
+            let p = c.params();
+            let cpu = baker.bake(&p).unwrap().map;
+            let ray = baker
+                .bake_with(Backend::Ray(RayWalk::Binned), &p)
+                .unwrap()
+                .map;
+            let setup = baker.low_setup(c.size, c.size);
+            let scope = Scope::new(baker.pair(), &setup, p.max_dist);
+            Replay {
+                baker,
+                setup,
+                scope,
+                cpu,
+                ray,
+            }
+        }
+
+        /// The CPU/ray comparison on the texels whose owner `keep` accepts.
+        fn compare(&self, keep: &dyn Fn(u32) -> bool) -> crate::Comparison {
+            let pair = self.baker.pair();
+            compare_where(&self.cpu, &self.ray, pair, &self.setup, Bounds::RAY, keep)
+        }
+    }
+
+    /// The triangles a rule leaves out.
+    fn left_out(rule: &[Option<String>]) -> Vec<usize> {
+        (0..rule.len()).filter(|&i| rule[i].is_some()).collect()
+    }
+
+    /// Asserts that a comparison breaks the CPU/ray winner share.
+    fn breaks_the_winner_share(cmp: &crate::Comparison) {
+        assert!(!cmp.within_bounds, "the winner share holds: {cmp:?}");
+        let winner = cmp.failures.iter().any(|f| f.contains("winner"));
+        assert!(winner, "{:?}", cmp.failures);
+    }
+
     /// The `squeeze` rule leaves out exactly the needle of its fuzz find,
     /// and without the rule that input breaks the CPU/ray winner share.
     #[test]
     fn the_squeeze_rule_leaves_out_the_needle_it_was_made_for() {
-        let data = include_bytes!(
+        let r = Replay::new(include_bytes!(
             "../fuzz/regressions/ray_vs_cpu/baked-uv-needle-squeezing-the-high-edges-onto-the-texel-centres.bin"
-        );
-        let (c, baker) = surface_case(data, 160, TreeKind::Bvh).ok().unwrap();
-        let p = c.params();
-        let cpu = baker.bake(&p).unwrap().map;
-        let ray = baker
-            .bake_with(Backend::Ray(RayWalk::Binned), &p)
-            .unwrap()
-            .map;
-        let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
-        let scope = Scope::new(pair, &setup, p.max_dist);
-        let out: Vec<usize> = (0..scope.squeeze.len())
-            .filter(|&i| scope.squeeze[i].is_some())
-            .collect();
-        assert_eq!(out, [4], "{:?}", scope.squeeze);
-        let all = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|_| true);
-        assert!(!all.within_bounds, "the needle breaks the winner share");
-        assert!(
-            all.failures.iter().any(|f| f.contains("winner")),
-            "{:?}",
-            all.failures
-        );
-        let rest = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|o| o != 4);
+        ));
+        assert_eq!(left_out(&r.scope.squeeze), [4], "{:?}", r.scope.squeeze);
+        breaks_the_winner_share(&r.compare(&|_| true));
+        let rest = r.compare(&|o| o != 4);
         assert!(rest.within_bounds, "{:?}", rest.failures);
     }
 
@@ -945,31 +976,14 @@ mod tests {
     /// without the rule that input breaks the CPU/ray winner share.
     #[test]
     fn the_stretch_rule_leaves_out_the_needle_it_was_made_for() {
-        let data = include_bytes!(
+        let r = Replay::new(include_bytes!(
             "../fuzz/regressions/ray_vs_cpu/baked-uv-needle-stretched-2e6-times-along-the-rows.bin"
-        );
-        let (c, baker) = surface_case(data, 160, TreeKind::Bvh).ok().unwrap();
-        let p = c.params();
-        let cpu = baker.bake(&p).unwrap().map;
-        let ray = baker
-            .bake_with(Backend::Ray(RayWalk::Binned), &p)
-            .unwrap()
-            .map;
-        let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
-        let scope = Scope::new(pair, &setup, p.max_dist);
-        let out: Vec<usize> = (0..scope.squeeze.len())
-            .filter(|&i| scope.squeeze[i].is_some())
-            .collect();
-        assert_eq!(out, [3], "{:?}", scope.squeeze);
-        assert!(scope.squeeze[3].as_ref().unwrap().contains("stretched"));
-        let all = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|_| true);
+        ));
+        assert_eq!(left_out(&r.scope.squeeze), [3], "{:?}", r.scope.squeeze);
+        assert!(r.scope.squeeze[3].as_ref().unwrap().contains("stretched"));
+        let all = r.compare(&|_| true);
         assert!(all.hit_both >= RAY_SHARE_TEXELS, "{all:?}");
-        assert!(!all.within_bounds, "the stretch breaks the winner share");
-        assert!(
-            all.failures.iter().any(|f| f.contains("winner")),
-            "{:?}",
-            all.failures
-        );
+        breaks_the_winner_share(&all);
     }
 
     /// The layout at 2.4e11 texels that broke the CPU/ray allowance by 1%
@@ -978,18 +992,10 @@ mod tests {
     /// from a far corner then.
     #[test]
     fn the_layout_at_2_4e11_texels_keeps_the_ray_allowance() {
-        let data = include_bytes!(
+        let r = Replay::new(include_bytes!(
             "../fuzz/regressions/ray_vs_cpu/baked-low-triangle-at-2.4e11-texels-broke-the-allowance-by-1pc.bin"
-        );
-        let (c, baker) = surface_case(data, 160, TreeKind::Bvh).ok().unwrap();
-        let p = c.params();
-        let cpu = baker.bake(&p).unwrap().map;
-        let ray = baker
-            .bake_with(Backend::Ray(RayWalk::Binned), &p)
-            .unwrap()
-            .map;
-        let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
-        let all = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|_| true);
+        ));
+        let all = r.compare(&|_| true);
         assert!(all.winner_agree > 0, "{all:?}");
         assert_eq!(all.disp_within, all.winner_agree, "{:?}", all.failures);
     }
@@ -1042,26 +1048,16 @@ mod tests {
     /// the CPU/ray allowance.
     #[test]
     fn the_heights_rule_leaves_out_the_needle_it_was_made_for() {
-        let (c, baker) = surface_case(NEEDLE, 160, TreeKind::Bvh).ok().unwrap();
-        let p = c.params();
-        let cpu = baker.bake(&p).unwrap().map;
-        let ray = baker
-            .bake_with(Backend::Ray(RayWalk::Binned), &p)
-            .unwrap()
-            .map;
-        let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
-        let scope = Scope::new(pair, &setup, p.max_dist);
-        let out: Vec<usize> = (0..scope.projection.len())
-            .filter(|&i| scope.projection[i].is_some())
-            .collect();
-        assert_eq!(out, [3], "{:?}", scope.projection);
-        assert!(scope.projection[3].as_ref().unwrap().contains("heights"));
-        let all = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|_| true);
+        let r = Replay::new(NEEDLE);
+        let rule = &r.scope.projection;
+        assert_eq!(left_out(rule), [3], "{rule:?}");
+        assert!(rule[3].as_ref().unwrap().contains("heights"));
+        let all = r.compare(&|_| true);
         assert!(
             all.owned > 0 && all.disp_within < all.winner_agree,
             "{all:?}"
         );
-        let rest = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &|o| o != 3);
+        let rest = r.compare(&|o| o != 3);
         assert_eq!(rest.disp_within, rest.winner_agree, "{:?}", rest.failures);
     }
 
