@@ -128,8 +128,9 @@ fn longest_edge_opposite(s: &[glam::DVec2; 3]) -> usize {
 /// finding candidates cast exactly these rays.
 struct LowRays {
     shear: Shear,
-    /// The frame's reference point: `Pk + D N`, `k` the corner opposite the
-    /// longest screen edge.
+    /// The corner `Pk` opposite the longest screen edge.
+    corner: DVec3,
+    /// The frame's reference point: `Pk + D N`.
     reference: DVec3,
     /// Origins in the frame: at texel `(0, 0)`, and per texel in `x`, `y`.
     frame: [DVec3; 3],
@@ -162,6 +163,7 @@ impl LowRays {
         let reference = lp.corners[k] + max_dist * lp.n;
         LowRays {
             shear,
+            corner: lp.corners[k],
             reference,
             frame: [shear.apply(centre), shear.apply(dx), shear.apply(dy)],
             world: [reference + centre, dx, dy],
@@ -189,14 +191,20 @@ impl LowRays {
 /// Where one low triangle's rays can hit, in their frame: inside the
 /// triangle's shadow along the rays (its three edges as 2D lines, widened
 /// by a 128th of a texel: an owned texel centre can lie up to 1/512 texel
-/// outside the unsnapped triangle), at heights `N . (P - P0)` within
-/// `[-D, D]`. What lies wholly outside cannot be hit by any of them.
+/// outside the unsnapped triangle), at heights `N . (P - Pk)` from the
+/// rays' corner within the rays' own reach. What lies wholly outside cannot
+/// be hit by any of them.
 struct Footprint {
     /// Inward normal and offset of each edge: inside when `m . p >= o`.
     edges: [(glam::DVec2, f64); 3],
     n: DVec3,
-    p0: DVec3,
-    max_dist: f64,
+    /// The rays' corner `Pk`, the origin of the heights.
+    corner: DVec3,
+    /// The heights the rays reach, `[-D, D]` about their origins' own
+    /// heights: those are `N . (p - Pk)` for points `p` of the triangle,
+    /// zero but for the rounding of `N`, which a needle's far corner
+    /// multiplies by its distance (1e8 units: heights of 100).
+    heights: (f64, f64),
     /// Absolute slack for the height test.
     height_pad: f64,
     /// From frame `(x, y)` to texel coordinates (centres at integers).
@@ -243,6 +251,19 @@ impl Footprint {
             let pad = m.abs().dot(per_texel) / 128.0 + 1e-9 * m.abs().max_element() * scale;
             (m, m.dot(a) - pad)
         });
+        // The origins' heights above the corner, at the rect's corners
+        // (affine in the texel), and how far the origins lie from it.
+        let (mut lo, mut hi, mut far) = (f64::INFINITY, f64::NEG_INFINITY, 0f64);
+        for (x, y) in [
+            (rect.x0, rect.y0),
+            (rect.x1, rect.y0),
+            (rect.x0, rect.y1),
+            (rect.x1, rect.y1),
+        ] {
+            let o = rays.world_origin(x as usize, y as usize) - rays.corner;
+            let h = lp.n.dot(o) - max_dist;
+            (lo, hi, far) = (lo.min(h), hi.max(h), far.max(o.abs().max_element()));
+        }
         let step = glam::DMat2::from_cols(xy(rays.frame[1]), xy(rays.frame[2]));
         let inverse = step.inverse();
         // Row sums of the inverse: texels per frame unit, at most.
@@ -259,9 +280,13 @@ impl Footprint {
         Footprint {
             edges,
             n: lp.n,
-            p0: lp.corners[0],
-            max_dist,
-            height_pad: 1e-9 * (lp.corners[0].abs().max_element() + max_dist),
+            corner: rays.corner,
+            heights: if lo.is_finite() && hi.is_finite() {
+                (lo - max_dist, hi + max_dist)
+            } else {
+                (f64::NEG_INFINITY, f64::INFINITY)
+            },
+            height_pad: 1e-9 * (rays.corner.abs().max_element() + far + max_dist),
             to_texel: (xy(rays.frame[0]), inverse),
             slack_per_frame_unit: 1e-14 * per_unit,
             slack_per_texel: 1e-12 + 1e-15 * cond,
@@ -269,15 +294,16 @@ impl Footprint {
         }
     }
 
-    /// Whether heights from `lo` to `hi` may meet `[-D, D]`, with the
-    /// slack (and, conservatively, where they are not numbers).
+    /// Whether heights from `lo` to `hi` may meet the rays' heights, with
+    /// the slack (and, conservatively, where they are not numbers).
     fn within_heights(&self, lo: f64, hi: f64) -> bool {
-        !(lo - self.height_pad > self.max_dist || hi + self.height_pad < -self.max_dist)
+        let (bottom, top) = self.heights;
+        !(lo - self.height_pad > top || hi + self.height_pad < bottom)
     }
 
     /// Whether a world box (centre, half extents) may hold a hit.
     fn may_hold(&self, rays: &LowRays, centre: DVec3, half: DVec3) -> bool {
-        let h = self.n.dot(centre - self.p0);
+        let h = self.n.dot(centre - self.corner);
         let reach = self.n.abs().dot(half);
         if !self.within_heights(h - reach, h + reach) {
             return false;
@@ -297,7 +323,7 @@ impl Footprint {
     /// Whether a triangle with these frame corners (and world corners) may
     /// be hit.
     fn may_hit(&self, frame: &[DVec3; 3], world: &[[f32; 3]; 3]) -> bool {
-        let hs = world.map(|p| self.n.dot(d3(p) - self.p0));
+        let hs = world.map(|p| self.n.dot(d3(p) - self.corner));
         let (lo, hi) = (hs[0].min(hs[1]).min(hs[2]), hs[0].max(hs[1]).max(hs[2]));
         if !self.within_heights(lo, hi) {
             return false;
