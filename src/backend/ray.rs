@@ -203,7 +203,7 @@ struct Footprint {
     /// The heights the rays reach, `[-D, D]` about their origins' own
     /// heights: those are `N . (p - Pk)` for points `p` of the triangle,
     /// zero but for the rounding of `N`, which a needle's far corner
-    /// multiplies by its distance (1e8 units: heights of 100).
+    /// multiplies by its distance (9e8 units: heights of 100).
     heights: (f64, f64),
     /// Absolute slack for the height test.
     height_pad: f64,
