@@ -653,37 +653,34 @@ pub fn gpu_vs_cpu(gpu: &Arc<Gpu>, data: &[u8]) -> Outcome {
 /// When a bound breaks.
 #[must_use]
 pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
-    let (c, baker) = match surface_case(data, 160, TreeKind::Bvh) {
-        Ok(v) => v,
+    let case = match RayCase::new(data) {
+        Ok(case) => case,
         Err(outcome) => return outcome,
     };
-    let p = c.params();
-    let cpu = baker.bake(&p).expect("valid parameters").map;
-    let bake = |walk| {
-        baker
-            .bake_with(Backend::Ray(walk), &p)
-            .expect("valid parameters")
-            .map
-    };
-    let ray = bake(RayWalk::Binned);
-    let (pair, setup) = (baker.pair(), baker.low_setup(c.size, c.size));
-    let scope = Scope::new(pair, &setup, p.max_dist);
+    let RayCase {
+        ref baker,
+        ref params,
+        ref setup,
+        ref scope,
+        ref cpu,
+        ref ray,
+    } = case;
+    let pair = baker.pair();
     let mut record = Record::default();
     let origins = |o: u32| scope.origins[o as usize].is_none();
     let owned = |keep: &dyn Fn(u32) -> bool| cpu.owner.iter().any(|&o| o != NONE && keep(o));
     if owned(&origins) {
-        same_bits_where(
-            &ray,
-            &bake(RayWalk::PerRay),
-            "ray oracle binned vs per ray",
-            &origins,
-        );
+        let per_ray = baker
+            .bake_with(Backend::Ray(RayWalk::PerRay), params)
+            .expect("valid parameters")
+            .map;
+        same_bits_where(ray, &per_ray, "ray oracle binned vs per ray", &origins);
         record.ran("binned=per-ray");
     } else {
         record.skip("binned=per-ray", Scope::nothing_left(&[&scope.origins]));
     }
     let both = |o: u32| origins(o) && scope.projection[o as usize].is_none();
-    let cmp = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &both);
+    let cmp = case.compare(&both);
     let rules: [&[Option<String>]; 2] = [&scope.projection, &scope.origins];
     if cmp.owned == 0 {
         record.skip("ray-allowance", Scope::nothing_left(&rules));
@@ -691,14 +688,14 @@ pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
         if cmp.disp_within != cmp.winner_agree {
             panic!(
                 "displacements beyond the allowance ({:?}): {:?}",
-                first_beyond(&cpu, &ray, pair, &setup),
+                first_beyond(cpu, ray, pair, setup),
                 cmp.failures
             );
         }
         record.ran("ray-allowance");
     }
     let spread = |o: u32| both(o) && scope.squeeze[o as usize].is_none();
-    let cmp = compare_where(&cpu, &ray, pair, &setup, Bounds::RAY, &spread);
+    let cmp = case.compare(&spread);
     if cmp.hit_both >= RAY_SHARE_TEXELS {
         assert!(cmp.within_bounds, "CPU vs ray: {:?}", cmp.failures);
         record.ran("ray-shares");
@@ -714,6 +711,52 @@ pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
         record.skip("ray-shares", why);
     }
     record.outcome(cmp.hit_both)
+}
+
+/// A [`ray_vs_cpu`] input baked on the CPU and by the oracle (binned), with
+/// its scope rules: what the check and the tests of its rules start from.
+struct RayCase {
+    baker: Baker,
+    params: BakeParams,
+    setup: Arc<LowSetup>,
+    scope: Scope,
+    cpu: crate::TexelMap,
+    ray: crate::TexelMap,
+}
+
+impl RayCase {
+    /// The input's case, baked; the outcome where it makes none.
+    fn new(data: &[u8]) -> Result<RayCase, Outcome> {
+        let (c, baker) = surface_case(data, 160, TreeKind::Bvh)?;
+        let params = c.params();
+        let cpu = baker.bake(&params).expect("valid parameters").map;
+        let ray = baker
+            .bake_with(Backend::Ray(RayWalk::Binned), &params)
+            .expect("valid parameters")
+            .map;
+        let setup = baker.low_setup(c.size, c.size);
+        let scope = Scope::new(baker.pair(), &setup, params.max_dist);
+        Ok(RayCase {
+            baker,
+            params,
+            setup,
+            scope,
+            cpu,
+            ray,
+        })
+    }
+
+    /// The CPU/ray comparison on the texels whose owner `keep` accepts.
+    fn compare(&self, keep: &dyn Fn(u32) -> bool) -> crate::Comparison {
+        let pair = self.baker.pair();
+        compare_where(&self.cpu, &self.ray, pair, &self.setup, Bounds::RAY, keep)
+    }
+
+    /// [`RayCase::new`] for a test's input, known to bake.
+    #[cfg(test)]
+    fn baked(data: &[u8]) -> RayCase {
+        RayCase::new(data).expect("the input bakes")
+    }
 }
 
 /// The first texel whose displacement is beyond `1e-4 D` plus the snapping
@@ -909,43 +952,6 @@ pub fn bake_cli(bin: &std::path::Path, work: &std::path::Path, data: &[u8]) -> O
 mod tests {
     use super::*;
 
-    /// A `ray_vs_cpu` input baked on the CPU and by the oracle, with its
-    /// scope rules.
-    struct Replay {
-        baker: Baker,
-        setup: std::sync::Arc<LowSetup>,
-        scope: Scope,
-        cpu: crate::TexelMap,
-        ray: crate::TexelMap,
-    }
-
-    impl Replay {
-        fn new(data: &[u8]) -> Replay {
-            let (c, baker) = surface_case(data, 160, TreeKind::Bvh).ok().unwrap();
-            let p = c.params();
-            let cpu = baker.bake(&p).unwrap().map;
-            let ray = baker
-                .bake_with(Backend::Ray(RayWalk::Binned), &p)
-                .unwrap()
-                .map;
-            let setup = baker.low_setup(c.size, c.size);
-            let scope = Scope::new(baker.pair(), &setup, p.max_dist);
-            Replay {
-                baker,
-                setup,
-                scope,
-                cpu,
-                ray,
-            }
-        }
-
-        /// The CPU/ray comparison on the texels whose owner `keep` accepts.
-        fn compare(&self, keep: &dyn Fn(u32) -> bool) -> crate::Comparison {
-            let pair = self.baker.pair();
-            compare_where(&self.cpu, &self.ray, pair, &self.setup, Bounds::RAY, keep)
-        }
-    }
-
     /// The triangles a rule leaves out.
     fn left_out(rule: &[Option<String>]) -> Vec<usize> {
         (0..rule.len()).filter(|&i| rule[i].is_some()).collect()
@@ -962,7 +968,7 @@ mod tests {
     /// and without the rule that input breaks the CPU/ray winner share.
     #[test]
     fn the_squeeze_rule_leaves_out_the_needle_it_was_made_for() {
-        let r = Replay::new(include_bytes!(
+        let r = RayCase::baked(include_bytes!(
             "../fuzz/regressions/ray_vs_cpu/baked-uv-needle-squeezing-the-high-edges-onto-the-texel-centres.bin"
         ));
         assert_eq!(left_out(&r.scope.squeeze), [4], "{:?}", r.scope.squeeze);
@@ -976,7 +982,7 @@ mod tests {
     /// without the rule that input breaks the CPU/ray winner share.
     #[test]
     fn the_stretch_rule_leaves_out_the_needle_it_was_made_for() {
-        let r = Replay::new(include_bytes!(
+        let r = RayCase::baked(include_bytes!(
             "../fuzz/regressions/ray_vs_cpu/baked-uv-needle-stretched-2e6-times-along-the-rows.bin"
         ));
         assert_eq!(left_out(&r.scope.squeeze), [3], "{:?}", r.scope.squeeze);
@@ -992,7 +998,7 @@ mod tests {
     /// from a far corner then.
     #[test]
     fn the_layout_at_2_4e11_texels_keeps_the_ray_allowance() {
-        let r = Replay::new(include_bytes!(
+        let r = RayCase::baked(include_bytes!(
             "../fuzz/regressions/ray_vs_cpu/baked-low-triangle-at-2.4e11-texels-broke-the-allowance-by-1pc.bin"
         ));
         let all = r.compare(&|_| true);
@@ -1048,7 +1054,7 @@ mod tests {
     /// the CPU/ray allowance.
     #[test]
     fn the_heights_rule_leaves_out_the_needle_it_was_made_for() {
-        let r = Replay::new(NEEDLE);
+        let r = RayCase::baked(NEEDLE);
         let rule = &r.scope.projection;
         assert_eq!(left_out(rule), [3], "{rule:?}");
         assert!(rule[3].as_ref().unwrap().contains("heights"));
