@@ -718,7 +718,7 @@ pub fn ray_vs_cpu(data: &[u8]) -> Outcome {
 struct RayCase {
     baker: Baker,
     params: BakeParams,
-    setup: Arc<LowSetup>,
+    setup: std::sync::Arc<LowSetup>,
     scope: Scope,
     cpu: crate::TexelMap,
     ray: crate::TexelMap,
