@@ -363,19 +363,39 @@ impl Baker {
         let spare = self.spare.lock().unwrap_or_else(|e| e.into_inner()).take();
         let spare = spare.filter(|_| backend == Backend::Cpu);
         let start = Instant::now();
-        let (map, gpu, ray, overlap) = match backend {
-            Backend::Cpu => (backend::cpu::bake(&job, spare), None, None, setup.overlap),
+        let (map, gpu, ray, counts) = match backend {
+            Backend::Cpu => {
+                // The owner map is the set-up's, whose owned texels are
+                // counted already, and the bake counts its hits: no pass
+                // over the map's tens of megabytes for them.
+                let (m, hit) = backend::cpu::bake(&job, spare);
+                let owned = setup.owned_texels();
+                let counts = TexelCounts {
+                    total: m.winner.len() as u64,
+                    owned,
+                    hit,
+                    miss: owned - hit,
+                    overlap: setup.overlap,
+                };
+                (m, None, None, counts)
+            }
             Backend::Gpu(mode) => {
                 let (m, report, overlap) = self.bake_gpu(mode, &job)?;
-                (m, Some(report), None, overlap)
+                let counts = TexelCounts {
+                    overlap,
+                    ..m.counts()
+                };
+                (m, Some(report), None, counts)
             }
             Backend::Ray(walk) => {
                 let (m, report) = self.bake_ray(walk, &job);
-                (m, None, Some(report), setup.overlap)
+                let counts = TexelCounts {
+                    overlap: setup.overlap,
+                    ..m.counts()
+                };
+                (m, None, Some(report), counts)
             }
         };
-        let mut counts = map.counts();
-        counts.overlap = overlap;
         let warnings = warnings(&skips, self.pair.low.len(), &counts);
         Ok(Bake {
             backend,
@@ -496,6 +516,37 @@ mod tests {
             assert_eq!(got.depth.capacity() >= 100 * 90, w == 100, "{w}x{h}");
             assert!(room || got.depth.capacity() == 64 * 48);
         }
+    }
+
+    /// The CPU bake's counts, taken from the set-up and from the samples
+    /// as they are kept, are the counts of its map, with and without the
+    /// tree, where UVs overlap and D leaves texels missed.
+    #[test]
+    fn the_cpu_bakes_counts_are_its_maps() {
+        let (mut overlaps, mut misses) = (0, 0);
+        for seed in 0..8 {
+            let (high, low) = crate::samples::adversarial_pair(seed, 25);
+            let baker = Baker::new(Pair::new(&high, &low).unwrap(), TreeKind::Octree);
+            let d = baker.pair().default_max_dist();
+            for (dist, use_tree) in [(d, true), (0.05 * d, true), (0.05 * d, false)] {
+                let mut params = BakeParams::new(96, 80, dist);
+                params.use_tree = use_tree;
+                params.allow_empty = true;
+                let bake = baker.bake(&params).unwrap();
+                let want = TexelCounts {
+                    overlap: bake.counts.overlap,
+                    ..bake.map.counts()
+                };
+                assert_eq!(bake.counts, want, "seed {seed}, D {dist}, tree {use_tree}");
+                overlaps += u32::from(want.overlap > 0);
+                misses += u32::from(want.miss > 0 && want.hit > 0);
+                baker.recycle(bake.map);
+            }
+        }
+        assert!(
+            overlaps > 0 && misses > 0,
+            "{overlaps} with overlaps, {misses} with misses"
+        );
     }
 
     #[test]

@@ -329,6 +329,8 @@ pub fn uv_layout(data: &[u8]) -> Outcome {
     }
     let counts = tree.counts;
     assert_eq!((counts.owned, counts.miss), (owned, missed), "the counts");
+    assert_eq!(brute.counts, counts, "the counts without the tree");
+    assert_eq!(by_bvh.counts, counts, "the counts with the BVH");
     record.ran("owners");
     record.outcome(counts.hit)
 }

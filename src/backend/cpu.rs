@@ -545,12 +545,15 @@ fn down32(v: f64) -> f32 {
 }
 
 /// Keeps the smallest `(z, h)` in a texel: the winner rule of SPEC 5.
+/// Returns whether the texel had no winner before: its first hit.
 #[inline(always)]
-pub(crate) fn keep_min(depth: &mut f64, winner: &mut u32, z: f64, h: u32) {
-    if *winner == NONE || z < *depth || (z == *depth && h < *winner) {
+pub(crate) fn keep_min(depth: &mut f64, winner: &mut u32, z: f64, h: u32) -> bool {
+    let first = *winner == NONE;
+    if first || z < *depth || (z == *depth && h < *winner) {
         *depth = z;
         *winner = h;
     }
+    first
 }
 
 /// Pairs baked together (see [`Batch`]).
@@ -585,26 +588,31 @@ impl Scratch {
     }
 }
 
-/// The sample of a texel the target owns, kept where it wins.
+/// The sample of a texel the target owns, kept where it wins; `hits`
+/// counts the texels it gives their first winner.
 #[inline(always)]
-fn keep(out: &Out) -> impl Fn(usize, f64, u32) + '_ {
+fn keep<'a>(out: &'a Out, hits: &'a mut u64) -> impl FnMut(usize, f64, u32) + 'a {
     |t: usize, z: f64, h: u32| {
         // SAFETY: texel t is owned by the target, and only its task
         // touches it.
-        unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) }
+        let first = unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) };
+        *hits += u64::from(first);
     }
 }
 
-/// Bakes one low triangle's texels against the tree's candidates.
-fn bake_low(job: &Job<'_>, target: &Target<'_>, scratch: &mut Scratch, out: &Out) {
+/// Bakes one low triangle's texels against the tree's candidates; the
+/// texels that it owns and that have a winner.
+fn bake_low(job: &Job<'_>, target: &Target<'_>, scratch: &mut Scratch, out: &Out) -> u64 {
     let batch = &mut scratch.batches[0];
+    let mut hits = 0;
     prefetch_owned(target, out);
     candidates(job, target.lp, |tri, h| {
         if batch.push(tri, h) {
-            batch.flush(target, keep(out));
+            batch.flush(target, keep(out, &mut hits));
         }
     });
-    batch.flush(target, keep(out));
+    batch.flush(target, keep(out, &mut hits));
+    hits
 }
 
 /// Bakes up to [`LANES`] low triangles against every high triangle that
@@ -612,14 +620,15 @@ fn bake_low(job: &Job<'_>, target: &Target<'_>, scratch: &mut Scratch, out: &Out
 /// the block are the bytes of one word, so a high triangle is tested
 /// against all of them with three loads: the lanes where the AND of its
 /// corners' words is zero. Each low triangle meets its pairs in the
-/// order of the high triangles, as one at a time it did.
+/// order of the high triangles, as one at a time it did. Returns the
+/// texels they own that have a winner.
 fn bake_block(
     job: &Job<'_>,
     ix: &Indexed,
     targets: &[Target<'_>],
     scratch: &mut Scratch,
     out: &Out,
-) {
+) -> u64 {
     let Scratch {
         codes,
         lanes,
@@ -642,6 +651,7 @@ fn bake_block(
     // its top bit, without a carry, exactly where it is not zero.
     const LOW: u64 = 0x7f7f_7f7f_7f7f_7f7f;
     const TOP: u64 = 0x8080_8080_8080_8080;
+    let mut hits = 0;
     for (h, c) in ix.tris.iter().enumerate() {
         // SAFETY: every index `Indexed::new` made is below the count of
         // its vertices, one word each.
@@ -651,14 +661,15 @@ fn bake_block(
         while open != 0 {
             let k = open.trailing_zeros() as usize / 8;
             if batches[k].push(&job.high.tris[h], job.high.ids[h]) {
-                batches[k].flush(&targets[k], keep(out));
+                batches[k].flush(&targets[k], keep(out, &mut hits));
             }
             open &= open - 1;
         }
     }
     for (batch, target) in batches.iter_mut().zip(targets) {
-        batch.flush(target, keep(out));
+        batch.flush(target, keep(out, &mut hits));
     }
+    hits
 }
 
 /// Asks for the cache lines of the target's owned texels, depths and
@@ -695,9 +706,11 @@ fn prefetch_lines(start: *const u8, bytes: usize) {
 }
 
 /// Bakes every owned texel on the CPU, into `spare`'s depths and winners
-/// where they have room (see [`crate::Baker::recycle`]).
+/// where they have room (see [`crate::Baker::recycle`]). Returns the map
+/// and its hits (owned texels with a winner), counted as they are first
+/// hit: no pass over the map after the bake.
 #[must_use]
-pub(crate) fn bake(job: &Job<'_>, spare: Option<(Vec<f64>, Vec<u32>)>) -> TexelMap {
+pub(crate) fn bake(job: &Job<'_>, spare: Option<(Vec<f64>, Vec<u32>)>) -> (TexelMap, u64) {
     let setup = job.setup;
     let (width, height) = (setup.width, setup.height);
     let n = width as usize * height as usize;
@@ -736,36 +749,39 @@ pub(crate) fn bake(job: &Job<'_>, spare: Option<(Vec<f64>, Vec<u32>)>) -> TexelM
             cull_backfaces: job.cull_backfaces,
         })
     };
-    match job.tree {
+    let hits: u64 = match job.tree {
         Some(_) => (0..lows)
             .into_par_iter()
-            .for_each_init(Scratch::new, |scratch, k| {
-                if let Some(target) = target(k) {
-                    bake_low(job, &target, scratch, out);
-                }
+            .map_init(Scratch::new, |scratch, k| {
+                let hits = target(k).map_or(0, |t| bake_low(job, &t, scratch, out));
                 finished(1);
-            }),
+                hits
+            })
+            .sum(),
         None => {
             let ix = Indexed::new(&job.high.tris);
             (0..lows.div_ceil(LANES))
                 .into_par_iter()
-                .for_each_init(Scratch::new, |scratch, b| {
+                .map_init(Scratch::new, |scratch, b| {
                     let ks = b * LANES..(b * LANES + LANES).min(lows);
                     let targets: Vec<Target<'_>> = ks.clone().filter_map(target).collect();
-                    bake_block(job, &ix, &targets, scratch, out);
+                    let hits = bake_block(job, &ix, &targets, scratch, out);
                     finished(ks.len() as u64);
-                });
+                    hits
+                })
+                .sum()
         }
-    }
+    };
     (job.progress)(lows as u64);
-    TexelMap {
+    let map = TexelMap {
         width,
         height,
         max_dist: job.max_dist,
         owner: Arc::clone(&setup.owner),
         winner,
         depth: depth_buf,
-    }
+    };
+    (map, hits)
 }
 
 #[cfg(test)]
