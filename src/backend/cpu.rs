@@ -588,31 +588,75 @@ impl Scratch {
     }
 }
 
-/// The sample of a texel the target owns, kept where it wins; `hits`
-/// counts the texels it gives their first winner.
+/// The sample of a texel the target owns, kept where it wins.
 #[inline(always)]
-fn keep<'a>(out: &'a Out, hits: &'a mut u64) -> impl FnMut(usize, f64, u32) + 'a {
+fn keep(out: &Out) -> impl FnMut(usize, f64, u32) + '_ {
     |t: usize, z: f64, h: u32| {
         // SAFETY: texel t is owned by the target, and only its task
         // touches it.
+        unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) };
+    }
+}
+
+/// [`keep`], counting in `hits` the texels given their first winner.
+#[inline(always)]
+fn keep_counting<'a>(out: &'a Out, hits: &'a mut u64) -> impl FnMut(usize, f64, u32) + 'a {
+    |t: usize, z: f64, h: u32| {
+        // SAFETY: as in `keep`.
         let first = unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) };
         *hits += u64::from(first);
     }
 }
 
 /// Bakes one low triangle's texels against the tree's candidates; the
-/// texels that it owns and that have a winner.
+/// texels that it owns and that have a winner. With owned runs, those
+/// are counted after the bake, while the runs are in cache (a count in
+/// the texel loop costs it registers); without, as they are first hit.
 fn bake_low(job: &Job<'_>, target: &Target<'_>, scratch: &mut Scratch, out: &Out) -> u64 {
     let batch = &mut scratch.batches[0];
-    let mut hits = 0;
     prefetch_owned(target, out);
+    match target.runs {
+        Some(runs) => {
+            bake_candidates(job, target, batch, keep(out));
+            owned_hits(target, runs, out)
+        }
+        None => {
+            let mut hits = 0;
+            bake_candidates(job, target, batch, keep_counting(out, &mut hits));
+            hits
+        }
+    }
+}
+
+/// The tree's candidates for the target, gathered into `batch` and baked.
+#[inline(always)]
+fn bake_candidates(
+    job: &Job<'_>,
+    target: &Target<'_>,
+    batch: &mut Batch<BATCH>,
+    mut sample: impl FnMut(usize, f64, u32),
+) {
     candidates(job, target.lp, |tri, h| {
         if batch.push(tri, h) {
-            batch.flush(target, keep(out, &mut hits));
+            batch.flush(target, &mut sample);
         }
     });
-    batch.flush(target, keep(out, &mut hits));
-    hits
+    batch.flush(target, sample);
+}
+
+/// The texels of the target's owned runs that have a winner.
+fn owned_hits(target: &Target<'_>, runs: Runs<'_>, out: &Out) -> u64 {
+    let w = target.width as usize;
+    let rows = target.rect.y0..target.rect.y1;
+    rows.map(|y| {
+        let [x0, x1] = runs.row(y).map(|x| x as usize);
+        // SAFETY: the run's texels are the target's, within the map, and
+        // only its task touches them.
+        let winners =
+            unsafe { std::slice::from_raw_parts(out.winner.add(y as usize * w + x0), x1 - x0) };
+        winners.iter().filter(|&&h| h != NONE).count() as u64
+    })
+    .sum()
 }
 
 /// Bakes up to [`LANES`] low triangles against every high triangle that
@@ -661,13 +705,13 @@ fn bake_block(
         while open != 0 {
             let k = open.trailing_zeros() as usize / 8;
             if batches[k].push(&job.high.tris[h], job.high.ids[h]) {
-                batches[k].flush(&targets[k], keep(out, &mut hits));
+                batches[k].flush(&targets[k], keep_counting(out, &mut hits));
             }
             open &= open - 1;
         }
     }
     for (batch, target) in batches.iter_mut().zip(targets) {
-        batch.flush(target, keep(out, &mut hits));
+        batch.flush(target, keep_counting(out, &mut hits));
     }
     hits
 }
