@@ -127,6 +127,20 @@ impl OwnedRuns {
 /// in the list of `[y, x0, x1]` that follows.
 type BandRuns = (Vec<(u32, bool, std::ops::Range<usize>)>, Vec<[u32; 3]>);
 
+/// Texel `o` claimed by low triangle `i` in the band being scanned: its
+/// owner if it has none (counted in `owned`), else marked covered twice
+/// (counted in `twice` the first time).
+#[inline(always)]
+fn claim(o: &mut u32, i: u32, owned: &mut u32, twice: &mut u64) {
+    if *o == NONE {
+        *o = i;
+        *owned += 1;
+    } else if *o & TWICE == 0 {
+        *o |= TWICE;
+        *twice += 1;
+    }
+}
+
 /// The owner of every texel, and the texels each low triangle covers and
 /// owns.
 pub(crate) fn owner_map(
@@ -174,14 +188,21 @@ pub(crate) fn owner_map(
             p.setup.row_spans(&r, |y, run| {
                 let [x0, x1] = run.map(|x| x as usize);
                 let at = (y - y0) as usize * width as usize;
-                for o in &mut band[at + x0..at + x1] {
-                    if *o == NONE {
-                        *o = i;
-                        owned += 1;
-                    } else if *o & TWICE == 0 {
-                        *o |= TWICE;
-                        twice += 1;
+                // Eight texels at a time where all eight are empty, as
+                // most of a run is: one compare and store in vectors.
+                let mut eights = band[at + x0..at + x1].chunks_exact_mut(8);
+                for eight in &mut eights {
+                    if eight.iter().all(|&o| o == NONE) {
+                        eight.fill(i);
+                        owned += 8;
+                    } else {
+                        for o in eight {
+                            claim(o, i, &mut owned, &mut twice);
+                        }
                     }
+                }
+                for o in eights.into_remainder() {
+                    claim(o, i, &mut owned, &mut twice);
                 }
                 covered += run[1] - run[0];
                 band_rows[n_rows] = [y, run[0], run[1]];
