@@ -751,8 +751,9 @@ fn prefetch_lines(start: *const u8, bytes: usize) {
 
 /// Bakes every owned texel on the CPU, into `spare`'s depths and winners
 /// where they have room (see [`crate::Baker::recycle`]). Returns the map
-/// and its hits (owned texels with a winner), counted as they are first
-/// hit: no pass over the map after the bake.
+/// and its hits (owned texels with a winner), counted by each task for
+/// its own texels (see [`bake_low`]): no pass over the map after the
+/// bake.
 #[must_use]
 pub(crate) fn bake(job: &Job<'_>, spare: Option<(Vec<f64>, Vec<u32>)>) -> (TexelMap, u64) {
     let setup = job.setup;
