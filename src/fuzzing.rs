@@ -420,9 +420,9 @@ fn median_edge(pair: &Pair) -> f64 {
 }
 
 /// The largest rounding of the CPU's heights a low triangle's
-/// [`Scope::projection`] rule allows, as a share of `D`: under a third of
+/// `projection` scope rule allows, as a share of `D`: under a third of
 /// the `1e-4 D` that the portable and the ray bounds allow, and the bound
-/// [`height_rounding`] gives is about four times the rounding measured on
+/// `height_rounding` gives is about four times the rounding measured on
 /// the needle it was made for.
 pub const HEIGHT_ROUNDING: f64 = 3e-5;
 
