@@ -58,6 +58,16 @@ impl Runs<'_> {
         let k = y.wrapping_sub(self.y0) as usize;
         self.rows.get(k).copied().unwrap_or([0, 0])
     }
+
+    /// The owned texels a row at a time, as ranges of texel indices in a
+    /// map `width` texels wide; rows without owned texels left out.
+    pub(crate) fn texels(&self, width: u32) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+        let w = width as usize;
+        (self.y0 as usize..)
+            .zip(self.rows)
+            .filter(|(_, [x0, x1])| x0 < x1)
+            .map(move |(y, &[x0, x1])| y * w + x0 as usize..y * w + x1 as usize)
+    }
 }
 
 impl OwnedRuns {

@@ -588,13 +588,24 @@ impl Scratch {
     }
 }
 
+/// [`keep_min`] on texel `t` of `out`; whether it was the texel's first
+/// hit.
+///
+/// # Safety
+/// Texel `t` is within the map and owned by the calling task's target:
+/// no other task touches it.
+#[inline(always)]
+unsafe fn keep_at(out: &Out, t: usize, z: f64, h: u32) -> bool {
+    // SAFETY: the caller's promise.
+    unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) }
+}
+
 /// The sample of a texel the target owns, kept where it wins.
 #[inline(always)]
 fn keep(out: &Out) -> impl FnMut(usize, f64, u32) + '_ {
     |t: usize, z: f64, h: u32| {
-        // SAFETY: texel t is owned by the target, and only its task
-        // touches it.
-        unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) };
+        // SAFETY: the bake samples only texels the target owns.
+        unsafe { keep_at(out, t, z, h) };
     }
 }
 
@@ -603,8 +614,7 @@ fn keep(out: &Out) -> impl FnMut(usize, f64, u32) + '_ {
 fn keep_counting<'a>(out: &'a Out, hits: &'a mut u64) -> impl FnMut(usize, f64, u32) + 'a {
     |t: usize, z: f64, h: u32| {
         // SAFETY: as in `keep`.
-        let first = unsafe { keep_min(&mut *out.depth.add(t), &mut *out.winner.add(t), z, h) };
-        *hits += u64::from(first);
+        *hits += u64::from(unsafe { keep_at(out, t, z, h) });
     }
 }
 
@@ -646,17 +656,15 @@ fn bake_candidates(
 
 /// The texels of the target's owned runs that have a winner.
 fn owned_hits(target: &Target<'_>, runs: Runs<'_>, out: &Out) -> u64 {
-    let w = target.width as usize;
-    let rows = target.rect.y0..target.rect.y1;
-    rows.map(|y| {
-        let [x0, x1] = runs.row(y).map(|x| x as usize);
-        // SAFETY: the run's texels are the target's, within the map, and
-        // only its task touches them.
-        let winners =
-            unsafe { std::slice::from_raw_parts(out.winner.add(y as usize * w + x0), x1 - x0) };
-        winners.iter().filter(|&&h| h != NONE).count() as u64
-    })
-    .sum()
+    runs.texels(target.width)
+        .map(|run| {
+            // SAFETY: the run's texels are the target's, within the map,
+            // and only its task touches them.
+            let winners =
+                unsafe { std::slice::from_raw_parts(out.winner.add(run.start), run.len()) };
+            winners.iter().filter(|&&h| h != NONE).count() as u64
+        })
+        .sum()
 }
 
 /// Bakes up to [`LANES`] low triangles against every high triangle that
@@ -724,14 +732,9 @@ fn bake_block(
 fn prefetch_owned(target: &Target<'_>, out: &Out) {
     #[cfg(target_arch = "x86_64")]
     if let Some(runs) = target.runs {
-        let w = target.width as usize;
-        for y in target.rect.y0..target.rect.y1 {
-            let [x0, x1] = runs.row(y).map(|x| x as usize);
-            if x0 < x1 {
-                let t = y as usize * w + x0;
-                prefetch_lines(out.depth.wrapping_add(t).cast(), (x1 - x0) * 8);
-                prefetch_lines(out.winner.wrapping_add(t).cast(), (x1 - x0) * 4);
-            }
+        for run in runs.texels(target.width) {
+            prefetch_lines(out.depth.wrapping_add(run.start).cast(), run.len() * 8);
+            prefetch_lines(out.winner.wrapping_add(run.start).cast(), run.len() * 4);
         }
     }
 }
