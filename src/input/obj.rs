@@ -7,9 +7,11 @@
 //!
 //! Before either, the text is normalized to what the format allows and
 //! exporters write: a UTF-8 byte-order mark (some Windows tools) is
-//! dropped, and a line ending in a backslash continues on the next
-//! (the OBJ specification's line continuation); errors still name the
-//! line in the file.
+//! dropped, a line ending in a backslash continues on the next (the OBJ
+//! specification's line continuation), and a comment after the numbers of
+//! a `v`, `vt`, `vn` or `f` line (`v 1 2 3 # rim`, as hand-edited files
+//! and some tools write) is dropped, where `#` can be nothing else; errors
+//! still name the line in the file.
 
 use std::path::Path;
 
@@ -55,7 +57,7 @@ fn face_without_uvs(text: &str) -> Option<String> {
     }
     let (mut first, mut lacking, mut faces) = (None, 0usize, 0usize);
     for (n, line) in text.lines().enumerate() {
-        let mut words = line.split_whitespace();
+        let mut words = uncommented(line).split_whitespace();
         if words.next() != Some("f") {
             continue;
         }
@@ -241,15 +243,29 @@ fn coloured(line: &str) -> Option<usize> {
     Some(z.as_ptr() as usize - line.as_ptr() as usize + z.len())
 }
 
+/// A `v`, `vt`, `vn` or `f` line without a comment after its numbers
+/// (from its first `#` on); any other line as it is (a name after `o`,
+/// `g` or `usemtl` may hold a `#`).
+fn uncommented(line: &str) -> &str {
+    let Some(at) = line.find('#') else {
+        return line;
+    };
+    match line.split_whitespace().next() {
+        Some("v" | "vt" | "vn" | "f") => &line[..at],
+        _ => line,
+    }
+}
+
 /// The text without a byte-order mark, with continued lines joined,
-/// `vt u` completed to `vt u 0` and vertex colours dropped, and for each
-/// of its lines the number of the file's line it starts on (`None`: each
-/// line is the file's own).
+/// comments after the numbers of a line dropped (`uncommented`), `vt u`
+/// completed to `vt u 0` and vertex colours dropped, and for each of its
+/// lines the number of the file's line it starts on (`None`: each line is
+/// the file's own).
 fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Option<Vec<usize>>) {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let rewrite = text
-        .lines()
-        .any(|l| l.ends_with('\\') || lone_u(l) || coloured(l).is_some());
+    let rewrite = text.lines().any(|l| {
+        l.ends_with('\\') || uncommented(l).len() != l.len() || lone_u(l) || coloured(l).is_some()
+    });
     if !rewrite {
         return (text.into(), None);
     }
@@ -270,6 +286,8 @@ fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Option<Vec<usize>>) {
                 open = false;
                 // Only a whole line: a continued one is judged once joined.
                 let start = out.rfind('\n').map_or(0, |i| i + 1);
+                let kept = uncommented(&out[start..]).len();
+                out.truncate(start + kept);
                 if lone_u(&out[start..]) {
                     out.push_str(" 0");
                 }

@@ -490,6 +490,33 @@ mod tests {
     }
 
     #[test]
+    fn comments_after_the_numbers_of_a_line_are_dropped() {
+        let read = |text: &str| super::super::obj::parse(Path::new("t.obj"), text.as_bytes());
+        let plain = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\n\
+                     vn 0 0 1\no part#1\nusemtl rim#2\nf 1/1 2/2 3/3 4/4\nf 1/1 3/3 4/4\n";
+        // One, two and four words of comment (a colour's count of numbers
+        // is six words), with and without a space before the `#`.
+        let commented = "v 0 0 0 # c\r\nv 1 0 0 # a b\nv 1 1 0 # one two three four\nv 0 1 0#x\n\
+                         vt 0 0 # uv\nvt 1 0\nvt 1 1#\nvt 0 1\nvn 0 0 1 # n\no part#1\n\
+                         usemtl rim#2\nf 1/1 2/2 3/3 4/4 # quad\nf 1/1 3/3 4/4#tri\n";
+        let (a, b) = (read(plain).unwrap(), read(commented).unwrap());
+        assert_eq!(a.positions, b.positions);
+        assert_eq!(a.uvs, b.uvs);
+        assert_eq!(a.triangles, b.triangles);
+        assert_eq!(b.triangles.len(), 3);
+        // A comment is no corner without texture coordinates; the face
+        // that lacks them is found on its own line.
+        let gap = format!("{commented}f 1 2 3 # no uv\n");
+        let missing = read(&gap).unwrap().uvs_missing.unwrap();
+        assert!(missing.starts_with("line 14:"), "{missing}");
+        assert!(missing.contains("1 of 3 faces"), "{missing}");
+        // A comment after the numbers of a continued line takes the rest
+        // of the line with it, as a comment line does.
+        let continued = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 # see \\\nf 2 4 3\n";
+        assert_eq!(read(continued).unwrap().triangles.len(), 1);
+    }
+
+    #[test]
     fn a_comment_continued_over_a_face_is_read_as_the_format_says() {
         // The face on the continued line is part of the comment.
         let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\n# see \\\nf 2 4 3\nf 1 2 3\n";
