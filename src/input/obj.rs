@@ -7,7 +7,8 @@
 //!
 //! Before either, the text is normalized to what the format allows and
 //! exporters write: a UTF-8 byte-order mark (some Windows tools) is
-//! dropped, a line ending in a backslash continues on the next (the OBJ
+//! dropped, a carriage return alone breaks a line (classic Mac OS), a
+//! line ending in a backslash continues on the next (the OBJ
 //! specification's line continuation), and a comment after the numbers of
 //! a `v`, `vt`, `vn` or `f` line (`v 1 2 3 # rim`, as hand-edited files
 //! and some tools write) is dropped, where `#` can be nothing else; errors
@@ -31,18 +32,22 @@ pub(super) fn parse(path: &Path, bytes: &[u8]) -> Result<Mesh> {
     // that would be rewritten), so the whole text is not scanned first.
     let plain = text.strip_prefix('\u{feff}').unwrap_or(text);
     // Whether the file may have texture coordinates: the plain path knows;
-    // after the careful one, `face_without_uvs` looks.
-    let (mut mesh, has_uvs) = match super::obj_plain::parse(plain) {
-        Some(read) => read,
+    // after the careful one, `face_without_uvs` looks. Both read `lines`.
+    let (mut mesh, has_uvs, lines) = match super::obj_plain::parse(plain) {
+        Some((mesh, has_uvs)) => (mesh, has_uvs, plain.into()),
         None => {
-            let (text, first_line) = normalize(text);
-            (careful(path, &text, first_line.as_deref())?, true)
+            let lines = with_line_breaks(plain);
+            let mesh = {
+                let (text, first_line) = normalize(&lines);
+                careful(path, &text, first_line.as_deref())?
+            };
+            (mesh, true, lines)
         }
     };
     mesh.source = path.into();
     // Not for a mesh without any (a high mesh's whole text is not scanned).
     if mesh.uvs.is_none() && has_uvs {
-        mesh.uvs_missing = face_without_uvs(plain);
+        mesh.uvs_missing = face_without_uvs(&lines);
     }
     Ok(mesh)
 }
@@ -241,6 +246,18 @@ fn coloured(line: &str) -> Option<usize> {
     }
     let z = words.nth(2)?;
     Some(z.as_ptr() as usize - line.as_ptr() as usize + z.len())
+}
+
+/// The text with each carriage return alone (the line break of classic
+/// Mac OS files, which `str::lines` and `tobj` would read as a space, so
+/// that a `vn` line or a comment would take the lines after it with it)
+/// made a newline.
+fn with_line_breaks(text: &str) -> std::borrow::Cow<'_, str> {
+    if super::obj_plain::lone_cr(text) {
+        text.replace("\r\n", "\n").replace('\r', "\n").into()
+    } else {
+        text.into()
+    }
 }
 
 /// A `v`, `vt`, `vn` or `f` line without a comment after its numbers

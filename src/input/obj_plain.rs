@@ -4,9 +4,10 @@
 //!
 //! Anything else, and anything wrong, returns `None`, and the careful path
 //! (`obj.rs`: normalizing, a line scan that names what is wrong, then
-//! `tobj`) reads the file instead, so also a continued line or a `vt` with
-//! its `u` alone (which normalizing rewrites); so this path never decides
-//! an error. What it reproduces of `tobj` (4.0, triangulated, single index): a new model at each `o` or
+//! `tobj`) reads the file instead, so also a continued line, a carriage
+//! return alone or a `vt` with its `u` alone (which normalizing rewrites);
+//! so this path never decides an error. What it reproduces of `tobj` (4.0,
+//! triangulated, single index): a new model at each `o` or
 //! `g` after faces; in each model one vertex per distinct (position, UV,
 //! normal) index triple, numbered by first use; polygons as fans from
 //! their first corner; UVs kept where every corner of a model has one.
@@ -101,7 +102,7 @@ fn split_blocks(text: &str) -> Vec<&str> {
 fn read_block(text: &str) -> Option<Block> {
     // Words are cut at ASCII white space, which for ASCII text is what
     // `str::split_whitespace` (and `tobj`) cut at.
-    if !text.is_ascii() {
+    if !text.is_ascii() || lone_cr(text) {
         return None;
     }
     // Room for what a block of a scanned mesh holds (three corners in a
@@ -161,6 +162,14 @@ fn read_block(text: &str) -> Option<Block> {
         }
     }
     Some(b)
+}
+
+/// Whether `text` has a carriage return without a newline after it (a
+/// line break of classic Mac OS, which the careful path reads as one).
+pub(super) fn lone_cr(text: &str) -> bool {
+    let bytes = text.as_bytes();
+    text.match_indices('\r')
+        .any(|(i, _)| bytes.get(i + 1) != Some(&b'\n'))
 }
 
 /// The words of an ASCII line.
@@ -514,6 +523,27 @@ mod tests {
         // of the line with it, as a comment line does.
         let continued = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3 # see \\\nf 2 4 3\n";
         assert_eq!(read(continued).unwrap().triangles.len(), 1);
+    }
+
+    #[test]
+    fn a_carriage_return_alone_breaks_a_line() {
+        let read = |text: &str| super::super::obj::parse(Path::new("t.obj"), text.as_bytes());
+        let lf = "# made by hand\nv 0 0 0\nv 1 0 0\nvn 0 0 1\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\n\
+                  f 1/1 2/2 3/3\n";
+        let (a, b) = (read(lf).unwrap(), read(&lf.replace('\n', "\r")).unwrap());
+        assert_eq!(
+            (a.positions, a.uvs, a.triangles),
+            (b.positions, b.uvs, b.triangles)
+        );
+        // Mixed with the other line breaks: a normal or a comment no
+        // longer swallows the vertex after it.
+        let mixed = "# a\rv 0 0 0\r\nv 1 0 0\nvn 0 0 1\rv 1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\n\
+                     f 1/1 2/2 3/3\n";
+        assert_eq!(read(mixed).unwrap().positions.len(), 3);
+        // Errors count such breaks as lines, as an editor shows them.
+        let bad = "v 0 0 0\rv 1 0\rv 1 1 0\r";
+        let e = read(bad).unwrap_err().to_string();
+        assert!(e.contains("line 2:"), "{e}");
     }
 
     #[test]
