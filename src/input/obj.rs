@@ -273,13 +273,12 @@ fn uncommented(line: &str) -> &str {
     }
 }
 
-/// The text without a byte-order mark, with continued lines joined,
-/// comments after the numbers of a line dropped (`uncommented`), `vt u`
-/// completed to `vt u 0` and vertex colours dropped, and for each of its
-/// lines the number of the file's line it starts on (`None`: each line is
-/// the file's own).
+/// The text (without its byte-order mark, which `parse` drops) with
+/// continued lines joined, comments after the numbers of a line dropped
+/// (`uncommented`), `vt u` completed to `vt u 0` and vertex colours
+/// dropped, and for each of its lines the number of the file's line it
+/// starts on (`None`: each line is the file's own).
 fn normalize(text: &str) -> (std::borrow::Cow<'_, str>, Option<Vec<usize>>) {
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let rewrite = text.lines().any(|l| {
         l.ends_with('\\') || uncommented(l).len() != l.len() || lone_u(l) || coloured(l).is_some()
     });
