@@ -1,7 +1,7 @@
 //! The `dispbake` command line: parse, call the library, print.
 #![warn(clippy::too_many_lines)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Instant;
@@ -382,17 +382,7 @@ fn verify(args: &VerifyArgs) -> Result<bool, Error> {
     dispbake::prepare_folder(&args.out)?;
     let (channel, mask) = (args.channel.as_deref(), args.mask_channel.as_deref());
     if let (Some(cases), Some(maps)) = (&args.cases, &args.maps) {
-        let all = dispbake::verify_cases(cases, maps, &args.options(1.0), channel, mask)?;
-        let mut within = 0;
-        for (case, v) in &all {
-            match v {
-                Ok(v) => println!("{}", v.summary(&case.name)),
-                Err(e) => println!("{}: error: {e}", case.name),
-            }
-            within += v.as_ref().is_ok_and(|v| v.within_bounds) as usize;
-        }
-        println!("{within} of {} cases within bounds", all.len());
-        return Ok(within == all.len());
+        return verify_cases(args, cases, maps);
     }
     let (Some(high), Some(low), Some(map)) = (&args.high, &args.low, &args.map) else {
         return Err(Error::InvalidParams(
@@ -404,13 +394,82 @@ fn verify(args: &VerifyArgs) -> Result<bool, Error> {
     let opts = args.options(args.max_dist.unwrap_or_else(|| pair.default_max_dist()));
     let v = Baker::new(pair, TreeKind::Octree).verify(&file, &opts)?;
     let title = format!("{} against the CPU reference", map.display());
-    v.files(&args.out, file.width, file.height, &title)?
-        .write(&args.out)?;
+    v.files(&args.out, &title)?.write(&args.out)?;
     println!("{}", v.summary(&map.display().to_string()));
     if let Some(h) = &v.hint {
         eprintln!("hint: {h}");
     }
     Ok(v.within_bounds)
+}
+
+/// One case's line of `verify-cases.json`.
+#[derive(serde::Serialize)]
+struct CaseVerdict<'a> {
+    name: &'a str,
+    what: &'a str,
+    /// `false` too where the case could not be judged (`error`).
+    within_bounds: bool,
+    agree: Option<f64>,
+    /// Where its `verify.json`, `diff.png` and `report.html` are.
+    folder: Option<String>,
+    error: Option<String>,
+}
+
+/// `verify --cases`: each case judged, its files in a folder of its own
+/// under `--out`, and every verdict in `verify-cases.json`.
+fn verify_cases(args: &VerifyArgs, cases: &Path, maps: &Path) -> Result<bool, Error> {
+    let (channel, mask) = (args.channel.as_deref(), args.mask_channel.as_deref());
+    let all = dispbake::verify_cases(cases, maps, &args.options(1.0), channel, mask)?;
+    let mut lines = Vec::new();
+    for (case, v) in &all {
+        let line = match v {
+            Ok(v) => {
+                let dir = args.out.join(&case.name);
+                dispbake::prepare_folder(&dir)?;
+                let title = format!("{} ({}) against the CPU reference", case.name, case.what);
+                v.files(&dir, &title)?.write(&dir)?;
+                println!("{}", v.summary(&case.name));
+                if let Some(h) = &v.hint {
+                    eprintln!("hint: {}: {h}", case.name);
+                }
+                CaseVerdict {
+                    name: &case.name,
+                    what: &case.what,
+                    within_bounds: v.within_bounds,
+                    agree: Some(v.agree),
+                    folder: Some(case.name.clone()),
+                    error: None,
+                }
+            }
+            Err(e) => {
+                println!("{}: error: {e}", case.name);
+                // No verdict of an earlier run left beside this one's error.
+                for name in ["verify.json", "diff.png", "report.html"] {
+                    let _ = std::fs::remove_file(args.out.join(&case.name).join(name));
+                }
+                CaseVerdict {
+                    name: &case.name,
+                    what: &case.what,
+                    within_bounds: false,
+                    agree: None,
+                    folder: None,
+                    error: Some(e.to_string()),
+                }
+            }
+        };
+        lines.push(line);
+    }
+    let within = lines.iter().filter(|l| l.within_bounds).count();
+    let path = args.out.join("verify-cases.json");
+    let mut files = OutputSet::new();
+    files.add("verify-cases.json", dispbake::json_bytes(&path, &lines)?);
+    files.write(&args.out)?;
+    println!(
+        "{within} of {} cases within bounds -> {}",
+        all.len(),
+        path.display()
+    );
+    Ok(within == all.len())
 }
 
 fn cases(args: &CasesArgs) -> Result<(), Error> {

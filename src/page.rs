@@ -66,9 +66,10 @@ fn histogram(diffs: &[f64]) -> String {
     svg
 }
 
-/// The page for a verdict on a `width x height` map.
+/// The page for a verdict (`report.html`).
 #[must_use]
-pub fn verify_page(v: &Verdict, width: u32, height: u32, title: &str) -> String {
+pub fn verify_page(v: &Verdict, title: &str) -> String {
+    let (width, height) = (v.width, v.height);
     let reference = &v.reference;
     let d = v.max_dist;
     let status = if v.within_bounds {

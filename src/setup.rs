@@ -158,6 +158,26 @@ impl LowSetup {
         }
     }
 
+    /// Per texel, whether two or more low triangles cover its centre
+    /// (SPEC 4 gives it to the lowest-indexed of them). A pass over the
+    /// triangles' rows for a diagnosis, not kept with the owner map.
+    #[must_use]
+    pub(crate) fn overlapped(&self) -> Vec<bool> {
+        let w = self.width as usize;
+        let mut count = vec![0u8; w * self.height as usize];
+        for (p, r) in self.projections.iter().zip(&self.rects) {
+            if let (Ok(p), Some(r)) = (p, r) {
+                p.setup.row_spans(r, |y, [x0, x1]| {
+                    let row = y as usize * w;
+                    for c in &mut count[row + x0 as usize..row + x1 as usize] {
+                        *c = c.saturating_add(1);
+                    }
+                });
+            }
+        }
+        count.into_iter().map(|c| c > 1).collect()
+    }
+
     /// The projection of low triangle `i`, `None` where it was skipped.
     #[must_use]
     pub fn projection(&self, i: usize) -> Option<&LowProjection> {

@@ -715,6 +715,10 @@ pub struct Coverage {
 pub struct Verdict {
     /// Within the profile's bounds, overall and on every island.
     pub within_bounds: bool,
+    /// The map's width in texels: the reference's, at the map's size.
+    pub width: u32,
+    /// The map's height in texels.
+    pub height: u32,
     /// Share of the compared texels within the tolerance.
     pub agree: f64,
     /// Texels compared.
@@ -762,17 +766,11 @@ pub struct Verdict {
 
 impl Verdict {
     /// The files of a verdict as one set: `verify.json`, `diff.png` and
-    /// `report.html` (of a `width x height` map).
+    /// `report.html`.
     ///
     /// # Errors
     /// When one cannot be encoded.
-    pub fn files(
-        &self,
-        dir: &Path,
-        width: u32,
-        height: u32,
-        title: &str,
-    ) -> Result<crate::OutputSet> {
+    pub fn files(&self, dir: &Path, title: &str) -> Result<crate::OutputSet> {
         let mut files = crate::OutputSet::new();
         files.add(
             "verify.json",
@@ -781,9 +779,9 @@ impl Verdict {
         files.encode(
             dir,
             "diff.png",
-            crate::encode_png_rgb(width, height, &self.picture),
+            crate::encode_png_rgb(self.width, self.height, &self.picture),
         )?;
-        let page = crate::verify_page(self, width, height, title);
+        let page = crate::verify_page(self, title);
         files.add("report.html", page.into_bytes());
         Ok(files)
     }
@@ -955,8 +953,48 @@ impl Baker {
             v.failures
                 .extend(another_projection(&reference, &v.read, tol));
         }
+        if !v.within_bounds {
+            let overlapped = self.low_setup(file.width, file.height).overlapped();
+            v.failures
+                .extend(where_uvs_overlap(&reference, &overlapped, &v.read, tol));
+        }
         Ok(v)
     }
+}
+
+/// Where most of the compared texels beyond the tolerance lie where low
+/// triangles overlap in UV: SPEC 4's owner (the lowest index) against
+/// another baker's choice (often the last drawn), which is a convention
+/// the file cannot show. Says how many, and the share that agrees
+/// without them; the verdict stands.
+fn where_uvs_overlap(
+    reference: &TexelMap,
+    overlapped: &[bool],
+    read: &[f32],
+    tol: f64,
+) -> Option<String> {
+    let d = reference.max_dist;
+    let (mut beyond, mut beyond_there, mut there, mut compared, mut agree) = (0u64, 0, 0, 0, 0);
+    for (t, (&m, &o)) in read.iter().zip(overlapped).enumerate() {
+        let Some(r) = reference.displacement(t) else {
+            continue;
+        };
+        if m.is_nan() || reference.owner[t] == NONE {
+            continue;
+        }
+        let ok = within(r, m, d, tol);
+        there += u64::from(o);
+        beyond += u64::from(!ok);
+        beyond_there += u64::from(!ok && o);
+        compared += u64::from(!o);
+        agree += u64::from(!o && ok);
+    }
+    (beyond_there > 0 && 2 * beyond_there >= beyond).then(|| {
+        format!(
+            "{beyond_there} of the {beyond} compared texels beyond the tolerance lie where two or more low triangles cover the texel's centre (overlapping UVs; {there} such texels compared): SPEC 4 gives each to the lowest-indexed of them, and a baker that gives it to another differs there; without them, {:.3}% of the other {compared} agree",
+            100.0 * agree as f64 / compared.max(1) as f64
+        )
+    })
 }
 
 /// Where a map out of bounds under every reading still agrees with the
@@ -1233,6 +1271,8 @@ fn judge(
     };
     Verdict {
         within_bounds: failures.is_empty(),
+        width: reference.width,
+        height: reference.height,
         agree,
         compared,
         tolerance: tol,
@@ -1338,6 +1378,83 @@ fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The reference, except where low triangles overlap in UV: there
+    /// another value, as a baker that gives those texels to another
+    /// triangle has. Out of bounds, and the overlaps named, with the
+    /// share that agrees without them; the same change elsewhere is not
+    /// put down to them.
+    #[test]
+    fn disagreement_where_uvs_overlap_is_named() {
+        let (high, low) = crate::samples::heightfield_pair(3, 12);
+        let baker = Baker::new(
+            crate::Pair::new(&high, &low).unwrap(),
+            crate::TreeKind::Octree,
+        );
+        let (size, d) = (96, 0.2);
+        let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+        let setup = baker.low_setup(size, size);
+        let overlapped = setup.overlapped();
+        // The owner map counts them its own way.
+        assert_eq!(
+            overlapped.iter().filter(|&&o| o).count() as u64,
+            setup.overlap
+        );
+        let exact: Vec<f32> = (0..reference.winner.len())
+            .map(|t| reference.displacement(t).map_or(f32::NAN, |v| v as f32))
+            .collect();
+        let hits = |o: bool| -> Vec<usize> {
+            (0..exact.len())
+                .filter(|&t| !exact[t].is_nan() && overlapped[t] == o)
+                .collect()
+        };
+        let there = hits(true);
+        assert!(there.len() > 100, "{}", there.len());
+        let map_with = |texels: &[usize]| {
+            let mut values = exact.clone();
+            for &t in texels {
+                values[t] += (0.5 * d) as f32;
+            }
+            MapFile {
+                width: size,
+                height: size,
+                values,
+                mask: None,
+                samples: Samples::F32,
+            }
+        };
+        let opts = VerifyOptions {
+            profile: Profile::Ray,
+            tolerance: None,
+            min_agree: None,
+            max_dist: d,
+            encoding: Some(Encoding::Raw),
+            range: None,
+            flip_v: false,
+            negate: false,
+            cull_backfaces: false,
+        };
+        let v = baker.verify(&map_with(&there), &opts).unwrap();
+        assert!(!v.within_bounds);
+        let said = v
+            .failures
+            .iter()
+            .find(|f| f.contains("overlapping UVs"))
+            .unwrap_or_else(|| panic!("{:?}", v.failures));
+        assert!(
+            said.starts_with(&format!("{n} of the {n} compared", n = there.len()))
+                && said.contains("without them, 100.000%"),
+            "{said}"
+        );
+        let elsewhere = &hits(false)[..there.len()];
+        let v = baker.verify(&map_with(elsewhere), &opts).unwrap();
+        assert!(!v.within_bounds);
+        assert!(
+            !v.failures.iter().any(|f| f.contains("overlapping UVs")),
+            "{:?}",
+            v.failures
+        );
+    }
 
     #[test]
     fn the_default_channel_is_y_or_r_or_one_layers_own() {

@@ -751,3 +751,91 @@ fn table_adds_the_users_pair() {
     }
     assert!(!md.contains("| Sphere |") && !md.contains("NaN"), "{md}");
 }
+
+/// `verify --cases` writes each case's `verify.json`, `diff.png` and
+/// `report.html` in a folder of its own and every verdict in
+/// `verify-cases.json`; a wrong map and a missing one fail the run and
+/// are marked so there.
+#[test]
+fn verify_cases_writes_each_cases_files_and_a_summary() {
+    let dir = temp_dir("cli-verify-cases");
+    let (cases, maps, out) = (dir.join("cases"), dir.join("maps"), dir.join("out"));
+    let run = |args: &[&Path]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_dispbake"))
+            .args(args)
+            .output()
+            .unwrap();
+        let text = format!(
+            "{}\n{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        (o.status.code(), text)
+    };
+    let p = Path::new;
+    let (code, text) = run(&[p("cases"), p("--out"), &cases, p("--count"), p("3")]);
+    assert_eq!(code, Some(0), "{text}");
+    std::fs::create_dir_all(&maps).unwrap();
+    let names = ["case-000", "case-001", "case-002"];
+    for n in names {
+        std::fs::copy(
+            cases.join(n).join("reference.exr"),
+            maps.join(format!("{n}.exr")),
+        )
+        .unwrap();
+    }
+    let verify = [
+        p("verify"),
+        p("--cases"),
+        &cases,
+        p("--maps"),
+        &maps,
+        p("--profile"),
+        p("exact"),
+        p("--out"),
+        &out,
+    ];
+    let summary = || -> Vec<serde_json::Value> {
+        let bytes = std::fs::read(out.join("verify-cases.json")).unwrap();
+        serde_json::from_slice(&bytes).unwrap()
+    };
+    let (code, text) = run(&verify);
+    assert_eq!(code, Some(0), "{text}");
+    let all = summary();
+    assert_eq!(all.len(), 3);
+    for (n, v) in names.iter().zip(&all) {
+        assert_eq!(v["name"], *n);
+        assert_eq!(v["within_bounds"], true, "{v}");
+        assert_eq!(
+            files_in(&out.join(n)),
+            ["diff.png", "report.html", "verify.json"]
+        );
+        let bytes = std::fs::read(out.join(n).join("verify.json")).unwrap();
+        let verdict: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+        assert_eq!(verdict["within_bounds"], true);
+        assert!(verdict["width"].as_u64().unwrap() > 0);
+    }
+    // The 16-bit PNG is not the f32 bits; a map left out is an error.
+    std::fs::remove_file(maps.join("case-001.exr")).unwrap();
+    std::fs::copy(
+        cases.join("case-001/reference.png"),
+        maps.join("case-001.png"),
+    )
+    .unwrap();
+    std::fs::remove_file(maps.join("case-002.exr")).unwrap();
+    let (code, text) = run(&verify);
+    assert_eq!(code, Some(2), "{text}");
+    assert!(text.contains("1 of 3 cases within bounds"), "{text}");
+    let all = summary();
+    assert_eq!(all[0]["within_bounds"], true);
+    assert_eq!(all[1]["within_bounds"], false);
+    assert!(out.join("case-001/diff.png").exists());
+    assert_eq!(all[2]["within_bounds"], false);
+    assert!(
+        all[2]["error"].as_str().unwrap().contains("case-002"),
+        "{}",
+        all[2]
+    );
+    // Its verdict of the run before is gone, not left to be read as this one's.
+    assert!(files_in(&out.join("case-002")).is_empty());
+}

@@ -271,7 +271,9 @@ pub(crate) struct VerifyArgs {
     #[arg(long, required_unless_present = "cases")]
     pub(crate) map: Option<PathBuf>,
     /// Judge every case of a folder `dispbake cases` wrote, with the maps
-    /// in --maps (NAME.exr, NAME.png, NAME.tif or NAME/displacement.exr).
+    /// in --maps (NAME.exr, NAME.png, NAME.tif or NAME/displacement.exr);
+    /// each case's files go to OUT/NAME/, every verdict to
+    /// OUT/verify-cases.json.
     #[arg(long, requires = "maps", conflicts_with_all = ["high", "low", "map"])]
     pub(crate) cases: Option<PathBuf>,
     /// The folder of your maps of the cases.
