@@ -209,8 +209,30 @@ pub fn read_cases(dir: &Path) -> Result<Vec<CaseEntry>> {
         path: path.clone(),
         source,
     })?;
-    serde_json::from_slice(&text)
-        .map_err(|e| crate::Error::invalid(&path, format!("not a cases manifest: {e}")))
+    let entries: Vec<CaseEntry> = serde_json::from_slice(&text)
+        .map_err(|e| crate::Error::invalid(&path, format!("not a cases manifest: {e}")))?;
+    let mut seen = std::collections::HashSet::new();
+    for (k, e) in entries.iter().enumerate() {
+        // A name is a folder beside the manifest and under `verify`'s
+        // output: one plain component, once.
+        let plain = !e.name.is_empty()
+            && e.name != "."
+            && e.name != ".."
+            && !e.name.contains(['/', '\\', '\0']);
+        if !plain {
+            return Err(crate::Error::invalid(
+                &path,
+                format!("case {k}'s name {:?} is not a plain folder name", e.name),
+            ));
+        }
+        if !seen.insert(e.name.as_str()) {
+            return Err(crate::Error::invalid(
+                &path,
+                format!("case {k}'s name {:?} is another case's too", e.name),
+            ));
+        }
+    }
+    Ok(entries)
 }
 
 /// Judges another baker's map of every case in `cases_dir` (its manifest
@@ -254,4 +276,45 @@ pub fn verify_cases(
             (e, verdict)
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Names that would reach outside the cases' folder (or verify's), or
+    /// name one folder twice, are refused with the case they are in.
+    #[test]
+    fn manifests_name_each_case_by_a_plain_folder_once() {
+        let dir = std::env::temp_dir().join(format!("dispbake-cases-names-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let manifest = |names: &[&str]| {
+            let entries: Vec<CaseEntry> = names
+                .iter()
+                .map(|n| CaseEntry {
+                    name: (*n).into(),
+                    what: "w".into(),
+                    size: 8,
+                    max_dist: 0.1,
+                })
+                .collect();
+            std::fs::write(
+                dir.join("cases.json"),
+                serde_json::to_vec(&entries).unwrap(),
+            )
+            .unwrap();
+            read_cases(&dir)
+        };
+        assert_eq!(manifest(&["case-000", "case-001"]).unwrap().len(), 2);
+        for bad in ["../up", "a/b", "a\\b", "..", ".", ""] {
+            let e = manifest(&["case-000", bad]).unwrap_err().to_string();
+            assert!(
+                e.contains("case 1's name") && e.contains("not a plain folder name"),
+                "{e}"
+            );
+        }
+        let e = manifest(&["same", "same"]).unwrap_err().to_string();
+        assert!(e.contains("another case's too"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
