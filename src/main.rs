@@ -426,7 +426,7 @@ fn verify_cases(args: &VerifyArgs, cases: &Path, maps: &Path) -> Result<bool, Er
             Ok(v) => {
                 let dir = args.out.join(&case.name);
                 dispbake::prepare_folder(&dir)?;
-                let title = format!("{} ({}) against the CPU reference", case.name, case.what);
+                let title = format!("{} against the CPU reference: {}", case.name, case.what);
                 v.files(&dir, &title)?.write(&dir)?;
                 println!("{}", v.summary(&case.name));
                 if let Some(h) = &v.hint {

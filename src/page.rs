@@ -103,7 +103,7 @@ pub fn verify_page(v: &Verdict, title: &str) -> String {
     format!(
         "<!doctype html><html><head><meta charset=\"utf-8\"><title>{title}</title><style>body{{font-family:sans-serif;margin:2em;max-width:1100px}}figure{{display:inline-block;margin:0 1em 1em 0}}img{{width:320px;image-rendering:pixelated;border:1px solid #ccc}}.ok{{color:#070;font-size:1.4em}}.bad{{color:#a00;font-size:1.4em}}td,th{{padding:2px 8px;text-align:right}}table{{border-collapse:collapse}}tr:nth-child(even){{background:#f4f4f4}}</style></head><body>\
 <h1>{title}</h1>{status}\
-<p>Profile <b>{:?}</b>: {:.4}% of {} compared texels within {} D (at least {:.1}% asked, and {:.1}% on every island of {} texels or more); p99.9 of |d|/D {:.3e}, largest {:.3e}. D = {}. Read as {:?}.</p>\
+<p>Profile <b>{:?}</b>: {:.4}% of {} compared texels within {} D (at least {:.1}% asked, and {:.1}% on every island of {} texels or more); p99.9 of |d|/D {:.3e}, largest {:.3e}. D = {}. Read as {}.</p>\
 <p>Coverage: both {}, only the reference {}, only the map {}, reference misses not judged {}, unowned (not judged) {}.</p>\
 {}{}{}\
 <p>Difference picture: grey within the tolerance, magenta beyond, blue the reference only, cyan the map only, dark grey a miss not judged, black unowned.</p>\
@@ -119,7 +119,7 @@ pub fn verify_page(v: &Verdict, title: &str) -> String {
         v.p999,
         v.max,
         d,
-        v.reading,
+        esc(&v.reading.describe()),
         v.coverage.both,
         v.coverage.only_reference,
         v.coverage.only_map,

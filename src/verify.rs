@@ -656,6 +656,25 @@ pub struct Reading {
     pub negate: bool,
 }
 
+impl Reading {
+    /// How the file was read, in words, with the options that read it so.
+    #[must_use]
+    pub fn describe(&self) -> String {
+        let mut parts = vec![match (self.range, self.encoding) {
+            (Some([lo, hi]), _) => format!("values 0 and 1 as {lo} and {hi} (--range)"),
+            (None, Encoding::Raw) => "world units (--encoding raw)".into(),
+            (None, Encoding::Normalized) => "[0, 1] as [-D, D] (--encoding normalized)".into(),
+        }];
+        if self.flip_v {
+            parts.push("the first row at v = 0 (--flip-v)".into());
+        }
+        if self.negate {
+            parts.push("negated (--negate)".into());
+        }
+        parts.join(", ")
+    }
+}
+
 /// A texel that differs much.
 #[derive(Clone, Debug, Serialize)]
 pub struct Worst {
@@ -1378,6 +1397,26 @@ fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_reading_is_described_by_its_options() {
+        let mut r = Reading {
+            encoding: Encoding::Raw,
+            range: None,
+            flip_v: false,
+            negate: false,
+        };
+        assert_eq!(r.describe(), "world units (--encoding raw)");
+        (r.encoding, r.flip_v, r.negate) = (Encoding::Normalized, true, true);
+        assert_eq!(
+            r.describe(),
+            "[0, 1] as [-D, D] (--encoding normalized), the first row at v = 0 (--flip-v), negated (--negate)"
+        );
+        r.range = Some([-0.5, 2.0]);
+        assert!(r
+            .describe()
+            .starts_with("values 0 and 1 as -0.5 and 2 (--range)"));
+    }
 
     /// The reference, except where low triangles overlap in UV: there
     /// another value, as a baker that gives those texels to another
