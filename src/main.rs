@@ -382,7 +382,8 @@ fn verify(args: &VerifyArgs) -> Result<bool, Error> {
     dispbake::prepare_folder(&args.out)?;
     let (channel, mask) = (args.channel.as_deref(), args.mask_channel.as_deref());
     if let (Some(cases), Some(maps)) = (&args.cases, &args.maps) {
-        return verify_cases(args, cases, maps);
+        let all = dispbake::verify_cases(cases, maps, &args.options(1.0), channel, mask)?;
+        return case_verdicts(&args.out, &all);
     }
     let (Some(high), Some(low), Some(map)) = (&args.high, &args.low, &args.map) else {
         return Err(Error::InvalidParams(
@@ -415,16 +416,17 @@ struct CaseVerdict<'a> {
     error: Option<String>,
 }
 
-/// `verify --cases`: each case judged, its files in a folder of its own
-/// under `--out`, and every verdict in `verify-cases.json`.
-fn verify_cases(args: &VerifyArgs, cases: &Path, maps: &Path) -> Result<bool, Error> {
-    let (channel, mask) = (args.channel.as_deref(), args.mask_channel.as_deref());
-    let all = dispbake::verify_cases(cases, maps, &args.options(1.0), channel, mask)?;
+/// `verify --cases`' verdicts: each case's files in a folder of its own
+/// under `out`, and every verdict in `verify-cases.json`.
+fn case_verdicts(
+    out: &Path,
+    all: &[(dispbake::CaseEntry, Result<dispbake::Verdict, Error>)],
+) -> Result<bool, Error> {
     let mut lines = Vec::new();
-    for (case, v) in &all {
-        let line = match v {
+    for (case, v) in all {
+        let dir = out.join(&case.name);
+        let (within_bounds, agree, folder, error) = match v {
             Ok(v) => {
-                let dir = args.out.join(&case.name);
                 dispbake::prepare_folder(&dir)?;
                 let title = format!("{} against the CPU reference: {}", case.name, case.what);
                 v.files(&dir, &title)?.write(&dir)?;
@@ -432,38 +434,36 @@ fn verify_cases(args: &VerifyArgs, cases: &Path, maps: &Path) -> Result<bool, Er
                 if let Some(h) = &v.hint {
                     eprintln!("hint: {}: {h}", case.name);
                 }
-                CaseVerdict {
-                    name: &case.name,
-                    what: &case.what,
-                    within_bounds: v.within_bounds,
-                    agree: Some(v.agree),
-                    folder: Some(case.name.clone()),
-                    error: None,
-                }
+                (
+                    v.within_bounds,
+                    Some(v.agree),
+                    Some(case.name.clone()),
+                    None,
+                )
             }
             Err(e) => {
                 println!("{}: error: {e}", case.name);
                 // No verdict of an earlier run left beside this one's error.
-                for name in ["verify.json", "diff.png", "report.html"] {
-                    let _ = std::fs::remove_file(args.out.join(&case.name).join(name));
+                for name in dispbake::Verdict::FILES {
+                    let _ = std::fs::remove_file(dir.join(name));
                 }
-                CaseVerdict {
-                    name: &case.name,
-                    what: &case.what,
-                    within_bounds: false,
-                    agree: None,
-                    folder: None,
-                    error: Some(e.to_string()),
-                }
+                (false, None, None, Some(e.to_string()))
             }
         };
-        lines.push(line);
+        lines.push(CaseVerdict {
+            name: &case.name,
+            what: &case.what,
+            within_bounds,
+            agree,
+            folder,
+            error,
+        });
     }
     let within = lines.iter().filter(|l| l.within_bounds).count();
-    let path = args.out.join("verify-cases.json");
+    let path = out.join("verify-cases.json");
     let mut files = OutputSet::new();
     files.add("verify-cases.json", dispbake::json_bytes(&path, &lines)?);
-    files.write(&args.out)?;
+    files.write(out)?;
     println!(
         "{within} of {} cases within bounds -> {}",
         all.len(),

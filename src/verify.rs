@@ -784,24 +784,24 @@ pub struct Verdict {
 }
 
 impl Verdict {
+    /// The names of the files [`Verdict::files`] makes.
+    pub const FILES: [&'static str; 3] = ["verify.json", "diff.png", "report.html"];
+
     /// The files of a verdict as one set: `verify.json`, `diff.png` and
-    /// `report.html`.
+    /// `report.html` ([`Verdict::FILES`]).
     ///
     /// # Errors
     /// When one cannot be encoded.
     pub fn files(&self, dir: &Path, title: &str) -> Result<crate::OutputSet> {
+        let [json, diff, page] = Self::FILES;
         let mut files = crate::OutputSet::new();
-        files.add(
-            "verify.json",
-            crate::json_bytes(&dir.join("verify.json"), self)?,
-        );
+        files.add(json, crate::json_bytes(&dir.join(json), self)?);
         files.encode(
             dir,
-            "diff.png",
+            diff,
             crate::encode_png_rgb(self.width, self.height, &self.picture),
         )?;
-        let page = crate::verify_page(self, title);
-        files.add("report.html", page.into_bytes());
+        files.add(page, crate::verify_page(self, title).into_bytes());
         Ok(files)
     }
 
@@ -995,12 +995,10 @@ fn where_uvs_overlap(
     let d = reference.max_dist;
     let (mut beyond, mut beyond_there, mut there, mut compared, mut agree) = (0u64, 0, 0, 0, 0);
     for (t, (&m, &o)) in read.iter().zip(overlapped).enumerate() {
-        let Some(r) = reference.displacement(t) else {
+        // The texels `share` and the verdict compare.
+        let (Some(r), false) = (reference.displacement(t), m.is_nan()) else {
             continue;
         };
-        if m.is_nan() || reference.owner[t] == NONE {
-            continue;
-        }
         let ok = within(r, m, d, tol);
         there += u64::from(o);
         beyond += u64::from(!ok);
