@@ -8,7 +8,7 @@ use std::time::Instant;
 use crate::backend::{self, Backend, GpuReport, Job, RayReport};
 use crate::cull::{Tree, TreeKind};
 use crate::error::{Error, Result};
-use crate::input::Pair;
+use crate::input::{LowTri, Pair};
 use crate::limits::{BYTES_PER_TEXEL, MAX_SIZE};
 use crate::map::{TexelCounts, TexelMap};
 use crate::setup::{LowSetup, LowSkips};
@@ -411,6 +411,32 @@ impl Baker {
             ray,
             warnings,
         })
+    }
+
+    /// The CPU reference with every low UV moved by `uv`, set up apart
+    /// from the cached set-up: the same surface sampled on another texel
+    /// grid, which `verify` holds a map out of bounds against.
+    pub(crate) fn bake_moved(
+        &self,
+        params: &BakeParams,
+        uv: impl Fn([f32; 2]) -> [f32; 2],
+    ) -> TexelMap {
+        let low: Vec<LowTri> = (self.pair.low.iter())
+            .map(|t| LowTri {
+                p: t.p,
+                uv: t.uv.map(&uv),
+            })
+            .collect();
+        let setup = LowSetup::new(&low, params.width, params.height);
+        let job = Job {
+            high: &self.pair.high,
+            setup: &setup,
+            tree: self.tree.as_ref().filter(|_| params.use_tree),
+            max_dist: params.max_dist,
+            cull_backfaces: params.cull_backfaces,
+            progress: &|_| {},
+        };
+        backend::cpu::bake(&job, None).0
     }
 
     #[cfg(feature = "gpu")]

@@ -969,8 +969,9 @@ impl Baker {
             v.failures.push(h.clone());
         } else if !v.within_bounds && opts.profile != Profile::Exact {
             // (The exact profile asks for bits, not for a convention.)
+            let grid = self.another_grid(&params, &reference, &v.read, tol);
             v.failures
-                .extend(another_projection(&reference, &v.read, tol));
+                .extend(grid.or_else(|| another_projection(&reference, &v.read, tol)));
         }
         if !v.within_bounds {
             let overlapped = self.low_setup(file.width, file.height).overlapped();
@@ -1012,6 +1013,170 @@ fn where_uvs_overlap(
             100.0 * agree as f64 / compared.max(1) as f64
         )
     })
+}
+
+/// A texel grid a baker may sample on instead of SPEC 1's centres: texel
+/// `(x, y)` sampled at `u = (x + cu) / W` and `v = 1 - (y + cv) / H`, or,
+/// where `ends`, at `u = x / (W - 1)` and `v = 1 - y / (H - 1)` (the first
+/// and last texels' samples on the map's edges).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Grid {
+    cu: f64,
+    cv: f64,
+    ends: bool,
+}
+
+impl Grid {
+    /// SPEC 1's grid.
+    const CENTRES: Grid = Grid {
+        cu: 0.5,
+        cv: 0.5,
+        ends: false,
+    };
+
+    /// The grids tried: a half or a whole texel off each way (those whole
+    /// texels off both ways by moving the reference's texels, the others
+    /// by baking it again), and the grid with samples on the edges.
+    fn others() -> Vec<Grid> {
+        let mut grids = Vec::new();
+        for step in [0.5, 1.0] {
+            for du in [-step, 0.0, step] {
+                for dv in [-step, 0.0, step] {
+                    if (du, dv) != (0.0, 0.0) {
+                        grids.push(Grid {
+                            cu: 0.5 + du,
+                            cv: 0.5 + dv,
+                            ends: false,
+                        });
+                    }
+                }
+            }
+        }
+        grids.push(Grid {
+            ends: true,
+            ..Grid::CENTRES
+        });
+        grids
+    }
+
+    /// Whole texels off both ways: the reference's texel `(x - dx, y -
+    /// dy)` is this grid's `(x, y)`.
+    fn whole(self) -> Option<[i64; 2]> {
+        let (du, dv) = (self.cu - 0.5, self.cv - 0.5);
+        (!self.ends && du.fract() == 0.0 && dv.fract() == 0.0).then(|| [-du as i64, -dv as i64])
+    }
+
+    /// Where texel `(x, y)` is sampled, as a formula.
+    fn describe(self) -> String {
+        if self.ends {
+            return "u = x / (W - 1), v = 1 - y / (H - 1)".into();
+        }
+        let term = |c: f64, x: &str, n: &str| match c {
+            0.0 => format!("{x} / {n}"),
+            c if c < 0.0 => format!("({x} - {}) / {n}", -c),
+            c => format!("({x} + {c}) / {n}"),
+        };
+        format!(
+            "u = {}, v = 1 - {}",
+            term(self.cu, "x", "W"),
+            term(self.cv, "y", "H")
+        )
+    }
+
+    /// The move of a low UV that makes the reference's texel centres
+    /// sample this grid's points: `uv` such that the centre at `c` meets
+    /// the surface where the grid samples.
+    fn moved(self, [w, h]: [f64; 2]) -> impl Fn([f32; 2]) -> [f32; 2] {
+        let axis = move |n: f64, c: f64| -> (f64, f64) {
+            if self.ends {
+                // Centre (x + 0.5) / n to x / (n - 1).
+                ((n - 1.0) / n, 0.5 / n)
+            } else {
+                (1.0, (0.5 - c) / n)
+            }
+        };
+        let (au, bu) = axis(w, self.cu);
+        let (av, mut bv) = axis(h, self.cv);
+        if !self.ends {
+            // v runs up, rows down: a sample further down is at a lower v.
+            bv = -bv;
+        }
+        move |[u, v]: [f32; 2]| {
+            [
+                (au * f64::from(u) + bu) as f32,
+                (av * f64::from(v) + bv) as f32,
+            ]
+        }
+    }
+}
+
+impl Baker {
+    /// Where a map out of bounds agrees far better with the reference
+    /// sampled on another texel grid than SPEC 1's centres ([`Grid`]): a
+    /// baker or a writer off by half a texel or a whole one. Each grid but
+    /// the whole-texel shifts bakes the reference again at the map's size,
+    /// where memory allows; only for a map out of bounds.
+    fn another_grid(
+        &self,
+        params: &BakeParams,
+        reference: &TexelMap,
+        read: &[f32],
+        tol: f64,
+    ) -> Option<String> {
+        let tol = tol.max(1e-3);
+        let base = share(reference, read, tol);
+        let fits = params.check_memory(crate::available_memory()).is_ok();
+        let size = [f64::from(params.width), f64::from(params.height)];
+        let (best, grid) = Grid::others()
+            .into_iter()
+            .filter_map(|g| match g.whole() {
+                Some(by) => Some((shifted_share(reference, read, by, tol), g)),
+                None if fits => {
+                    let moved = self.bake_moved(params, g.moved(size));
+                    Some((share(&moved, read, tol), g))
+                }
+                None => None,
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0))?;
+        if best < 0.5 || best < base + 0.2 {
+            return None;
+        }
+        let off = match (grid.ends, grid.whole()) {
+            (true, _) => "its baker puts the first and last texels' samples on the map's edges (a grid of W - 1 steps), not at the texels' centres",
+            (false, Some(_)) => "its texels lie a whole texel off: rows or columns moved where the file was made or written (a flip off by one?)",
+            (false, None) => "its baker samples half a texel off the texels' centres (a convention of texel corners)",
+        };
+        Some(format!(
+            "the map agrees far better with the reference sampled at {} than at SPEC 1's texel centres, {}: {:.1}% within {tol} D against {:.1}%; {off}",
+            grid.describe(),
+            Grid::CENTRES.describe(),
+            100.0 * best,
+            100.0 * base
+        ))
+    }
+}
+
+/// [`share`] with the reference's texel `(x - dx, y - dy)` as the map's
+/// `(x, y)`.
+fn shifted_share(reference: &TexelMap, read: &[f32], [dx, dy]: [i64; 2], tol: f64) -> f64 {
+    let (w, h) = (i64::from(reference.width), i64::from(reference.height));
+    let d = reference.max_dist;
+    let (mut n, mut ok) = (0u64, 0u64);
+    for (t, &m) in read.iter().enumerate() {
+        let (x, y) = (t as i64 % w - dx, t as i64 / w - dy);
+        if m.is_nan() || !(0..w).contains(&x) || !(0..h).contains(&y) {
+            continue;
+        }
+        if let Some(r) = reference.displacement((y * w + x) as usize) {
+            n += 1;
+            ok += u64::from(within(r, m, d, tol));
+        }
+    }
+    if n == 0 {
+        0.0
+    } else {
+        ok as f64 / n as f64
+    }
 }
 
 /// Where a map out of bounds under every reading still agrees with the
@@ -1178,8 +1343,33 @@ fn fitted_range(reference: &TexelMap, file: &MapFile, flip_v: bool, tol: f64) ->
         line = fit(&|v, r| (a * v + b - r).abs() <= near).unwrap_or(line);
     }
     let (a, b) = line;
-    let (lo, hi) = (six_digits(b), six_digits(a + b));
+    let (lo, hi) = (b, a + b);
+    // Both ends to one decimal step: six digits of the larger, and never
+    // coarser than a tenth of the tolerance (which moves a displacement
+    // by a twentieth of it at most), so that an end the fit puts at 1e-15
+    // of the other reads 0, and the rounding costs no texel.
+    let step = (1e-6 * lo.abs().max(hi.abs())).min(0.1 * tol * reference.max_dist);
+    let (lo, hi) = (to_step(lo, step), to_step(hi, step));
     (lo.is_finite() && hi.is_finite() && lo != hi).then_some([lo, hi])
+}
+
+/// `x` rounded to a multiple of the power of ten at or below `step`, as a
+/// hint prints it (`0`, never `-0`).
+fn to_step(x: f64, step: f64) -> f64 {
+    if !(step > 0.0 && step.is_finite() && x.is_finite()) {
+        return x;
+    }
+    let digits = -step.log10().floor() as i32;
+    // Divided by a power of ten rather than multiplied by its inverse,
+    // which is not exact: `0.3`, not `0.30000000000000004`.
+    let r = if digits >= 0 {
+        let scale = 10f64.powi(digits);
+        (x * scale).round() / scale
+    } else {
+        let scale = 10f64.powi(-digits);
+        (x / scale).round() * scale
+    };
+    r + 0.0
 }
 
 /// `x` to six significant digits, as a hint prints it.
@@ -1491,6 +1681,55 @@ mod tests {
             "{:?}",
             v.failures
         );
+    }
+
+    /// A raw map at half scale fits the range 0 to 2 (in world units), and
+    /// the hint prints those ends as such, not the fit's `-1.7e-15`.
+    #[test]
+    fn a_fitted_range_is_printed_in_round_numbers() {
+        let (high, low) = crate::samples::heightfield_pair(3, 12);
+        let baker = Baker::new(
+            crate::Pair::new(&high, &low).unwrap(),
+            crate::TreeKind::Octree,
+        );
+        let (size, d) = (96, 0.2);
+        let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+        let values = (0..reference.winner.len())
+            .map(|t| {
+                reference
+                    .displacement(t)
+                    .map_or(f32::NAN, |v| 0.5 * v as f32)
+            })
+            .collect();
+        let file = MapFile {
+            width: size,
+            height: size,
+            values,
+            mask: None,
+            samples: Samples::F32,
+        };
+        let opts = VerifyOptions {
+            profile: Profile::Ray,
+            tolerance: None,
+            min_agree: None,
+            max_dist: d,
+            encoding: Some(Encoding::Raw),
+            range: None,
+            flip_v: false,
+            negate: false,
+            cull_backfaces: false,
+        };
+        let v = baker.verify(&file, &opts).unwrap();
+        assert!(!v.within_bounds);
+        let hint = v.hint.expect("a hint");
+        assert!(
+            hint.contains("read with --range 0 2, 100.0% agree"),
+            "{hint}"
+        );
+        assert_eq!(to_step(-1.7e-15, 1e-6).to_bits(), 0.0f64.to_bits());
+        assert_eq!(to_step(0.1 + 0.2, 1e-6).to_string(), "0.3");
+        assert_eq!(to_step(1_234_567.0, 20.0), 1_234_570.0);
+        assert_eq!(to_step(-0.000_050_049_34, 2e-6), -0.000_05);
     }
 
     #[test]

@@ -311,6 +311,88 @@ fn a_bake_along_smooth_normals_fails_and_is_named_so() {
     }
 }
 
+/// Maps sampled on texel grids other than SPEC 1's centres, each made
+/// here by baking the pair with its low UVs moved (the reference's centres
+/// then meet the surface where that grid samples), or by moving a good
+/// map's texels: out of bounds, and the grid named. A map wrong in other
+/// ways, and Blender's, get no such note.
+#[test]
+fn a_map_sampled_on_another_texel_grid_is_named() {
+    let (baker, _, good) = bunny_map_128("verify-grid");
+    let n = good.width as f32;
+    let moved = |f: &dyn Fn([f32; 2]) -> [f32; 2]| -> MapFile {
+        let mut pair = baker.pair().clone();
+        for t in &mut pair.low {
+            t.uv = t.uv.map(f);
+        }
+        let p = BakeParams::new(128, 128, baker.pair().default_max_dist());
+        let map = Baker::new(pair, TreeKind::Octree).bake(&p).unwrap().map;
+        MapFile {
+            values: map.displacement_f32(),
+            ..good.clone()
+        }
+    };
+    let mut column = good.clone();
+    for row in column.values.chunks_mut(128) {
+        row.rotate_right(1);
+    }
+    let named = |file: &MapFile| {
+        let v = baker.verify(file, &options(&baker, Profile::Ray)).unwrap();
+        assert!(!v.within_bounds && v.hint.is_none(), "{:?}", v.failures);
+        v.failures
+            .into_iter()
+            .find(|f| f.contains("than at SPEC 1's texel centres"))
+    };
+    for (file, at, off) in [
+        (
+            moved(&|[u, v]| [u + 0.5 / n, v - 0.5 / n]),
+            "sampled at u = x / W, v = 1 - y / H than",
+            "half a texel off",
+        ),
+        (
+            moved(&|[u, v]| [u, v + 0.5 / n]),
+            "sampled at u = (x + 0.5) / W, v = 1 - (y + 1) / H than",
+            "half a texel off",
+        ),
+        (
+            moved(&|[u, v]| [(u * (n - 1.0) + 0.5) / n, (v * (n - 1.0) + 0.5) / n]),
+            "sampled at u = x / (W - 1), v = 1 - y / (H - 1) than",
+            "a grid of W - 1 steps",
+        ),
+        (
+            column,
+            "sampled at u = (x - 0.5) / W, v = 1 - (y + 0.5) / H than",
+            "a whole texel off",
+        ),
+    ] {
+        let said = named(&file).expect(at);
+        assert!(said.contains(at) && said.contains(off), "{said}");
+        assert!(said.contains(": 100.0% within 0.001 D"), "{said}");
+    }
+    // Noise, and a bake along smooth normals: not put down to a grid.
+    let mut noisy = good.clone();
+    let d = baker.pair().default_max_dist();
+    for (k, v) in noisy.values.iter_mut().enumerate() {
+        *v += (0.01 * d * ((k * 7919 % 101) as f64 / 50.0 - 1.0)) as f32;
+    }
+    assert_eq!(named(&noisy), None);
+    let smooth = MapFile::read(
+        &meshes_dir().join("blender-bunny-256-smooth.exr"),
+        Some("R"),
+        Some("A"),
+    )
+    .unwrap();
+    let bunny = bunny_baker();
+    let v = bunny
+        .verify(&smooth, &options(&bunny, Profile::Ray))
+        .unwrap();
+    assert!(
+        !v.failures.join("; ").contains("texel centres"),
+        "{:?}",
+        v.failures
+    );
+}
+
 #[test]
 fn blenders_16_bit_tiff_is_judged_as_its_exr() {
     let baker = bunny_baker();
