@@ -98,17 +98,17 @@ pub fn verify_page(v: &Verdict, title: &str) -> String {
         .islands
         .iter()
         .take(10)
-        .map(|i| format!("<tr><td>{}</td><td>{:?}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>", i.index, i.first, i.low_triangle, i.texels, i.compared, i.agree, if i.within_bounds { "yes" } else { "<b>no</b>" }))
+        .map(|i| format!("<tr><td>{}</td><td>{:?}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>", i.index, i.first, i.low_triangle, i.texels, i.compared, i.agree, i.inside_missing, if i.within_bounds { "yes" } else { "<b>no</b>" }))
         .collect();
     format!(
         "<!doctype html><html><head><meta charset=\"utf-8\"><title>{title}</title><style>body{{font-family:sans-serif;margin:2em;max-width:1100px}}figure{{display:inline-block;margin:0 1em 1em 0}}img{{width:320px;image-rendering:pixelated;border:1px solid #ccc}}.ok{{color:#070;font-size:1.4em}}.bad{{color:#a00;font-size:1.4em}}td,th{{padding:2px 8px;text-align:right}}table{{border-collapse:collapse}}tr:nth-child(even){{background:#f4f4f4}}</style></head><body>\
 <h1>{title}</h1>{status}\
 <p>Profile <b>{:?}</b>: {:.4}% of {} compared texels within {} D (at least {:.1}% asked, and {:.1}% on every island of {} texels or more); p99.9 of |d|/D {:.3e}, largest {:.3e}. D = {}. Read as {}.</p>\
-<p>Coverage: both {}, only the reference {}, only the map {}, reference misses not judged {}, unowned (not judged) {}.</p>\
+<p>Coverage: both {}, only the reference {}, only the map {}, reference misses not judged {}, unowned (not judged) {}; inside the islands, the map lacks {} of the {} texels the reference hits.</p>\
 {}{}{}\
 <p>Difference picture: grey within the tolerance, magenta beyond, blue the reference only, cyan the map only, dark grey a miss not judged, black unowned.</p>\
 {}<h2>Worst texels</h2><table><tr><th>x</th><th>y</th><th>reference</th><th>map</th><th>|d|/D</th><th>low</th><th>high</th></tr>{worst}</table>\
-<h2>Islands with the most disagreement</h2><table><tr><th>island</th><th>first texel</th><th>low</th><th>texels</th><th>compared</th><th>within</th><th>within bounds</th></tr>{islands}</table></body></html>\n",
+<h2>Islands with the most disagreement</h2><table><tr><th>island</th><th>first texel</th><th>low</th><th>texels</th><th>compared</th><th>within</th><th>lacking inside</th><th>within bounds</th></tr>{islands}</table></body></html>\n",
         v.profile,
         100.0 * v.agree,
         v.compared,
@@ -125,6 +125,8 @@ pub fn verify_page(v: &Verdict, title: &str) -> String {
         v.coverage.only_map,
         v.coverage.reference_misses_unjudged,
         v.coverage.unowned,
+        v.coverage.inside_missing,
+        v.coverage.inside,
         img(width, height, &grey(reference, d), "the reference (CPU)"),
         img(width, height, &grey(&v.read, d), "the map, as read"),
         img(width, height, &v.picture, "where they differ"),

@@ -709,8 +709,14 @@ pub struct Island {
     pub compared: u64,
     /// Of those, within the tolerance.
     pub agree: u64,
-    /// Whether the island meets the per-island share (islands below
-    /// [`ISLAND_TEXELS`] always do).
+    /// Texels inside the island (their four neighbours owned) where the
+    /// reference hits.
+    pub inside: u64,
+    /// Of those, the texels where the map has no value.
+    pub inside_missing: u64,
+    /// Whether the island meets the per-island share, of its compared
+    /// texels within the tolerance and of its inside texels with a value
+    /// (islands below [`ISLAND_TEXELS`] always do).
     pub within_bounds: bool,
 }
 
@@ -727,6 +733,14 @@ pub struct Coverage {
     pub reference_misses_unjudged: u64,
     /// Not owned by any low triangle (padding lives there): not judged.
     pub unowned: u64,
+    /// Texels the reference hits inside UV islands (their four
+    /// neighbours owned), where whether a texel is covered does not
+    /// hang on a rasterizer's convention at an edge.
+    pub inside: u64,
+    /// Of those, the texels where the map has no value: judged under
+    /// every profile, so that a map lacking islands cannot pass on the
+    /// texels it has.
+    pub inside_missing: u64,
 }
 
 /// The verdict on a map (`verify.json`).
@@ -967,7 +981,7 @@ impl Baker {
         v.hint = hint(&reference, file, (reading, &v.read), tol, v.agree);
         if let Some(h) = &v.hint {
             v.failures.push(h.clone());
-        } else if !v.within_bounds && opts.profile != Profile::Exact {
+        } else if v.values_out() && opts.profile != Profile::Exact {
             // (The exact profile asks for bits, not for a convention.)
             let grid = self.another_grid(&params, &reference, &v.read, tol);
             v.failures
@@ -979,6 +993,33 @@ impl Baker {
                 .extend(where_uvs_overlap(&reference, &overlapped, &v.read, tol));
         }
         Ok(v)
+    }
+}
+
+impl Verdict {
+    /// Whether the values the map has are out of bounds, overall or on an
+    /// island, whatever the texels it lacks: what the notes on how the
+    /// values came about explain.
+    fn values_out(&self) -> bool {
+        let short = |i: &Island| i.values_short(self.min_island_agree);
+        self.compared > 0 && (self.agree < self.min_agree || self.islands.iter().any(short))
+    }
+}
+
+impl Island {
+    /// Judged (of [`ISLAND_TEXELS`] or more), and fewer than `share` of
+    /// its compared texels within the tolerance.
+    fn values_short(&self, share: f64) -> bool {
+        self.texels >= ISLAND_TEXELS
+            && self.compared > 0
+            && (self.agree as f64 / self.compared as f64) < share
+    }
+
+    /// Judged, and a value on fewer than `share` of the texels inside it
+    /// that the reference hits.
+    fn coverage_short(&self, share: f64) -> bool {
+        let lacking = self.inside_missing as f64 / self.inside.max(1) as f64;
+        self.texels >= ISLAND_TEXELS && 1.0 - lacking < share
     }
 }
 
@@ -1399,6 +1440,48 @@ struct Counts {
     worst: Vec<Worst>,
 }
 
+/// Each island's verdict, and what the islands that fail say: too few
+/// of their compared texels within the tolerance, or a value on too few
+/// of the texels inside them.
+fn island_failures(islands: &mut [Island], island_agree: f64) -> Vec<String> {
+    let mut failures = Vec::new();
+    let (short, bare): (Vec<bool>, Vec<bool>) = islands
+        .iter()
+        .map(|i| (i.values_short(island_agree), i.coverage_short(island_agree)))
+        .unzip();
+    for (isl, (&short, &bare)) in islands.iter_mut().zip(short.iter().zip(&bare)) {
+        isl.within_bounds = !short && !bare;
+    }
+    let first = |of: &[bool]| {
+        of.iter()
+            .position(|&f| f)
+            .map(|k| (of.iter().filter(|&&f| f).count(), &islands[k]))
+    };
+    if let Some((n, first)) = first(&short) {
+        failures.push(format!(
+            "{n} UV islands below {:.1}% within the tolerance (the first: island {} at texel {:?}, low triangle {}, {} of {} texels)",
+            100.0 * island_agree,
+            first.index,
+            first.first,
+            first.low_triangle,
+            first.agree,
+            first.compared
+        ));
+    }
+    if let Some((n, first)) = first(&bare) {
+        failures.push(format!(
+            "{n} UV islands with a value on fewer than {:.1}% of the texels inside them that the reference hits (the first: island {} at texel {:?}, low triangle {}, {} of {} without)",
+            100.0 * island_agree,
+            first.index,
+            first.first,
+            first.low_triangle,
+            first.inside_missing,
+            first.inside
+        ));
+    }
+    failures
+}
+
 /// Compares the map as read with the reference.
 fn judge(
     reference: &TexelMap,
@@ -1441,24 +1524,19 @@ fn judge(
             100.0 * min_agree
         ));
     }
-    for isl in &mut islands {
-        let s = isl.agree as f64 / isl.compared.max(1) as f64;
-        isl.within_bounds = isl.texels < ISLAND_TEXELS || isl.compared == 0 || s >= island_agree;
-    }
+    failures.extend(island_failures(&mut islands, island_agree));
     let failed_islands = islands.iter().filter(|i| !i.within_bounds).count();
-    if failed_islands > 0 {
-        let first = islands.iter().find(|i| !i.within_bounds).expect("counted");
+    let missing = |n: u64, of: u64| n as f64 / of.max(1) as f64;
+    if cov.inside > 0 && 1.0 - missing(cov.inside_missing, cov.inside) < min_agree {
         failures.push(format!(
-            "{failed_islands} UV islands below {:.1}% within the tolerance (the first: island {} at texel {:?}, low triangle {}, {} of {} texels)",
-            100.0 * island_agree,
-            first.index,
-            first.first,
-            first.low_triangle,
-            first.agree,
-            first.compared
+            "the map has no value on {:.3}% of the texels inside UV islands that the reference hits ({} of {}), more than {:.1}%: skipped triangles or islands?",
+            100.0 * missing(cov.inside_missing, cov.inside),
+            cov.inside_missing,
+            cov.inside,
+            100.0 * (1.0 - min_agree)
         ));
     }
-    if file.mask.is_some() && cov.only_reference + cov.only_map > 0 && profile != Profile::Ray {
+    if cov.only_reference + cov.only_map > 0 && profile != Profile::Ray {
         let n = cov.both + cov.only_reference + cov.only_map;
         let hit_share = cov.both as f64 / n as f64;
         if hit_share < min_agree {
@@ -1469,7 +1547,7 @@ fn judge(
         }
     }
     // Islands holding most of the disagreement first.
-    islands.sort_by_key(|i| std::cmp::Reverse(i.compared - i.agree));
+    islands.sort_by_key(|i| std::cmp::Reverse(i.compared - i.agree + i.inside_missing));
     let pick = |q: f64| {
         diffs
             .get(((diffs.len() as f64 * q).ceil() as usize).saturating_sub(1))
@@ -1504,6 +1582,19 @@ fn judge(
     }
 }
 
+/// Whether owned texel `t`'s four neighbours are owned too: a texel whose
+/// coverage no rasterizer's convention at an edge decides.
+fn inside(owner: &[u32], t: usize, w: usize, h: usize) -> bool {
+    let (x, y) = (t % w, t / w);
+    x > 0
+        && x + 1 < w
+        && y > 0
+        && y + 1 < h
+        && [t - 1, t + 1, t - w, t + w]
+            .iter()
+            .all(|&u| owner[u] != NONE)
+}
+
 /// One pass over the texels: islands, coverage, the picture, the
 /// differences and the texels beyond the tolerance.
 fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts {
@@ -1520,6 +1611,8 @@ fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts
             texels: 0,
             compared: 0,
             agree: 0,
+            inside: 0,
+            inside_missing: 0,
             within_bounds: true,
         })
         .collect();
@@ -1536,6 +1629,11 @@ fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts
         } else {
             let isl = &mut islands[island_of[t]];
             isl.texels += 1;
+            if reference.winner[t] != NONE && inside(&reference.owner, t, w, h) {
+                let missing = u64::from(m.is_nan());
+                (isl.inside, isl.inside_missing) = (isl.inside + 1, isl.inside_missing + missing);
+                (cov.inside, cov.inside_missing) = (cov.inside + 1, cov.inside_missing + missing);
+            }
             match (reference.displacement(t), m.is_nan()) {
                 (Some(r), false) => {
                     cov.both += 1;

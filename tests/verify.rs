@@ -113,34 +113,7 @@ fn a_mutated_map_fails_and_says_where() {
         .unwrap();
     let owner = big.low_triangle;
     let setup = baker.low_setup(256, 256);
-    let island_texels: Vec<usize> = {
-        // The island's texels: flood from its first texel over owned ones.
-        let (x0, y0) = big.first;
-        let mut seen = vec![false; 256 * 256];
-        let mut stack = vec![y0 as usize * 256 + x0 as usize];
-        let mut out = Vec::new();
-        while let Some(t) = stack.pop() {
-            if seen[t] || setup.owner[t] == dispbake::NONE {
-                continue;
-            }
-            seen[t] = true;
-            out.push(t);
-            let (x, y) = (t % 256, t / 256);
-            if x > 0 {
-                stack.push(t - 1)
-            }
-            if x < 255 {
-                stack.push(t + 1)
-            }
-            if y > 0 {
-                stack.push(t - 256)
-            }
-            if y < 255 {
-                stack.push(t + 256)
-            }
-        }
-        out
-    };
+    let island_texels = island(&setup.owner, 256, big.first);
     assert!(
         island_texels.len() >= 64 && island_texels.len() < v.compared as usize / 50,
         "{}",
@@ -162,6 +135,99 @@ fn a_mutated_map_fails_and_says_where() {
         v.failures
     );
     let _ = owner;
+}
+
+/// The texels of the UV island (4-connected owned texels) of texel
+/// `first` of a square map `w` texels wide.
+fn island(owner: &[u32], w: usize, (x0, y0): (u32, u32)) -> Vec<usize> {
+    let mut seen = vec![false; w * w];
+    let mut stack = vec![y0 as usize * w + x0 as usize];
+    let mut out = Vec::new();
+    while let Some(t) = stack.pop() {
+        if seen[t] || owner[t] == dispbake::NONE {
+            continue;
+        }
+        seen[t] = true;
+        out.push(t);
+        let (x, y) = (t % w, t / w);
+        let near = [
+            (x > 0).then(|| t - 1),
+            (x + 1 < w).then(|| t + 1),
+            (y > 0).then(|| t - w),
+            (y + 1 < w).then(|| t + w),
+        ];
+        stack.extend(near.into_iter().flatten());
+    }
+    out
+}
+
+/// A map that lacks texels inside UV islands fails, though every value it
+/// has agrees: an island gone, every other island gone, two texels in a
+/// hundred gone. Texels lacking on the islands' edges only, where a
+/// rasterizer's convention decides coverage (Blender leaves out those on
+/// some edges), do not fail it.
+#[test]
+fn a_map_lacking_texels_inside_islands_fails_though_the_rest_agrees() {
+    let (baker, _, good) = bunny_map_128("verify-lacking");
+    let setup = baker.low_setup(128, 128);
+    let owner = &setup.owner;
+    let v = baker.verify(&good, &options(&baker, Profile::Ray)).unwrap();
+    assert!(
+        v.within_bounds && v.coverage.inside > 2000,
+        "{:?}",
+        v.coverage
+    );
+    let mut islands: Vec<Vec<usize>> = v
+        .islands
+        .iter()
+        .map(|i| island(owner, 128, i.first))
+        .collect();
+    islands.sort_by_key(|i| std::cmp::Reverse(i.len()));
+    let without = |gone: &dyn Fn(usize) -> bool| {
+        let mut m = good.clone();
+        m.mask = Some((0..m.values.len()).map(|t| !gone(t)).collect());
+        baker.verify(&m, &options(&baker, Profile::Ray)).unwrap()
+    };
+    let failed = |v: &dispbake::Verdict, what: &str| {
+        assert!(!v.within_bounds, "{what}: {:?}", v.coverage);
+        assert_eq!(v.agree, 1.0, "{what}: what the map has agrees");
+        v.failures.join("; ")
+    };
+    // An island of a few percent of the map.
+    let first = islands.iter().find(|i| i.len() < 300).unwrap();
+    assert!(first.len() >= 64, "{}", first.len());
+    let said = failed(&without(&|t| first.contains(&t)), "an island gone");
+    assert!(
+        said.contains("1 UV islands with a value on fewer than 90.0%"),
+        "{said}"
+    );
+    // Every other island of 64 texels or more.
+    let gone: Vec<usize> = islands.iter().step_by(2).flatten().copied().collect();
+    let said = failed(&without(&|t| gone.contains(&t)), "half the islands gone");
+    assert!(said.contains("the map has no value on"), "{said}");
+    // Two texels in a hundred, scattered.
+    let said = failed(&without(&|t| t % 50 == 7), "scattered texels gone");
+    assert!(said.contains("the map has no value on 2."), "{said}");
+    assert!(
+        !said.contains("another way"),
+        "a note on values for a map whose values agree: {said}"
+    );
+    // The islands' edges: every owned texel with an unowned 4-neighbour.
+    let edge = |t: usize| {
+        let (x, y) = (t % 128, t / 128);
+        owner[t] != dispbake::NONE
+            && (x == 0
+                || y == 0
+                || x == 127
+                || y == 127
+                || [t - 1, t + 1, t - 128, t + 128]
+                    .iter()
+                    .any(|&u| owner[u] == dispbake::NONE))
+    };
+    let v = without(&edge);
+    assert!(v.within_bounds, "{:?}", v.failures);
+    assert!(v.coverage.only_reference > 1000, "{:?}", v.coverage);
+    assert_eq!(v.coverage.inside_missing, 0);
 }
 
 #[test]
