@@ -201,6 +201,19 @@ fn a_map_lacking_texels_inside_islands_fails_though_the_rest_agrees() {
         said.contains("1 UV islands with a value on fewer than 90.0%"),
         "{said}"
     );
+    // The same island as NaN in a map without a mask, under each profile.
+    let mut nan = good.clone();
+    for &t in first {
+        nan.values[t] = f32::NAN;
+    }
+    for profile in [Profile::Ray, Profile::Rasterizer] {
+        let v = baker.verify(&nan, &options(&baker, profile)).unwrap();
+        let said = failed(&v, "an island of NaN");
+        assert!(
+            said.contains("1 UV islands with a value on fewer than"),
+            "{said}"
+        );
+    }
     // Every other island of 64 texels or more.
     let gone: Vec<usize> = islands.iter().step_by(2).flatten().copied().collect();
     let said = failed(&without(&|t| gone.contains(&t)), "half the islands gone");
