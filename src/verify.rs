@@ -1250,6 +1250,11 @@ fn hint(
     let tol = tol.max(1e-3);
     let d = reference.max_dist;
     let base = share(reference, read, tol);
+    // No reading can then agree by the fifth more asked below (a share is
+    // at most 1): the readings are not made. Most maps judged are so.
+    if base + 0.2 > 1.0 {
+        return None;
+    }
     let mut best: Option<(f64, Reading)> = None;
     for encoding in [Encoding::Raw, Encoding::Normalized] {
         for flip_v in [false, true] {
@@ -1506,7 +1511,6 @@ fn judge(
     } = count(reference, file, &read, tol);
     worst.sort_by(|a, b| b.diff.total_cmp(&a.diff));
     worst.truncate(20);
-    diffs.sort_by(f64::total_cmp);
     let agreeing: u64 = islands.iter().map(|i| i.agree).sum();
     let compared = cov.both;
     let agree = if compared == 0 {
@@ -1548,11 +1552,12 @@ fn judge(
     }
     // Islands holding most of the disagreement first.
     islands.sort_by_key(|i| std::cmp::Reverse(i.compared - i.agree + i.inside_missing));
-    let pick = |q: f64| {
-        diffs
-            .get(((diffs.len() as f64 * q).ceil() as usize).saturating_sub(1))
-            .copied()
-            .unwrap_or(0.0)
+    // The largest, and the 99.9th percentile as the sorted list's
+    // element, found without sorting a million differences.
+    let max = diffs.iter().copied().max_by(f64::total_cmp).unwrap_or(0.0);
+    let p999 = match ((diffs.len() as f64 * 0.999).ceil() as usize).checked_sub(1) {
+        Some(k) if k < diffs.len() => *diffs.select_nth_unstable_by(k, f64::total_cmp).1,
+        _ => 0.0,
     };
     Verdict {
         within_bounds: failures.is_empty(),
@@ -1567,8 +1572,8 @@ fn judge(
         max_dist: d,
         reading,
         coverage: cov,
-        p999: pick(0.999),
-        max: diffs.last().copied().unwrap_or(0.0),
+        p999,
+        max,
         worst,
         islands,
         failed_islands,
