@@ -314,7 +314,9 @@ pub(crate) struct VerifyArgs {
     pub(crate) cull_backfaces: bool,
     /// exact: the CPU reference's f32 bits; rasterizer: SPEC 9's portable
     /// GPU bounds; ray: a ray-casting baker (1e-3 D on 99% of the texels,
-    /// 90% of every island of 64 texels or more).
+    /// 90% of every island of 64 texels or more). Under each, the map must
+    /// have a value on as large a share of the texels inside the islands
+    /// (off their edges) that the reference hits.
     #[arg(long, value_enum, default_value_t = ProfileName::Ray)]
     pub(crate) profile: ProfileName,
     /// Override the profile's tolerance, a fraction of D.
