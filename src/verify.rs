@@ -871,12 +871,16 @@ fn displacements(file: &MapFile, reading: Reading, d: f64) -> Vec<f32> {
 /// The share of texels where the reference hits and the map has a value
 /// that agree within `tol` (a fraction of `D`).
 fn share(reference: &TexelMap, read: &[f32], tol: f64) -> f64 {
-    let d = reference.max_dist;
+    share_by(|t| reference.displacement(t), read, reference.max_dist, tol)
+}
+
+/// [`share`] against the reference's displacement `at(t)` of each texel.
+fn share_by(at: impl Fn(usize) -> Option<f64>, read: &[f32], d: f64, tol: f64) -> f64 {
     let (mut n, mut ok) = (0u64, 0u64);
     for (t, &m) in read.iter().enumerate() {
-        if let (Some(r), false) = (reference.displacement(t), m.is_nan()) {
+        if let (Some(r), false) = (at(t), m.is_nan()) {
             n += 1;
-            ok += within(r, m, d, tol) as u64;
+            ok += u64::from(within(r, m, d, tol));
         }
     }
     if n == 0 {
@@ -1059,12 +1063,15 @@ fn where_uvs_overlap(
 /// A texel grid a baker may sample on instead of SPEC 1's centres: texel
 /// `(x, y)` sampled at `u = (x + cu) / W` and `v = 1 - (y + cv) / H`, or,
 /// where `ends`, at `u = x / (W - 1)` and `v = 1 - y / (H - 1)` (the first
-/// and last texels' samples on the map's edges).
+/// and last texels' samples on the map's edges); where `sub` is more than
+/// 1, the mean of `sub x sub` samples spread evenly over the texel around
+/// that point (antialiasing by supersampling).
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Grid {
     cu: f64,
     cv: f64,
     ends: bool,
+    sub: u32,
 }
 
 impl Grid {
@@ -1073,11 +1080,13 @@ impl Grid {
         cu: 0.5,
         cv: 0.5,
         ends: false,
+        sub: 1,
     };
 
     /// The grids tried: a half or a whole texel off each way (those whole
     /// texels off both ways by moving the reference's texels, the others
-    /// by baking it again), and the grid with samples on the edges.
+    /// by baking it again), the grid with samples on the edges, and 2 x 2
+    /// and 4 x 4 samples a texel.
     fn others() -> Vec<Grid> {
         let mut grids = Vec::new();
         for step in [0.5, 1.0] {
@@ -1087,7 +1096,7 @@ impl Grid {
                         grids.push(Grid {
                             cu: 0.5 + du,
                             cv: 0.5 + dv,
-                            ends: false,
+                            ..Grid::CENTRES
                         });
                     }
                 }
@@ -1097,6 +1106,12 @@ impl Grid {
             ends: true,
             ..Grid::CENTRES
         });
+        for sub in [2, 4] {
+            grids.push(Grid {
+                sub,
+                ..Grid::CENTRES
+            });
+        }
         grids
     }
 
@@ -1104,13 +1119,20 @@ impl Grid {
     /// dy)` is this grid's `(x, y)`.
     fn whole(self) -> Option<[i64; 2]> {
         let (du, dv) = (self.cu - 0.5, self.cv - 0.5);
-        (!self.ends && du.fract() == 0.0 && dv.fract() == 0.0).then(|| [-du as i64, -dv as i64])
+        (!self.ends && self.sub == 1 && du.fract() == 0.0 && dv.fract() == 0.0)
+            .then(|| [-du as i64, -dv as i64])
     }
 
     /// Where texel `(x, y)` is sampled, as a formula.
     fn describe(self) -> String {
         if self.ends {
             return "u = x / (W - 1), v = 1 - y / (H - 1)".into();
+        }
+        if self.sub > 1 {
+            let k = self.sub;
+            return format!(
+                "u = (x + (i + 0.5) / {k}) / W, v = 1 - (y + (j + 0.5) / {k}) / H for i, j < {k}"
+            );
         }
         let term = |c: f64, x: &str, n: &str| match c {
             0.0 => format!("{x} / {n}"),
@@ -1122,6 +1144,16 @@ impl Grid {
             term(self.cu, "x", "W"),
             term(self.cv, "y", "H")
         )
+    }
+
+    /// What the grid says of the map's baker.
+    fn cause(self) -> &'static str {
+        match (self.ends, self.sub, self.whole()) {
+            (true, _, _) => "its baker puts the first and last texels' samples on the map's edges (a grid of W - 1 steps), not at the texels' centres",
+            (_, 2.., _) => "its baker averages several samples a texel (antialiasing): bake with one sample a texel, at its centre, to judge it",
+            (_, _, Some(_)) => "its texels lie a whole texel off: rows or columns moved where the file was made or written (a flip off by one?)",
+            _ => "its baker samples half a texel off the texels' centres (a convention of texel corners)",
+        }
     }
 
     /// The move of a low UV that makes the reference's texel centres
@@ -1154,9 +1186,10 @@ impl Grid {
 impl Baker {
     /// Where a map out of bounds agrees far better with the reference
     /// sampled on another texel grid than SPEC 1's centres ([`Grid`]): a
-    /// baker or a writer off by half a texel or a whole one. Each grid but
-    /// the whole-texel shifts bakes the reference again at the map's size,
-    /// where memory allows; only for a map out of bounds.
+    /// baker or a writer off by half a texel or a whole one, or averaging
+    /// samples. Each grid but the whole-texel shifts bakes the reference
+    /// again (at the map's size, or `sub` times it), where memory allows;
+    /// only for a map out of bounds.
     fn another_grid(
         &self,
         params: &BakeParams,
@@ -1165,59 +1198,97 @@ impl Baker {
         tol: f64,
     ) -> Option<String> {
         let tol = tol.max(1e-3);
+        let d = reference.max_dist;
         let base = share(reference, read, tol);
-        let fits = params.check_memory(crate::available_memory()).is_ok();
         let size = [f64::from(params.width), f64::from(params.height)];
-        let (best, grid) = Grid::others()
-            .into_iter()
-            .filter_map(|g| match g.whole() {
-                Some(by) => Some((shifted_share(reference, read, by, tol), g)),
-                None if fits => {
-                    let moved = self.bake_moved(params, g.moved(size));
-                    Some((share(&moved, read, tol), g))
-                }
-                None => None,
-            })
-            .max_by(|a, b| a.0.total_cmp(&b.0))?;
-        if best < 0.5 || best < base + 0.2 {
+        // Nine bakes of the map's size and more: up to 4096 x 4096 (a few
+        // seconds at that size here).
+        if size[0] * size[1] > SUPERSAMPLED_TEXELS as f64 {
             return None;
         }
-        let off = match (grid.ends, grid.whole()) {
-            (true, _) => "its baker puts the first and last texels' samples on the map's edges (a grid of W - 1 steps), not at the texels' centres",
-            (false, Some(_)) => "its texels lie a whole texel off: rows or columns moved where the file was made or written (a flip off by one?)",
-            (false, None) => "its baker samples half a texel off the texels' centres (a convention of texel corners)",
+        let (best, grid) = Grid::others()
+            .into_iter()
+            .filter_map(|g| {
+                if let Some(by) = g.whole() {
+                    return Some((shifted_share(reference, read, by, tol), g));
+                }
+                let mut p = params.clone();
+                (p.width, p.height) = (params.width * g.sub, params.height * g.sub);
+                p.check_memory(crate::available_memory() / 2).ok()?;
+                // Supersampled up to 4096 x 4096 samples (2 x 2 of a 2048
+                // map, 4 x 4 of a 1024 one): a second at most here.
+                if g.sub > 1 && u64::from(p.width) * u64::from(p.height) > SUPERSAMPLED_TEXELS {
+                    return None;
+                }
+                let map = self.bake_moved(&p, g.moved(size));
+                let s = if g.sub == 1 {
+                    share(&map, read, tol)
+                } else {
+                    let mean = box_mean(&map, g.sub);
+                    share_by(|t| (!mean[t].is_nan()).then_some(mean[t]), read, d, tol)
+                };
+                Some((s, g))
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0))?;
+        // Far better: at least half, and a quarter of the texels out at
+        // the centres out at most, a hundredth more in.
+        if best < 0.5 || 4.0 * (1.0 - best) > 1.0 - base || best < base + 0.01 {
+            return None;
+        }
+        let how = match grid.sub {
+            1 => format!("at {}", grid.describe()),
+            k => format!("{k} x {k} times a texel and averaged ({})", grid.describe()),
         };
         Some(format!(
-            "the map agrees far better with the reference sampled at {} than at SPEC 1's texel centres, {}: {:.1}% within {tol} D against {:.1}%; {off}",
-            grid.describe(),
+            "the map agrees far better with the reference sampled {how} than at SPEC 1's texel centres, {}: {:.1}% within {tol} D against {:.1}%; {}",
             Grid::CENTRES.describe(),
             100.0 * best,
-            100.0 * base
+            100.0 * base,
+            grid.cause()
         ))
     }
+}
+
+/// The most texels of a map that [`Baker::another_grid`] looks at, and
+/// the most samples a supersampled grid of it bakes.
+const SUPERSAMPLED_TEXELS: u64 = 4096 * 4096;
+
+/// Per texel of a map `k` times smaller each way than `fine`, the mean of
+/// the displacements of its `k x k` texels of `fine` that hit, in row
+/// order; NaN where none does.
+fn box_mean(fine: &TexelMap, k: u32) -> Vec<f64> {
+    let (fw, k) = (fine.width as usize, k as usize);
+    let (w, h) = (fw / k, fine.height as usize / k);
+    let mut out = vec![f64::NAN; w * h];
+    for (t, o) in out.iter_mut().enumerate() {
+        let (x, y) = (t % w, t / w);
+        let (mut sum, mut n) = (0.0, 0u32);
+        for j in 0..k {
+            for i in 0..k {
+                if let Some(v) = fine.displacement((y * k + j) * fw + x * k + i) {
+                    (sum, n) = (sum + v, n + 1);
+                }
+            }
+        }
+        if n > 0 {
+            *o = sum / f64::from(n);
+        }
+    }
+    out
 }
 
 /// [`share`] with the reference's texel `(x - dx, y - dy)` as the map's
 /// `(x, y)`.
 fn shifted_share(reference: &TexelMap, read: &[f32], [dx, dy]: [i64; 2], tol: f64) -> f64 {
     let (w, h) = (i64::from(reference.width), i64::from(reference.height));
-    let d = reference.max_dist;
-    let (mut n, mut ok) = (0u64, 0u64);
-    for (t, &m) in read.iter().enumerate() {
+    let at = |t: usize| {
         let (x, y) = (t as i64 % w - dx, t as i64 / w - dy);
-        if m.is_nan() || !(0..w).contains(&x) || !(0..h).contains(&y) {
-            continue;
-        }
-        if let Some(r) = reference.displacement((y * w + x) as usize) {
-            n += 1;
-            ok += u64::from(within(r, m, d, tol));
-        }
-    }
-    if n == 0 {
-        0.0
-    } else {
-        ok as f64 / n as f64
-    }
+        let inside = (0..w).contains(&x) && (0..h).contains(&y);
+        inside
+            .then(|| reference.displacement((y * w + x) as usize))
+            .flatten()
+    };
+    share_by(at, read, reference.max_dist, tol)
 }
 
 /// Where a map out of bounds under every reading still agrees with the

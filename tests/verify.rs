@@ -392,8 +392,9 @@ fn a_bake_along_smooth_normals_fails_and_is_named_so() {
 
 /// Maps sampled on texel grids other than SPEC 1's centres, each made
 /// here by baking the pair with its low UVs moved (the reference's centres
-/// then meet the surface where that grid samples), or by moving a good
-/// map's texels: out of bounds, and the grid named. A map wrong in other
+/// then meet the surface where that grid samples), by moving a good map's
+/// texels, or by averaging a bake at twice the size: out of bounds, and
+/// the grid named. A map wrong in other
 /// ways, and Blender's, get no such note.
 #[test]
 fn a_map_sampled_on_another_texel_grid_is_named() {
@@ -414,6 +415,21 @@ fn a_map_sampled_on_another_texel_grid_is_named() {
     let mut column = good.clone();
     for row in column.values.chunks_mut(128) {
         row.rotate_right(1);
+    }
+    // Antialiased: the mean of the hits of 2 x 2 samples a texel, from
+    // the bake at 256.
+    let fine = baker
+        .bake(&BakeParams::new(256, 256, baker.pair().default_max_dist()))
+        .unwrap()
+        .map;
+    let mut averaged = good.clone();
+    for (t, v) in averaged.values.iter_mut().enumerate() {
+        let (x, y) = (t % 128, t / 128);
+        let hits: Vec<f64> = [(0, 0), (1, 0), (0, 1), (1, 1)]
+            .iter()
+            .filter_map(|(i, j)| fine.displacement((2 * y + j) * 256 + 2 * x + i))
+            .collect();
+        *v = (hits.iter().sum::<f64>() / hits.len() as f64) as f32;
     }
     let named = |file: &MapFile| {
         let v = baker.verify(file, &options(&baker, Profile::Ray)).unwrap();
@@ -442,6 +458,11 @@ fn a_map_sampled_on_another_texel_grid_is_named() {
             column,
             "sampled at u = (x - 0.5) / W, v = 1 - (y + 0.5) / H than",
             "a whole texel off",
+        ),
+        (
+            averaged,
+            "sampled 2 x 2 times a texel and averaged (u = (x + (i + 0.5) / 2) / W",
+            "antialiasing",
         ),
     ] {
         let said = named(&file).expect(at);
