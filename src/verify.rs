@@ -1760,6 +1760,41 @@ fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts
 mod tests {
     use super::*;
 
+    /// A small heightfield pair's baker.
+    fn heightfield_baker() -> Baker {
+        let (high, low) = crate::samples::heightfield_pair(3, 12);
+        Baker::new(
+            crate::Pair::new(&high, &low).unwrap(),
+            crate::TreeKind::Octree,
+        )
+    }
+
+    /// The ray profile for a map of world units baked with `d`.
+    fn ray_options(d: f64) -> VerifyOptions {
+        VerifyOptions {
+            profile: Profile::Ray,
+            tolerance: None,
+            min_agree: None,
+            max_dist: d,
+            encoding: Some(Encoding::Raw),
+            range: None,
+            flip_v: false,
+            negate: false,
+            cull_backfaces: false,
+        }
+    }
+
+    /// A square map of `f32` values, without a mask.
+    fn square_map(size: u32, values: Vec<f32>) -> MapFile {
+        MapFile {
+            width: size,
+            height: size,
+            values,
+            mask: None,
+            samples: Samples::F32,
+        }
+    }
+
     #[test]
     fn a_reading_is_described_by_its_options() {
         let mut r = Reading {
@@ -1787,11 +1822,7 @@ mod tests {
     /// put down to them.
     #[test]
     fn disagreement_where_uvs_overlap_is_named() {
-        let (high, low) = crate::samples::heightfield_pair(3, 12);
-        let baker = Baker::new(
-            crate::Pair::new(&high, &low).unwrap(),
-            crate::TreeKind::Octree,
-        );
+        let baker = heightfield_baker();
         let (size, d) = (96, 0.2);
         let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
         let setup = baker.low_setup(size, size);
@@ -1816,25 +1847,9 @@ mod tests {
             for &t in texels {
                 values[t] += (0.5 * d) as f32;
             }
-            MapFile {
-                width: size,
-                height: size,
-                values,
-                mask: None,
-                samples: Samples::F32,
-            }
+            square_map(size, values)
         };
-        let opts = VerifyOptions {
-            profile: Profile::Ray,
-            tolerance: None,
-            min_agree: None,
-            max_dist: d,
-            encoding: Some(Encoding::Raw),
-            range: None,
-            flip_v: false,
-            negate: false,
-            cull_backfaces: false,
-        };
+        let opts = ray_options(d);
         let v = baker.verify(&map_with(&there), &opts).unwrap();
         assert!(!v.within_bounds);
         let said = v
@@ -1861,11 +1876,7 @@ mod tests {
     /// the hint prints those ends as such, not the fit's `-1.7e-15`.
     #[test]
     fn a_fitted_range_is_printed_in_round_numbers() {
-        let (high, low) = crate::samples::heightfield_pair(3, 12);
-        let baker = Baker::new(
-            crate::Pair::new(&high, &low).unwrap(),
-            crate::TreeKind::Octree,
-        );
+        let baker = heightfield_baker();
         let (size, d) = (96, 0.2);
         let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
         let values = (0..reference.winner.len())
@@ -1875,24 +1886,8 @@ mod tests {
                     .map_or(f32::NAN, |v| 0.5 * v as f32)
             })
             .collect();
-        let file = MapFile {
-            width: size,
-            height: size,
-            values,
-            mask: None,
-            samples: Samples::F32,
-        };
-        let opts = VerifyOptions {
-            profile: Profile::Ray,
-            tolerance: None,
-            min_agree: None,
-            max_dist: d,
-            encoding: Some(Encoding::Raw),
-            range: None,
-            flip_v: false,
-            negate: false,
-            cull_backfaces: false,
-        };
+        let file = square_map(size, values);
+        let opts = ray_options(d);
         let v = baker.verify(&file, &opts).unwrap();
         assert!(!v.within_bounds);
         let hint = v.hint.expect("a hint");
