@@ -642,6 +642,26 @@ pub struct VerifyOptions {
     pub cull_backfaces: bool,
 }
 
+impl VerifyOptions {
+    /// `profile`'s bounds for a map baked with `max_dist`, read as its file
+    /// says (PNG normalized, EXR raw; first row at `v = 1`; positive
+    /// outward), every face seen: the options a caller changes from.
+    #[must_use]
+    pub fn new(profile: Profile, max_dist: f64) -> VerifyOptions {
+        VerifyOptions {
+            profile,
+            tolerance: None,
+            min_agree: None,
+            max_dist,
+            encoding: None,
+            range: None,
+            flip_v: false,
+            negate: false,
+            cull_backfaces: false,
+        }
+    }
+}
+
 /// One reading of the file: its conventions.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Reading {
@@ -1022,9 +1042,14 @@ impl Island {
     /// Judged, and a value on fewer than `share` of the texels inside it
     /// that the reference hits.
     fn coverage_short(&self, share: f64) -> bool {
-        let lacking = self.inside_missing as f64 / self.inside.max(1) as f64;
-        self.texels >= ISLAND_TEXELS && 1.0 - lacking < share
+        self.texels >= ISLAND_TEXELS && 1.0 - lacking(self.inside_missing, self.inside) < share
     }
+}
+
+/// The share of `inside` texels the map lacks (`missing` of them); 0 where
+/// there are none.
+fn lacking(missing: u64, inside: u64) -> f64 {
+    missing as f64 / inside.max(1) as f64
 }
 
 /// Where most of the compared texels beyond the tolerance lie where low
@@ -1206,6 +1231,7 @@ impl Baker {
         if size[0] * size[1] > SUPERSAMPLED_TEXELS as f64 {
             return None;
         }
+        let memory = crate::available_memory() / 2;
         let (best, grid) = Grid::others()
             .into_iter()
             .filter_map(|g| {
@@ -1214,12 +1240,12 @@ impl Baker {
                 }
                 let mut p = params.clone();
                 (p.width, p.height) = (params.width * g.sub, params.height * g.sub);
-                p.check_memory(crate::available_memory() / 2).ok()?;
                 // Supersampled up to 4096 x 4096 samples (2 x 2 of a 2048
                 // map, 4 x 4 of a 1024 one): a second at most here.
                 if g.sub > 1 && u64::from(p.width) * u64::from(p.height) > SUPERSAMPLED_TEXELS {
                     return None;
                 }
+                p.check_memory(memory).ok()?;
                 let map = self.bake_moved(&p, g.moved(size));
                 let s = if g.sub == 1 {
                     share(&map, read, tol)
@@ -1601,11 +1627,11 @@ fn judge(
     }
     failures.extend(island_failures(&mut islands, island_agree));
     let failed_islands = islands.iter().filter(|i| !i.within_bounds).count();
-    let missing = |n: u64, of: u64| n as f64 / of.max(1) as f64;
-    if cov.inside > 0 && 1.0 - missing(cov.inside_missing, cov.inside) < min_agree {
+    let lacks = lacking(cov.inside_missing, cov.inside);
+    if 1.0 - lacks < min_agree {
         failures.push(format!(
             "the map has no value on {:.3}% of the texels inside UV islands that the reference hits ({} of {}), more than {:.1}%: skipped triangles or islands?",
-            100.0 * missing(cov.inside_missing, cov.inside),
+            100.0 * lacks,
             cov.inside_missing,
             cov.inside,
             100.0 * (1.0 - min_agree)
@@ -1705,12 +1731,13 @@ fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts
         } else {
             let isl = &mut islands[island_of[t]];
             isl.texels += 1;
-            if reference.winner[t] != NONE && inside(&reference.owner, t, w, h) {
+            let hit = reference.displacement(t);
+            if hit.is_some() && inside(&reference.owner, t, w, h) {
                 let missing = u64::from(m.is_nan());
                 (isl.inside, isl.inside_missing) = (isl.inside + 1, isl.inside_missing + missing);
                 (cov.inside, cov.inside_missing) = (cov.inside + 1, cov.inside_missing + missing);
             }
-            match (reference.displacement(t), m.is_nan()) {
+            match (hit, m.is_nan()) {
                 (Some(r), false) => {
                     cov.both += 1;
                     isl.compared += 1;
@@ -1772,15 +1799,8 @@ mod tests {
     /// The ray profile for a map of world units baked with `d`.
     fn ray_options(d: f64) -> VerifyOptions {
         VerifyOptions {
-            profile: Profile::Ray,
-            tolerance: None,
-            min_agree: None,
-            max_dist: d,
             encoding: Some(Encoding::Raw),
-            range: None,
-            flip_v: false,
-            negate: false,
-            cull_backfaces: false,
+            ..VerifyOptions::new(Profile::Ray, d)
         }
     }
 

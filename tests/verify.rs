@@ -11,17 +11,7 @@ fn bunny_baker() -> Baker {
 }
 
 fn options(baker: &Baker, profile: Profile) -> VerifyOptions {
-    VerifyOptions {
-        profile,
-        tolerance: None,
-        min_agree: None,
-        max_dist: baker.pair().default_max_dist(),
-        encoding: None,
-        range: None,
-        flip_v: false,
-        negate: false,
-        cull_backfaces: false,
-    }
+    VerifyOptions::new(profile, baker.pair().default_max_dist())
 }
 
 /// The outputs of a bake with `backend` at `size`, as the command line
@@ -317,17 +307,7 @@ fn the_hard_cases_judge_their_reference_maps_and_catch_a_wrong_one() {
         )
         .unwrap();
     }
-    let opts = VerifyOptions {
-        profile: Profile::Exact,
-        tolerance: None,
-        min_agree: None,
-        max_dist: 1.0,
-        encoding: None,
-        range: None,
-        flip_v: false,
-        negate: false,
-        cull_backfaces: false,
-    };
+    let opts = VerifyOptions::new(Profile::Exact, 1.0);
     let all = dispbake::verify_cases(&dir, &maps, &opts, None, None).unwrap();
     for (c, v) in &all {
         let v = v.as_ref().unwrap();

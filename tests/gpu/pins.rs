@@ -59,17 +59,7 @@ pub fn the_gpu_maps_pass_verify(gpu: &Arc<Gpu>) {
             .unwrap();
         write_outputs(&b.map, &dir);
         let file = MapFile::read(&dir.join("displacement.exr"), None, None).unwrap();
-        let opts = VerifyOptions {
-            profile,
-            tolerance: None,
-            min_agree: None,
-            max_dist: d,
-            encoding: None,
-            range: None,
-            flip_v: false,
-            negate: false,
-            cull_backfaces: false,
-        };
+        let opts = VerifyOptions::new(profile, d);
         let v = baker.verify(&file, &opts).unwrap();
         assert!(v.within_bounds, "{mode:?}: {:?}", v.failures);
         let mut wrong = file.clone();
