@@ -138,7 +138,7 @@ impl QualityReport {
     /// and the coverage loss; also the coverage picture as a PNG.
     ///
     /// # Errors
-    /// As [`crate::quality`].
+    /// As [`crate::quality()`].
     pub fn measure(
         pair: &crate::Pair,
         map: &crate::TexelMap,

@@ -1,0 +1,600 @@
+//! Why a map fails, where its file cannot say: another reading of its
+//! values (a convention), another texel grid, another projection, or
+//! overlapping UVs, each named only where it agrees far better than the
+//! map as read.
+
+use super::{displacements, share, share_by, within, Encoding, MapFile, Reading};
+use crate::bake::{BakeParams, Baker};
+use crate::map::TexelMap;
+
+/// Where most of the compared texels beyond the tolerance lie where low
+/// triangles overlap in UV: SPEC 4's owner (the lowest index) against
+/// another baker's choice (often the last drawn), which is a convention
+/// the file cannot show. Says how many, and the share that agrees
+/// without them; the verdict stands.
+pub(super) fn where_uvs_overlap(
+    reference: &TexelMap,
+    overlapped: &[bool],
+    read: &[f32],
+    tol: f64,
+) -> Option<String> {
+    let d = reference.max_dist;
+    let (mut beyond, mut beyond_there, mut there, mut compared, mut agree) = (0u64, 0, 0, 0, 0);
+    for (t, (&m, &o)) in read.iter().zip(overlapped).enumerate() {
+        // The texels `share` and the verdict compare.
+        let (Some(r), false) = (reference.displacement(t), m.is_nan()) else {
+            continue;
+        };
+        let ok = within(r, m, d, tol);
+        there += u64::from(o);
+        beyond += u64::from(!ok);
+        beyond_there += u64::from(!ok && o);
+        compared += u64::from(!o);
+        agree += u64::from(!o && ok);
+    }
+    (beyond_there > 0 && 2 * beyond_there >= beyond).then(|| {
+        format!(
+            "{beyond_there} of the {beyond} compared texels beyond the tolerance lie where two or more low triangles cover the texel's centre (overlapping UVs; {there} such texels compared): SPEC 4 gives each to the lowest-indexed of them, and a baker that gives it to another differs there; without them, {:.3}% of the other {compared} agree",
+            100.0 * agree as f64 / compared.max(1) as f64
+        )
+    })
+}
+
+/// A texel grid a baker may sample on instead of SPEC 1's centres: texel
+/// `(x, y)` sampled at `u = (x + cu) / W` and `v = 1 - (y + cv) / H`, or,
+/// where `ends`, at `u = x / (W - 1)` and `v = 1 - y / (H - 1)` (the first
+/// and last texels' samples on the map's edges); where `sub` is more than
+/// 1, the mean of `sub x sub` samples spread evenly over the texel around
+/// that point (antialiasing by supersampling).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Grid {
+    cu: f64,
+    cv: f64,
+    ends: bool,
+    sub: u32,
+}
+
+impl Grid {
+    /// SPEC 1's grid.
+    const CENTRES: Grid = Grid {
+        cu: 0.5,
+        cv: 0.5,
+        ends: false,
+        sub: 1,
+    };
+
+    /// The grids tried: a half or a whole texel off each way (those whole
+    /// texels off both ways by moving the reference's texels, the others
+    /// by baking it again), the grid with samples on the edges, and 2 x 2
+    /// and 4 x 4 samples a texel.
+    fn others() -> Vec<Grid> {
+        let mut grids = Vec::new();
+        for step in [0.5, 1.0] {
+            for du in [-step, 0.0, step] {
+                for dv in [-step, 0.0, step] {
+                    if (du, dv) != (0.0, 0.0) {
+                        grids.push(Grid {
+                            cu: 0.5 + du,
+                            cv: 0.5 + dv,
+                            ..Grid::CENTRES
+                        });
+                    }
+                }
+            }
+        }
+        grids.push(Grid {
+            ends: true,
+            ..Grid::CENTRES
+        });
+        for sub in [2, 4] {
+            grids.push(Grid {
+                sub,
+                ..Grid::CENTRES
+            });
+        }
+        grids
+    }
+
+    /// Whole texels off both ways: the reference's texel `(x - dx, y -
+    /// dy)` is this grid's `(x, y)`.
+    fn whole(self) -> Option<[i64; 2]> {
+        let (du, dv) = (self.cu - 0.5, self.cv - 0.5);
+        (!self.ends && self.sub == 1 && du.fract() == 0.0 && dv.fract() == 0.0)
+            .then(|| [-du as i64, -dv as i64])
+    }
+
+    /// Where texel `(x, y)` is sampled, as a formula.
+    fn describe(self) -> String {
+        if self.ends {
+            return "u = x / (W - 1), v = 1 - y / (H - 1)".into();
+        }
+        if self.sub > 1 {
+            let k = self.sub;
+            return format!(
+                "u = (x + (i + 0.5) / {k}) / W, v = 1 - (y + (j + 0.5) / {k}) / H for i, j < {k}"
+            );
+        }
+        let term = |c: f64, x: &str, n: &str| match c {
+            0.0 => format!("{x} / {n}"),
+            c if c < 0.0 => format!("({x} - {}) / {n}", -c),
+            c => format!("({x} + {c}) / {n}"),
+        };
+        format!(
+            "u = {}, v = 1 - {}",
+            term(self.cu, "x", "W"),
+            term(self.cv, "y", "H")
+        )
+    }
+
+    /// What the grid says of the map's baker.
+    fn cause(self) -> &'static str {
+        match (self.ends, self.sub, self.whole()) {
+            (true, _, _) => "its baker puts the first and last texels' samples on the map's edges (a grid of W - 1 steps), not at the texels' centres",
+            (_, 2.., _) => "its baker averages several samples a texel (antialiasing): bake with one sample a texel, at its centre, to judge it",
+            (_, _, Some(_)) => "its texels lie a whole texel off: rows or columns moved where the file was made or written (a flip off by one?)",
+            _ => "its baker samples half a texel off the texels' centres (a convention of texel corners)",
+        }
+    }
+
+    /// The move of a low UV that makes the reference's texel centres
+    /// sample this grid's points: `uv` such that the centre at `c` meets
+    /// the surface where the grid samples.
+    fn moved(self, [w, h]: [f64; 2]) -> impl Fn([f32; 2]) -> [f32; 2] {
+        let axis = move |n: f64, c: f64| -> (f64, f64) {
+            if self.ends {
+                // Centre (x + 0.5) / n to x / (n - 1).
+                ((n - 1.0) / n, 0.5 / n)
+            } else {
+                (1.0, (0.5 - c) / n)
+            }
+        };
+        let (au, bu) = axis(w, self.cu);
+        let (av, mut bv) = axis(h, self.cv);
+        if !self.ends {
+            // v runs up, rows down: a sample further down is at a lower v.
+            bv = -bv;
+        }
+        move |[u, v]: [f32; 2]| {
+            [
+                (au * f64::from(u) + bu) as f32,
+                (av * f64::from(v) + bv) as f32,
+            ]
+        }
+    }
+}
+
+impl Baker {
+    /// Where a map out of bounds agrees far better with the reference
+    /// sampled on another texel grid than SPEC 1's centres ([`Grid`]): a
+    /// baker or a writer off by half a texel or a whole one, or averaging
+    /// samples. Each grid but the whole-texel shifts bakes the reference
+    /// again (at the map's size, or `sub` times it), where memory allows;
+    /// only for a map out of bounds.
+    pub(super) fn another_grid(
+        &self,
+        params: &BakeParams,
+        reference: &TexelMap,
+        read: &[f32],
+        tol: f64,
+    ) -> Option<String> {
+        let tol = tol.max(1e-3);
+        let d = reference.max_dist;
+        let base = share(reference, read, tol);
+        let size = [f64::from(params.width), f64::from(params.height)];
+        // Nine bakes of the map's size and more: up to 4096 x 4096 (a few
+        // seconds at that size here).
+        if size[0] * size[1] > SUPERSAMPLED_TEXELS as f64 {
+            return None;
+        }
+        let memory = crate::available_memory() / 2;
+        let (best, grid) = Grid::others()
+            .into_iter()
+            .filter_map(|g| {
+                if let Some(by) = g.whole() {
+                    return Some((shifted_share(reference, read, by, tol), g));
+                }
+                let mut p = params.clone();
+                (p.width, p.height) = (params.width * g.sub, params.height * g.sub);
+                // Supersampled up to 4096 x 4096 samples (2 x 2 of a 2048
+                // map, 4 x 4 of a 1024 one): a second at most here.
+                if g.sub > 1 && u64::from(p.width) * u64::from(p.height) > SUPERSAMPLED_TEXELS {
+                    return None;
+                }
+                p.check_memory(memory).ok()?;
+                let map = self.bake_moved(&p, g.moved(size));
+                let s = if g.sub == 1 {
+                    share(&map, read, tol)
+                } else {
+                    let mean = box_mean(&map, g.sub);
+                    share_by(|t| (!mean[t].is_nan()).then_some(mean[t]), read, d, tol)
+                };
+                Some((s, g))
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0))?;
+        // Far better: at least half, and a quarter of the texels out at
+        // the centres out at most, a hundredth more in.
+        if best < 0.5 || 4.0 * (1.0 - best) > 1.0 - base || best < base + 0.01 {
+            return None;
+        }
+        let how = match grid.sub {
+            1 => format!("at {}", grid.describe()),
+            k => format!("{k} x {k} times a texel and averaged ({})", grid.describe()),
+        };
+        Some(format!(
+            "the map agrees far better with the reference sampled {how} than at SPEC 1's texel centres, {}: {:.1}% within {tol} D against {:.1}%; {}",
+            Grid::CENTRES.describe(),
+            100.0 * best,
+            100.0 * base,
+            grid.cause()
+        ))
+    }
+}
+
+/// The most texels of a map that [`Baker::another_grid`] looks at, and
+/// the most samples a supersampled grid of it bakes.
+const SUPERSAMPLED_TEXELS: u64 = 4096 * 4096;
+
+/// Per texel of a map `k` times smaller each way than `fine`, the mean of
+/// the displacements of its `k x k` texels of `fine` that hit, in row
+/// order; NaN where none does.
+fn box_mean(fine: &TexelMap, k: u32) -> Vec<f64> {
+    let (fw, k) = (fine.width as usize, k as usize);
+    let (w, h) = (fw / k, fine.height as usize / k);
+    let mut out = vec![f64::NAN; w * h];
+    for (t, o) in out.iter_mut().enumerate() {
+        let (x, y) = (t % w, t / w);
+        let (mut sum, mut n) = (0.0, 0u32);
+        for j in 0..k {
+            for i in 0..k {
+                if let Some(v) = fine.displacement((y * k + j) * fw + x * k + i) {
+                    (sum, n) = (sum + v, n + 1);
+                }
+            }
+        }
+        if n > 0 {
+            *o = sum / f64::from(n);
+        }
+    }
+    out
+}
+
+/// [`share`] with the reference's texel `(x - dx, y - dy)` as the map's
+/// `(x, y)`.
+fn shifted_share(reference: &TexelMap, read: &[f32], [dx, dy]: [i64; 2], tol: f64) -> f64 {
+    let (w, h) = (i64::from(reference.width), i64::from(reference.height));
+    let at = |t: usize| {
+        let (x, y) = (t as i64 % w - dx, t as i64 / w - dy);
+        let inside = (0..w).contains(&x) && (0..h).contains(&y);
+        inside
+            .then(|| reference.displacement((y * w + x) as usize))
+            .flatten()
+    };
+    share_by(at, read, reference.max_dist, tol)
+}
+
+/// Where a map out of bounds under every reading still agrees with the
+/// reference to ten times the tolerance (at least `1e-2 D`) on nine texels
+/// in ten: the same surface, measured another way, and what that usually
+/// is. Blender's bake of the bunny along smooth normals agreed on 72% of
+/// the texels within `1e-3 D` and on 98% within `1e-2 D`.
+pub(super) fn another_projection(reference: &TexelMap, read: &[f32], tol: f64) -> Option<String> {
+    let loose = (10.0 * tol).max(1e-2);
+    let near = share(reference, read, loose);
+    (near >= 0.9).then(|| {
+        format!(
+            "{:.1}% of the compared texels agree within {loose} D, though not within {tol} D: the same surface, measured another way; the usual cause is a baker casting along the low mesh's interpolated (smooth) normals or a cage, where SPEC 5 projects along each low triangle's flat face normal: bake with face normals (flat shading); else the baker's precision (--tolerance)",
+            100.0 * near
+        )
+    })
+}
+
+/// Another reading of the file that agrees far better than `reading`.
+/// `read` is the map as `reading` gives it (already computed).
+pub(super) fn hint(
+    reference: &TexelMap,
+    file: &MapFile,
+    (reading, read): (Reading, &[f32]),
+    tol: f64,
+    agree: f64,
+) -> Option<String> {
+    // Conventions are judged at the ray profile's tolerance at least: the
+    // question is which reading the map was meant in, not its precision.
+    let tol = tol.max(1e-3);
+    let d = reference.max_dist;
+    let base = share(reference, read, tol);
+    // No reading can then agree by the fifth more asked below (a share is
+    // at most 1): the readings are not made. Most maps judged are so.
+    if base + 0.2 > 1.0 {
+        return None;
+    }
+    let mut best: Option<(f64, Reading)> = None;
+    for encoding in [Encoding::Raw, Encoding::Normalized] {
+        for flip_v in [false, true] {
+            for negate in [false, true] {
+                let r = Reading {
+                    encoding,
+                    range: None,
+                    flip_v,
+                    negate,
+                };
+                if r == reading {
+                    continue;
+                }
+                let s = share(reference, &displacements(file, r, d), tol);
+                if best.is_none_or(|(b, _)| s > b) {
+                    best = Some((s, r));
+                }
+            }
+        }
+    }
+    for flip_v in [false, true] {
+        let Some(range) = fitted_range(reference, file, flip_v, tol) else {
+            continue;
+        };
+        let r = Reading {
+            encoding: reading.encoding,
+            range: Some(range),
+            flip_v,
+            negate: false,
+        };
+        let s = share(reference, &displacements(file, r, d), tol);
+        // Only where the conventions above fall short: a fit always
+        // agrees a little better than the reading it approximates.
+        if best.is_none_or(|(b, _)| s > b + 0.01) {
+            best = Some((s, r));
+        }
+    }
+    let (s, r) = best?;
+    if s < base + 0.2 || s < 0.5 {
+        return None;
+    }
+    let flag = |on: bool, option: &str| {
+        if on {
+            format!("with {option}")
+        } else {
+            format!("without {option}")
+        }
+    };
+    let mut opts = Vec::new();
+    if r.flip_v != reading.flip_v {
+        opts.push(flag(r.flip_v, "--flip-v"));
+    }
+    if r.negate != reading.negate {
+        opts.push(flag(r.negate, "--negate"));
+    }
+    match (r.range, reading.range) {
+        (Some([lo, hi]), _) => opts.push(format!("with --range {lo} {hi}")),
+        (None, given) => {
+            if given.is_some() {
+                opts.push("without --range".into());
+            }
+            if r.encoding != reading.encoding || given.is_some() {
+                opts.push(match r.encoding {
+                    Encoding::Raw => "with --encoding raw".into(),
+                    Encoding::Normalized => "with --encoding normalized".into(),
+                });
+            }
+        }
+    }
+    let mut text = format!(
+        "the map reads better another way: read {}, {:.1}% agree (against {:.1}% as read)",
+        opts.join(" "),
+        100.0 * s,
+        100.0 * agree.max(base)
+    );
+    // A range symmetric about 0 is the normalized encoding of another D.
+    if let Some([lo, hi]) = r
+        .range
+        .filter(|[lo, hi]| (lo + hi).abs() <= 1e-3 * (hi - lo).abs())
+    {
+        let other = six_digits(0.5 * (hi - lo).abs());
+        text.push_str(&format!(
+            "; a range of -{other} to {other} is the normalized encoding with D = {other}: was the map baked with --max-dist {other}?"
+        ));
+    }
+    Some(text)
+}
+
+/// The range `[lo, hi]` (to six significant digits) that best maps the
+/// file's values onto the reference's displacements, rows flipped where
+/// `flip_v`: a least-squares line, fitted twice more on the texels within
+/// `20 tol D` of the last (silhouettes and creases pull a plain fit off).
+/// `None` where fewer than 16 texels or a single value are there.
+fn fitted_range(reference: &TexelMap, file: &MapFile, flip_v: bool, tol: f64) -> Option<[f64; 2]> {
+    let raw = Reading {
+        encoding: Encoding::Raw,
+        range: None,
+        flip_v,
+        negate: false,
+    };
+    let values = displacements(file, raw, reference.max_dist);
+    // Each texel with a value in both, as (value, reference); not kept in
+    // a list, which at 16384 texels a side would take gigabytes.
+    let pairs = || {
+        values
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| !v.is_nan())
+            .filter_map(|(t, &v)| Some((f64::from(v), reference.displacement(t)?)))
+    };
+    // About the means, so that values far from 0 with a small spread
+    // (a normalized map near 0.5) keep their digits.
+    let fit = |keep: &dyn Fn(f64, f64) -> bool| {
+        let (mut n, mut sv, mut sr) = (0.0, 0.0, 0.0);
+        for (v, r) in pairs().filter(|&(v, r)| keep(v, r)) {
+            (n, sv, sr) = (n + 1.0, sv + v, sr + r);
+        }
+        let (mv, mr) = (sv / n, sr / n);
+        let (mut vv, mut vr) = (0.0, 0.0);
+        for (v, r) in pairs().filter(|&(v, r)| keep(v, r)) {
+            (vv, vr) = (vv + (v - mv) * (v - mv), vr + (v - mv) * (r - mr));
+        }
+        (n >= 16.0 && vv > 0.0).then(|| {
+            let a = vr / vv;
+            (a, mr - a * mv)
+        })
+    };
+    let near = 20.0 * tol * reference.max_dist;
+    let mut line = fit(&|_, _| true)?;
+    for _ in 0..2 {
+        let (a, b) = line;
+        line = fit(&|v, r| (a * v + b - r).abs() <= near).unwrap_or(line);
+    }
+    let (a, b) = line;
+    let (lo, hi) = (b, a + b);
+    // Both ends to one decimal step: six digits of the larger, and never
+    // coarser than a tenth of the tolerance (which moves a displacement
+    // by a twentieth of it at most), so that an end the fit puts at 1e-15
+    // of the other reads 0, and the rounding costs no texel.
+    let step = (1e-6 * lo.abs().max(hi.abs())).min(0.1 * tol * reference.max_dist);
+    let (lo, hi) = (to_step(lo, step), to_step(hi, step));
+    (lo.is_finite() && hi.is_finite() && lo != hi).then_some([lo, hi])
+}
+
+/// `x` rounded to a multiple of the power of ten at or below `step`, as a
+/// hint prints it (`0`, never `-0`).
+fn to_step(x: f64, step: f64) -> f64 {
+    if !(step > 0.0 && step.is_finite() && x.is_finite()) {
+        return x;
+    }
+    let digits = -step.log10().floor() as i32;
+    // Divided by a power of ten rather than multiplied by its inverse,
+    // which is not exact: `0.3`, not `0.30000000000000004`.
+    let r = if digits >= 0 {
+        let scale = 10f64.powi(digits);
+        (x * scale).round() / scale
+    } else {
+        let scale = 10f64.powi(-digits);
+        (x / scale).round() * scale
+    };
+    r + 0.0
+}
+
+/// `x` to six significant digits, as a hint prints it.
+fn six_digits(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let scale = 10f64.powi(5 - x.abs().log10().floor() as i32);
+    (x * scale).round() / scale
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::verify::{Profile, Samples, VerifyOptions};
+
+    /// A small heightfield pair's baker.
+    fn heightfield_baker() -> Baker {
+        let (high, low) = crate::samples::heightfield_pair(3, 12);
+        Baker::new(
+            crate::Pair::new(&high, &low).unwrap(),
+            crate::TreeKind::Octree,
+        )
+    }
+
+    /// The ray profile for a map of world units baked with `d`.
+    fn ray_options(d: f64) -> VerifyOptions {
+        VerifyOptions {
+            encoding: Some(Encoding::Raw),
+            ..VerifyOptions::new(Profile::Ray, d)
+        }
+    }
+
+    /// A square map of `f32` values, without a mask.
+    fn square_map(size: u32, values: Vec<f32>) -> MapFile {
+        MapFile {
+            width: size,
+            height: size,
+            values,
+            mask: None,
+            samples: Samples::F32,
+        }
+    }
+
+    /// The reference, except where low triangles overlap in UV: there
+    /// another value, as a baker that gives those texels to another
+    /// triangle has. Out of bounds, and the overlaps named, with the
+    /// share that agrees without them; the same change elsewhere is not
+    /// put down to them.
+    #[test]
+    fn disagreement_where_uvs_overlap_is_named() {
+        let baker = heightfield_baker();
+        let (size, d) = (96, 0.2);
+        let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+        let setup = baker.low_setup(size, size);
+        let overlapped = setup.overlapped();
+        // The owner map counts them its own way.
+        assert_eq!(
+            overlapped.iter().filter(|&&o| o).count() as u64,
+            setup.overlap
+        );
+        let exact: Vec<f32> = (0..reference.winner.len())
+            .map(|t| reference.displacement(t).map_or(f32::NAN, |v| v as f32))
+            .collect();
+        let hits = |o: bool| -> Vec<usize> {
+            (0..exact.len())
+                .filter(|&t| !exact[t].is_nan() && overlapped[t] == o)
+                .collect()
+        };
+        let there = hits(true);
+        assert!(there.len() > 100, "{}", there.len());
+        let map_with = |texels: &[usize]| {
+            let mut values = exact.clone();
+            for &t in texels {
+                values[t] += (0.5 * d) as f32;
+            }
+            square_map(size, values)
+        };
+        let opts = ray_options(d);
+        let v = baker.verify(&map_with(&there), &opts).unwrap();
+        assert!(!v.within_bounds);
+        let said = v
+            .failures
+            .iter()
+            .find(|f| f.contains("overlapping UVs"))
+            .unwrap_or_else(|| panic!("{:?}", v.failures));
+        assert!(
+            said.starts_with(&format!("{n} of the {n} compared", n = there.len()))
+                && said.contains("without them, 100.000%"),
+            "{said}"
+        );
+        let elsewhere = &hits(false)[..there.len()];
+        let v = baker.verify(&map_with(elsewhere), &opts).unwrap();
+        assert!(!v.within_bounds);
+        assert!(
+            !v.failures.iter().any(|f| f.contains("overlapping UVs")),
+            "{:?}",
+            v.failures
+        );
+    }
+
+    /// A raw map at half scale fits the range 0 to 2 (in world units), and
+    /// the hint prints those ends as such, not the fit's `-1.7e-15`.
+    #[test]
+    fn a_fitted_range_is_printed_in_round_numbers() {
+        let baker = heightfield_baker();
+        let (size, d) = (96, 0.2);
+        let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+        let values = (0..reference.winner.len())
+            .map(|t| {
+                reference
+                    .displacement(t)
+                    .map_or(f32::NAN, |v| 0.5 * v as f32)
+            })
+            .collect();
+        let file = square_map(size, values);
+        let opts = ray_options(d);
+        let v = baker.verify(&file, &opts).unwrap();
+        assert!(!v.within_bounds);
+        let hint = v.hint.expect("a hint");
+        assert!(
+            hint.contains("read with --range 0 2, 100.0% agree"),
+            "{hint}"
+        );
+        assert_eq!(to_step(-1.7e-15, 1e-6).to_bits(), 0.0f64.to_bits());
+        assert_eq!(to_step(0.1 + 0.2, 1e-6).to_string(), "0.3");
+        assert_eq!(to_step(1_234_567.0, 20.0), 1_234_570.0);
+        assert_eq!(to_step(-0.000_050_049_34, 2e-6), -0.000_05);
+    }
+}

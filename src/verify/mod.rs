@@ -1,0 +1,457 @@
+//! Judging a map made by another baker against the CPU reference (SPEC 9,
+//! the `verify` row): read the map and its conventions, bake the reference
+//! at the map's size, compare texel by texel and UV island by UV island
+//! against a profile's bounds, and say which other reading of the file
+//! would agree far better (the usual first mistake is a convention).
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::bake::{BakeParams, Baker};
+use crate::error::{Error, Result};
+use crate::map::TexelMap;
+
+mod diagnose;
+mod file;
+mod judge;
+
+use diagnose::{another_projection, hint, where_uvs_overlap};
+pub use file::{MapFile, Samples};
+use judge::{judge, JudgeBounds};
+
+/// Which bounds a map is judged by (SPEC 9).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Profile {
+    /// The same `f32` bits as the CPU reference (`cpu`, `gpu-exact`).
+    Exact,
+    /// SPEC 9's portable GPU row: within `1e-4 D` on 99.9% of the compared
+    /// texels, and on 99.9% of every island's.
+    Rasterizer,
+    /// A ray-casting baker: within `1e-3 D` on 99% of the compared texels,
+    /// and on 90% of every island of 64 texels or more (sample positions a
+    /// fraction of a texel apart differ more at silhouettes and creases).
+    Ray,
+}
+
+impl Profile {
+    /// `(tolerance as a fraction of D, least share overall, least share
+    /// per island)`.
+    #[must_use]
+    pub fn bounds(self) -> (f64, f64, f64) {
+        match self {
+            Profile::Exact => (0.0, 1.0, 1.0),
+            Profile::Rasterizer => (1e-4, 0.999, 0.999),
+            Profile::Ray => (1e-3, 0.99, 0.9),
+        }
+    }
+}
+
+/// Islands smaller than this are judged only in the overall share.
+pub const ISLAND_TEXELS: u64 = 64;
+
+/// How the file's values encode the displacement.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Encoding {
+    /// World units.
+    Raw,
+    /// `[0, 1]` maps to `[-D, D]` (the `displacement.png` convention).
+    Normalized,
+}
+
+/// How to read and judge a map.
+#[derive(Clone, Debug)]
+pub struct VerifyOptions {
+    /// The bounds.
+    pub profile: Profile,
+    /// Overrides the profile's tolerance (a fraction of `D`).
+    pub tolerance: Option<f64>,
+    /// Overrides the profile's least overall share.
+    pub min_agree: Option<f64>,
+    /// The `D` the map was baked with.
+    pub max_dist: f64,
+    /// How the values encode the displacement (`None`: PNG normalized, EXR
+    /// raw).
+    pub encoding: Option<Encoding>,
+    /// The world-unit displacements the file's values 0 and 1 stand for
+    /// (a baker's own normalization); overrides `encoding`.
+    pub range: Option<[f64; 2]>,
+    /// The file's first row is `v = 0`.
+    pub flip_v: bool,
+    /// The map's positive direction is inward.
+    pub negate: bool,
+    /// The map was baked ignoring back faces.
+    pub cull_backfaces: bool,
+}
+
+impl VerifyOptions {
+    /// `profile`'s bounds for a map baked with `max_dist`, read as its file
+    /// says (PNG normalized, EXR raw; first row at `v = 1`; positive
+    /// outward), every face seen: the options a caller changes from.
+    #[must_use]
+    pub fn new(profile: Profile, max_dist: f64) -> VerifyOptions {
+        VerifyOptions {
+            profile,
+            tolerance: None,
+            min_agree: None,
+            max_dist,
+            encoding: None,
+            range: None,
+            flip_v: false,
+            negate: false,
+            cull_backfaces: false,
+        }
+    }
+}
+
+/// One reading of the file: its conventions.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Reading {
+    /// The value encoding.
+    pub encoding: Encoding,
+    /// The displacements values 0 and 1 stand for, where given: a value
+    /// `v` is `lo + v (hi - lo)`, whatever the encoding.
+    pub range: Option<[f64; 2]>,
+    /// Rows read bottom first.
+    pub flip_v: bool,
+    /// Sign flipped.
+    pub negate: bool,
+}
+
+impl Reading {
+    /// How the file was read, in words, with the options that read it so.
+    #[must_use]
+    pub fn describe(&self) -> String {
+        let mut parts = vec![match (self.range, self.encoding) {
+            (Some([lo, hi]), _) => format!("values 0 and 1 as {lo} and {hi} (--range)"),
+            (None, Encoding::Raw) => "world units (--encoding raw)".into(),
+            (None, Encoding::Normalized) => "[0, 1] as [-D, D] (--encoding normalized)".into(),
+        }];
+        if self.flip_v {
+            parts.push("the first row at v = 0 (--flip-v)".into());
+        }
+        if self.negate {
+            parts.push("negated (--negate)".into());
+        }
+        parts.join(", ")
+    }
+}
+
+/// A texel that differs much.
+#[derive(Clone, Debug, Serialize)]
+pub struct Worst {
+    /// Column.
+    pub x: u32,
+    /// Row (0 at the top, `v = 1`).
+    pub y: u32,
+    /// The reference's displacement.
+    pub reference: f64,
+    /// The map's, as read.
+    pub map: f64,
+    /// `|map - reference| / D`.
+    pub diff: f64,
+    /// The owning low triangle.
+    pub low_triangle: u32,
+    /// The reference's winning high triangle.
+    pub high_triangle: u32,
+}
+
+/// One UV island: a connected set of owned texels.
+#[derive(Clone, Debug, Serialize)]
+pub struct Island {
+    /// Its index, by first texel in row order.
+    pub index: usize,
+    /// A low triangle in it.
+    pub low_triangle: u32,
+    /// Its first texel, `(x, y)`.
+    pub first: (u32, u32),
+    /// Owned texels.
+    pub texels: u64,
+    /// Texels compared.
+    pub compared: u64,
+    /// Of those, within the tolerance.
+    pub agree: u64,
+    /// Texels inside the island (their four neighbours owned) where the
+    /// reference hits.
+    pub inside: u64,
+    /// Of those, the texels where the map has no value.
+    pub inside_missing: u64,
+    /// Whether the island meets the per-island share, of its compared
+    /// texels within the tolerance and of its inside texels with a value
+    /// (islands below [`ISLAND_TEXELS`] always do).
+    pub within_bounds: bool,
+}
+
+/// Texels by who has a value.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Coverage {
+    /// The reference hits, the map has a value.
+    pub both: u64,
+    /// The reference hits, the map's mask says it has none.
+    pub only_reference: u64,
+    /// The map's mask says it has a value, the reference misses.
+    pub only_map: u64,
+    /// The reference misses and the file has no mask to say: not judged.
+    pub reference_misses_unjudged: u64,
+    /// Not owned by any low triangle (padding lives there): not judged.
+    pub unowned: u64,
+    /// Texels the reference hits inside UV islands (their four
+    /// neighbours owned), where whether a texel is covered does not
+    /// hang on a rasterizer's convention at an edge.
+    pub inside: u64,
+    /// Of those, the texels where the map has no value: judged under
+    /// every profile, so that a map lacking islands cannot pass on the
+    /// texels it has.
+    pub inside_missing: u64,
+}
+
+/// The verdict on a map (`verify.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct Verdict {
+    /// Within the profile's bounds, overall and on every island.
+    pub within_bounds: bool,
+    /// The map's width in texels: the reference's, at the map's size.
+    pub width: u32,
+    /// The map's height in texels.
+    pub height: u32,
+    /// Share of the compared texels within the tolerance.
+    pub agree: f64,
+    /// Texels compared.
+    pub compared: u64,
+    /// The tolerance, a fraction of `D`.
+    pub tolerance: f64,
+    /// The least overall share.
+    pub min_agree: f64,
+    /// The least share per island of [`ISLAND_TEXELS`] or more.
+    pub min_island_agree: f64,
+    /// The profile.
+    pub profile: Profile,
+    /// `D`.
+    pub max_dist: f64,
+    /// How the file was read.
+    pub reading: Reading,
+    /// Who has a value where.
+    pub coverage: Coverage,
+    /// The 99.9th percentile of `|d| / D` over the compared texels.
+    pub p999: f64,
+    /// The largest `|d| / D`.
+    pub max: f64,
+    /// The texels that differ most (20 at most).
+    pub worst: Vec<Worst>,
+    /// Islands, those holding most of the disagreement first.
+    pub islands: Vec<Island>,
+    /// Islands that fail their share.
+    pub failed_islands: usize,
+    /// Another reading that agrees far better, if one does, naming the
+    /// options: the usual first mistake is a convention.
+    pub hint: Option<String>,
+    /// What fails, in words.
+    pub failures: Vec<String>,
+    /// Per texel, as RGB: grey within, magenta beyond, blue only the
+    /// reference, cyan only the map, black not judged.
+    #[serde(skip)]
+    pub picture: Vec<u8>,
+    /// The map as read, in world units (NaN where it has no value).
+    #[serde(skip)]
+    pub read: Vec<f32>,
+    /// The reference's displacements (NaN where it misses).
+    #[serde(skip)]
+    pub reference: Vec<f32>,
+}
+
+impl Verdict {
+    /// The names of the files [`Verdict::files`] makes.
+    pub const FILES: [&'static str; 3] = ["verify.json", "diff.png", "report.html"];
+
+    /// The files of a verdict as one set: `verify.json`, `diff.png` and
+    /// `report.html` ([`Verdict::FILES`]).
+    ///
+    /// # Errors
+    /// When one cannot be encoded.
+    pub fn files(&self, dir: &Path, title: &str) -> Result<crate::OutputSet> {
+        let [json, diff, page] = Self::FILES;
+        let mut files = crate::OutputSet::new();
+        files.add(json, crate::json_bytes(&dir.join(json), self)?);
+        files.encode(
+            dir,
+            diff,
+            crate::encode_png_rgb(self.width, self.height, &self.picture),
+        )?;
+        files.add(page, crate::verify_page(self, title).into_bytes());
+        Ok(files)
+    }
+
+    /// One line for a person: the share, the differences, the islands and
+    /// the verdict.
+    #[must_use]
+    pub fn summary(&self, name: &str) -> String {
+        let verdict = if self.within_bounds {
+            "within bounds".to_string()
+        } else {
+            format!("OUT OF BOUNDS ({})", self.failures.join("; "))
+        };
+        format!(
+            "{name}: {:.3}% of {} compared texels within {} D ({:?} profile), p99.9 {:.3e} D, max {:.3e} D, {} of {} islands out: {verdict}",
+            100.0 * self.agree,
+            self.compared,
+            self.tolerance,
+            self.profile,
+            self.p999,
+            self.max,
+            self.failed_islands,
+            self.islands.len(),
+        )
+    }
+}
+
+/// The file's values as displacements under `reading`, row 0 at the top.
+fn displacements(file: &MapFile, reading: Reading, d: f64) -> Vec<f32> {
+    let (w, h) = (file.width as usize, file.height as usize);
+    let mut out = vec![f32::NAN; w * h];
+    for y in 0..h {
+        let src = if reading.flip_v { h - 1 - y } else { y };
+        for x in 0..w {
+            let t = src * w + x;
+            if file.mask.as_ref().is_some_and(|m| !m[t]) {
+                continue;
+            }
+            let v = file.values[t] as f64;
+            let mut disp = match (reading.range, reading.encoding) {
+                (Some([lo, hi]), _) => lo + v * (hi - lo),
+                (None, Encoding::Raw) => v,
+                (None, Encoding::Normalized) => (2.0 * v - 1.0) * d,
+            };
+            if reading.negate {
+                disp = -disp;
+            }
+            out[y * w + x] = disp as f32;
+        }
+    }
+    out
+}
+
+/// The share of texels where the reference hits and the map has a value
+/// that agree within `tol` (a fraction of `D`).
+fn share(reference: &TexelMap, read: &[f32], tol: f64) -> f64 {
+    share_by(|t| reference.displacement(t), read, reference.max_dist, tol)
+}
+
+/// [`share`] against the reference's displacement `at(t)` of each texel.
+fn share_by(at: impl Fn(usize) -> Option<f64>, read: &[f32], d: f64, tol: f64) -> f64 {
+    let (mut n, mut ok) = (0u64, 0u64);
+    for (t, &m) in read.iter().enumerate() {
+        if let (Some(r), false) = (at(t), m.is_nan()) {
+            n += 1;
+            ok += u64::from(within(r, m, d, tol));
+        }
+    }
+    if n == 0 {
+        0.0
+    } else {
+        ok as f64 / n as f64
+    }
+}
+
+/// Whether the map's value agrees with the reference: the same `f32` bits
+/// at tolerance 0 (the exact profile), else within `tol D`.
+fn within(reference: f64, map: f32, d: f64, tol: f64) -> bool {
+    if tol == 0.0 {
+        (reference as f32).to_bits() == map.to_bits() || (reference == 0.0 && map == 0.0)
+    } else {
+        (reference - map as f64).abs() <= tol * d
+    }
+}
+
+impl Baker {
+    /// Judges `file` against the CPU reference at its size (SPEC 9, the
+    /// `verify` row).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParams`] for a range that is not two different
+    /// finite numbers; as [`Baker::bake`], for the reference.
+    pub fn verify(&self, file: &MapFile, opts: &VerifyOptions) -> Result<Verdict> {
+        if let Some([lo, hi]) = opts.range {
+            if !(lo.is_finite() && hi.is_finite() && lo != hi) {
+                return Err(Error::InvalidParams(format!(
+                    "range {lo} {hi}: the displacements of values 0 and 1 must be two different finite numbers"
+                )));
+            }
+        }
+        let mut params = BakeParams::new(file.width, file.height, opts.max_dist);
+        params.cull_backfaces = opts.cull_backfaces;
+        let reference = self.bake(&params)?.map;
+        let (tol0, agree0, island_agree) = opts.profile.bounds();
+        let tol = opts.tolerance.unwrap_or(tol0);
+        let min_agree = opts.min_agree.unwrap_or(agree0);
+        let reading = Reading {
+            encoding: opts.encoding.unwrap_or(if file.holds_fractions() {
+                Encoding::Normalized
+            } else {
+                Encoding::Raw
+            }),
+            range: opts.range,
+            flip_v: opts.flip_v,
+            negate: opts.negate,
+        };
+        let read = displacements(file, reading, opts.max_dist);
+        let bounds = JudgeBounds {
+            tol,
+            min_agree,
+            island_agree,
+            profile: opts.profile,
+        };
+        let mut v = judge(&reference, file, read, reading, bounds);
+        let rounding = file.samples.rounding(reading, opts.max_dist);
+        if !v.within_bounds && rounding > tol * opts.max_dist {
+            v.failures.push(format!(
+                "the file's {} samples, read so, hold a displacement only to within {:.2e} D, more than the tolerance of {tol} D: --tolerance {:.1e} allows for that rounding",
+                file.samples.describe(),
+                rounding / opts.max_dist,
+                // Rounded to two digits, still above the rounding.
+                (rounding / opts.max_dist * 1.1).max(tol)
+            ));
+        }
+        v.hint = hint(&reference, file, (reading, &v.read), tol, v.agree);
+        if let Some(h) = &v.hint {
+            v.failures.push(h.clone());
+        } else if v.values_out() && opts.profile != Profile::Exact {
+            // (The exact profile asks for bits, not for a convention.)
+            let grid = self.another_grid(&params, &reference, &v.read, tol);
+            v.failures
+                .extend(grid.or_else(|| another_projection(&reference, &v.read, tol)));
+        }
+        if !v.within_bounds {
+            let overlapped = self.low_setup(file.width, file.height).overlapped();
+            v.failures
+                .extend(where_uvs_overlap(&reference, &overlapped, &v.read, tol));
+        }
+        Ok(v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_reading_is_described_by_its_options() {
+        let mut r = Reading {
+            encoding: Encoding::Raw,
+            range: None,
+            flip_v: false,
+            negate: false,
+        };
+        assert_eq!(r.describe(), "world units (--encoding raw)");
+        (r.encoding, r.flip_v, r.negate) = (Encoding::Normalized, true, true);
+        assert_eq!(
+            r.describe(),
+            "[0, 1] as [-D, D] (--encoding normalized), the first row at v = 0 (--flip-v), negated (--negate)"
+        );
+        r.range = Some([-0.5, 2.0]);
+        assert!(r
+            .describe()
+            .starts_with("values 0 and 1 as -0.5 and 2 (--range)"));
+    }
+}
