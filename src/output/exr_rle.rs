@@ -3,7 +3,7 @@
 //! (clone, byte split, predictor, runs), the displacement map's default
 //! encoding spent most of its time there (bunny at 2048: RLE 67 ms of one
 //! core, uncompressed 5). The test `exr_blocks_compressed_in_parallel_are_
-//! the_crates_own_file` in `output.rs` and the ones below hold it to the
+//! the_crates_own_file` in `encode.rs` and the ones below hold it to the
 //! crate's bytes.
 
 /// Runs shorter than this are written as literals.
