@@ -393,7 +393,9 @@ fn verify(args: &VerifyArgs) -> Result<bool, Error> {
     let file = dispbake::MapFile::read(map, channel, mask)?;
     let pair = Pair::load(high, low)?;
     let opts = args.options(args.max_dist.unwrap_or_else(|| pair.default_max_dist()));
-    let v = Baker::new(pair, TreeKind::Octree).verify(&file, &opts)?;
+    let v = Baker::new(pair, TreeKind::Octree).verify_with_progress(&file, &opts, &|line| {
+        eprintln!("{line}");
+    })?;
     let title = format!("{} against the CPU reference", map.display());
     v.files(&args.out, &title)?.write(&args.out)?;
     println!("{}", v.summary(&map.display().to_string()));

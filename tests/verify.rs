@@ -412,12 +412,31 @@ fn a_map_sampled_on_another_texel_grid_is_named() {
         *v = (hits.iter().sum::<f64>() / hits.len() as f64) as f32;
     }
     let named = |file: &MapFile| {
-        let v = baker.verify(file, &options(&baker, Profile::Ray)).unwrap();
+        let lines = std::cell::RefCell::new(Vec::new());
+        let log = |line: &str| lines.borrow_mut().push(line.to_string());
+        let v = baker
+            .verify_with_progress(file, &options(&baker, Profile::Ray), &log)
+            .unwrap();
         assert!(!v.within_bounds && v.hint.is_none(), "{:?}", v.failures);
+        // The reference's bake, then the grids' bakes, each said first.
+        let lines = lines.into_inner();
+        assert!(
+            lines.len() == 2
+                && lines[0].starts_with("baking the CPU reference at 128x128")
+                && lines[1].contains("baking the reference on other texel grids"),
+            "{lines:?}"
+        );
         v.failures
             .into_iter()
             .find(|f| f.contains("than at SPEC 1's texel centres"))
     };
+    // The good map: within bounds after the reference's bake alone.
+    let lines = std::cell::RefCell::new(Vec::new());
+    let log = |line: &str| lines.borrow_mut().push(line.to_string());
+    let v = baker
+        .verify_with_progress(&good, &options(&baker, Profile::Ray), &log)
+        .unwrap();
+    assert!(v.within_bounds && lines.borrow().len() == 1, "{lines:?}");
     for (file, at, off) in [
         (
             moved(&|[u, v]| [u + 0.5 / n, v - 0.5 / n]),

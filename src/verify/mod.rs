@@ -372,6 +372,21 @@ impl Baker {
     /// [`Error::InvalidParams`] for a range that is not two different
     /// finite numbers; as [`Baker::bake`], for the reference.
     pub fn verify(&self, file: &MapFile, opts: &VerifyOptions) -> Result<Verdict> {
+        self.verify_with_progress(file, opts, &|_| {})
+    }
+
+    /// [`Baker::verify`], telling `log` a line before each stage that can
+    /// take seconds: the reference's bake, and the bakes on other texel
+    /// grids that a map out of bounds may get (see [`Verdict::failures`]).
+    ///
+    /// # Errors
+    /// As [`Baker::verify`].
+    pub fn verify_with_progress(
+        &self,
+        file: &MapFile,
+        opts: &VerifyOptions,
+        log: &dyn Fn(&str),
+    ) -> Result<Verdict> {
         if let Some([lo, hi]) = opts.range {
             if !(lo.is_finite() && hi.is_finite() && lo != hi) {
                 return Err(Error::InvalidParams(format!(
@@ -381,6 +396,10 @@ impl Baker {
         }
         let mut params = BakeParams::new(file.width, file.height, opts.max_dist);
         params.cull_backfaces = opts.cull_backfaces;
+        log(&format!(
+            "baking the CPU reference at {}x{} (D = {})",
+            file.width, file.height, opts.max_dist
+        ));
         let reference = self.bake(&params)?.map;
         let (tol0, agree0, island_agree) = opts.profile.bounds();
         let tol = opts.tolerance.unwrap_or(tol0);
@@ -418,7 +437,7 @@ impl Baker {
             v.failures.push(h.clone());
         } else if v.values_out() && opts.profile != Profile::Exact {
             // (The exact profile asks for bits, not for a convention.)
-            let grid = self.another_grid(&params, &reference, &v.read, tol);
+            let grid = self.another_grid(&params, &reference, &v.read, tol, log);
             v.failures
                 .extend(grid.or_else(|| another_projection(&reference, &v.read, tol)));
         }
