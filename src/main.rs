@@ -68,23 +68,7 @@ fn ms(since: Instant) -> f64 {
 }
 
 fn bake(args: &BakeArgs) -> Result<(), Error> {
-    let (width, height) = (
-        args.width.unwrap_or(args.size),
-        args.height.unwrap_or(args.size),
-    );
-    // Check what can be checked before loading anything.
-    let mut params = BakeParams::new(width, height, args.pair.max_dist.unwrap_or(1.0));
-    params.threads = args.threads;
-    params.cull_backfaces = args.pair.cull_backfaces;
-    params.use_tree = !args.no_tree;
-    params.allow_empty = args.allow_empty;
-    params.validate()?;
-    let limit = args
-        .max_memory
-        .map_or_else(dispbake::available_memory, |gib| {
-            (gib * (1u64 << 30) as f64) as u64
-        });
-    params.check_memory(limit)?;
+    let mut params = bake_params(args)?;
     dispbake::prepare_folder(&args.out)?;
 
     let start = Instant::now();
@@ -97,7 +81,10 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         pair.high.skipped_degenerate,
         pair.low.len()
     );
-    eprintln!("D = {max_dist} ({source}), map {width}x{height}");
+    eprintln!(
+        "D = {max_dist} ({source}), map {}x{}",
+        params.width, params.height
+    );
     let kind = match (args.no_tree, args.tree) {
         (true, _) => TreeKind::None,
         (false, TreeName::Bvh) => TreeKind::Bvh,
@@ -115,7 +102,69 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
     for w in &baked.warnings {
         eprintln!("warning: {w}");
     }
+    let run = RunInfo {
+        high,
+        low,
+        max_dist_source: source,
+        padding: args.padding,
+        load_ms,
+        output_ms: 0.0,
+        padding_ms: 0.0,
+        encode_ms: 0.0,
+        quality: None,
+        outputs: Vec::new(),
+    };
+    let report = write_bake(args, &baker, &mut baked, &params, run)?;
+    let c = baked.counts;
+    println!(
+        "{}x{}: {} owned texels, {} hit ({:.2}%), {} miss, {} overlap; tree {:.1} ms, bake {:.1} ms -> {}",
+        params.width,
+        params.height,
+        c.owned,
+        c.hit,
+        100.0 * c.hit as f64 / c.owned.max(1) as f64,
+        c.miss,
+        c.overlap,
+        report.timings_ms.tree,
+        report.timings_ms.bake,
+        args.out.display()
+    );
+    Ok(())
+}
 
+/// The bake's parameters from the command line (`D` stands in until the
+/// meshes give it), checked before anything is loaded: their values, and
+/// the memory the map takes against `--max-memory` or what is available.
+fn bake_params(args: &BakeArgs) -> Result<BakeParams, Error> {
+    let (width, height) = (
+        args.width.unwrap_or(args.size),
+        args.height.unwrap_or(args.size),
+    );
+    let mut params = BakeParams::new(width, height, args.pair.max_dist.unwrap_or(1.0));
+    params.threads = args.threads;
+    params.cull_backfaces = args.pair.cull_backfaces;
+    params.use_tree = !args.no_tree;
+    params.allow_empty = args.allow_empty;
+    params.validate()?;
+    let limit = args
+        .max_memory
+        .map_or_else(dispbake::available_memory, |gib| {
+            (gib * (1u64 << 30) as f64) as u64
+        });
+    params.check_memory(limit)?;
+    Ok(params)
+}
+
+/// A bake's outputs as one set in `--out`: the padded map, its encodings,
+/// the quality figures where asked, and `report.json`, whose `run` gets
+/// the output's timings and files here. Returns the report.
+fn write_bake(
+    args: &BakeArgs,
+    baker: &Baker,
+    baked: &mut dispbake::Bake,
+    params: &BakeParams,
+    mut run: RunInfo,
+) -> Result<Report, Error> {
     let start = Instant::now();
     let map = baked.take_map();
     // Past padding only `--maps` and `--quality` read the map: without
@@ -128,60 +177,32 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         baker.forget_setup();
         (map.into_padded(args.padding), None)
     };
-    let padding_ms = ms(start);
+    run.padding_ms = ms(start);
     let encode = Instant::now();
     let mut files = OutputSet::in_folder(&args.out);
-    let compression = args.exr_compression.into();
-    let d = params.max_dist;
     dispbake::bake_outputs(
         &image,
-        d,
+        params.max_dist,
         map.as_ref().filter(|_| args.maps),
-        compression,
+        args.exr_compression.into(),
         &args.out,
         &mut files,
     )?;
-    let encode_ms = ms(encode);
-    let quality = match map.as_ref().filter(|_| args.quality) {
-        Some(map) => {
-            let (q, picture) = dispbake::QualityReport::measure(baker.pair(), map, &image.data)?;
-            files.encode(&args.out, "coverage.png", picture)?;
-            eprintln!("{}", q.summary());
-            Some(q)
-        }
-        None => None,
-    };
-    let mut outputs = files.names();
-    outputs.push("report.json".into());
-    let run = RunInfo {
-        high,
-        low,
-        max_dist_source: source,
-        padding: args.padding,
-        load_ms,
-        output_ms: ms(start),
-        padding_ms,
-        encode_ms,
-        quality,
-        outputs,
-    };
-    let report = Report::new(run, &baker, &baked, &params);
+    run.encode_ms = ms(encode);
+    if let Some(map) = map.as_ref().filter(|_| args.quality) {
+        let (q, picture) = dispbake::QualityReport::measure(baker.pair(), map, &image.data)?;
+        files.encode(&args.out, "coverage.png", picture)?;
+        eprintln!("{}", q.summary());
+        run.quality = Some(q);
+    }
+    run.outputs = files.names();
+    run.outputs.push("report.json".into());
+    run.output_ms = ms(start);
+    let report = Report::new(run, baker, baked, params);
     let path = args.out.join("report.json");
     files.add("report.json", dispbake::json_bytes(&path, &report)?);
     files.write(&args.out)?;
-    let c = baked.counts;
-    println!(
-        "{width}x{height}: {} owned texels, {} hit ({:.2}%), {} miss, {} overlap; tree {:.1} ms, bake {:.1} ms -> {}",
-        c.owned,
-        c.hit,
-        100.0 * c.hit as f64 / c.owned.max(1) as f64,
-        c.miss,
-        c.overlap,
-        report.timings_ms.tree,
-        report.timings_ms.bake,
-        args.out.display()
-    );
-    Ok(())
+    Ok(report)
 }
 
 fn compare(args: &CompareArgs) -> Result<bool, Error> {

@@ -549,116 +549,15 @@ impl RayOracle {
         cull_backfaces: bool,
     ) -> (TexelMap, u64) {
         let (w, h) = (setup.width as usize, setup.height as usize);
-        let owner = &setup.owner;
-        // Per low triangle: its hits as (texel, winner, depth).
-        type Hits = Vec<(usize, u32, f64)>;
-        let per_low: Vec<(Hits, u64)> = (0..setup.projections.len())
+        let per_low: Vec<(Vec<Hit>, u64)> = (0..setup.projections.len())
             .into_par_iter()
             .map(|i| {
                 let (Ok(lp), Some(rect)) = (&setup.projections[i], setup.rects[i]) else {
                     return (Vec::new(), 0);
                 };
-                let rays = LowRays::new(lp, max_dist);
-                let i = i as u32;
-                let (rw, rh) = ((rect.x1 - rect.x0) as usize, (rect.y1 - rect.y0) as usize);
-                let local =
-                    |x: usize, y: usize| (y - rect.y0 as usize) * rw + (x - rect.x0 as usize);
-                let foot = Footprint::new(lp, &rays, max_dist, &rect);
-                // The candidates, in the rays' frame, and (texel, candidate)
-                // for every owned texel centre their texel boxes hold.
-                let mut cands: Vec<(u32, [DVec3; 3])> = Vec::new();
-                let mut entries: Vec<(u32, u32)> = Vec::new();
-                self.traverse(&rays, &foot, |k| {
-                    let t = &high.tris[k as usize];
-                    if cull_backfaces && area_vector(t).dot(lp.n) <= 0.0 {
-                        return;
-                    }
-                    let corners = rays.corners(t);
-                    if !foot.may_hit(&corners, t) {
-                        return;
-                    }
-                    let q = corners.map(|p| foot.texel(&p));
-                    let (mut mn, mut mx) = (q[0], q[0]);
-                    for p in &q[1..] {
-                        mn = mn.min(*p);
-                        mx = mx.max(*p);
-                    }
-                    // Texel indices within [mn - eps, mx + eps], in the rect;
-                    // the whole rect where the rays' frame is too thin to
-                    // tell texels apart (a needle of a low triangle).
-                    let (lo, hi) = (
-                        glam::DVec2::new(rect.x0 as f64, rect.y0 as f64),
-                        glam::DVec2::new(rect.x1 as f64 - 1.0, rect.y1 as f64 - 1.0),
-                    );
-                    let eps = foot.rounding(&corners, &q);
-                    let (first, last) = if (mn - eps).is_finite() && (mx + eps).is_finite() {
-                        ((mn - eps).max(lo), (mx + eps).min(hi))
-                    } else {
-                        (lo, hi)
-                    };
-                    if first.x > last.x || first.y > last.y {
-                        return;
-                    }
-                    // Within the rect, so non-negative: casts round down.
-                    let ceil = |v: f64| {
-                        let i = v as usize;
-                        i + ((i as f64) < v) as usize
-                    };
-                    let (x0, x1) = (ceil(first.x), last.x as usize);
-                    let (y0, y1) = (ceil(first.y), last.y as usize);
-                    let slot = cands.len() as u32;
-                    let before = entries.len();
-                    for y in y0..=y1 {
-                        for x in x0..=x1 {
-                            if owner[y * w + x] == i {
-                                entries.push((local(x, y) as u32, slot));
-                            }
-                        }
-                    }
-                    if entries.len() > before {
-                        cands.push((k, corners));
-                    }
-                });
-                // Bins by texel, a counting sort (the order within a bin does
-                // not matter: `nearer` is a total order).
-                let mut start = vec![0u32; rw * rh + 1];
-                for &(l, _) in &entries {
-                    start[l as usize + 1] += 1;
-                }
-                for l in 0..rw * rh {
-                    start[l + 1] += start[l];
-                }
-                let mut fill = start.clone();
-                let mut bins = vec![0u32; entries.len()];
-                for &(l, slot) in &entries {
-                    bins[fill[l as usize] as usize] = slot;
-                    fill[l as usize] += 1;
-                }
-                let mut hits = Vec::new();
-                let mut cast = 0;
-                for y in rect.y0 as usize..rect.y1 as usize {
-                    for x in rect.x0 as usize..rect.x1 as usize {
-                        if owner[y * w + x] != i {
-                            continue;
-                        }
-                        cast += 1;
-                        let origin = rays.origin(x, y);
-                        let l = local(x, y);
-                        let mut best = None;
-                        for &slot in &bins[start[l] as usize..start[l + 1] as usize] {
-                            let (k, corners) = &cands[slot as usize];
-                            if let Some(d) = hit(origin, corners) {
-                                if (0.0..=2.0 * max_dist).contains(&d) {
-                                    best = nearer(best, d, high.ids[*k as usize]);
-                                }
-                            }
-                        }
-                        if let Some((t, hid)) = best {
-                            hits.push((y * w + x, hid, depth(max_dist - t, max_dist)));
-                        }
-                    }
-                }
-                (hits, cast)
+                let low = BinnedLow::new(setup, i as u32, lp, rect, max_dist);
+                let (cands, entries) = self.candidates(high, &low, cull_backfaces);
+                low.cast(high, &cands, &entries)
             })
             .collect();
         let mut winner = vec![NONE; w * h];
@@ -673,4 +572,193 @@ impl RayOracle {
         }
         (texel_map(setup, max_dist, winner, depths), rays)
     }
+
+    /// The high triangles whose texel boxes hold one of `low`'s owned texel
+    /// centres, in its rays' frame, and `(texel, candidate)` for each such
+    /// centre (the texel local to `low`'s rectangle).
+    fn candidates(
+        &self,
+        high: &HighMesh,
+        low: &BinnedLow<'_>,
+        cull_backfaces: bool,
+    ) -> (Vec<Candidate>, Vec<(u32, u32)>) {
+        let mut cands: Vec<Candidate> = Vec::new();
+        let mut entries: Vec<(u32, u32)> = Vec::new();
+        self.traverse(&low.rays, &low.foot, |k| {
+            let t = &high.tris[k as usize];
+            if cull_backfaces && area_vector(t).dot(low.lp.n) <= 0.0 {
+                return;
+            }
+            let corners = low.rays.corners(t);
+            if !low.foot.may_hit(&corners, t) {
+                return;
+            }
+            let Some(([x0, x1], [y0, y1])) = low.texel_box(&corners) else {
+                return;
+            };
+            let slot = cands.len() as u32;
+            let before = entries.len();
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    if low.owner[y * low.width + x] == low.i {
+                        entries.push((low.local(x, y) as u32, slot));
+                    }
+                }
+            }
+            if entries.len() > before {
+                cands.push((k, corners));
+            }
+        });
+        (cands, entries)
+    }
+}
+
+/// A texel's hit: the texel, the winner's id and the depth.
+type Hit = (usize, u32, f64);
+
+/// A candidate high triangle: its index and its corners in the rays'
+/// frame.
+type Candidate = (u32, [DVec3; 3]);
+
+/// One low triangle as [`RayOracle::bake_binned`] casts it: its rays, its
+/// footprint and its texel rectangle over the owner map.
+struct BinnedLow<'a> {
+    i: u32,
+    lp: &'a crate::projection::LowProjection,
+    rays: LowRays,
+    foot: Footprint,
+    rect: crate::raster::Rect,
+    owner: &'a [u32],
+    width: usize,
+    max_dist: f64,
+}
+
+impl<'a> BinnedLow<'a> {
+    fn new(
+        setup: &'a LowSetup,
+        i: u32,
+        lp: &'a crate::projection::LowProjection,
+        rect: crate::raster::Rect,
+        max_dist: f64,
+    ) -> BinnedLow<'a> {
+        let rays = LowRays::new(lp, max_dist);
+        let foot = Footprint::new(lp, &rays, max_dist, &rect);
+        BinnedLow {
+            i,
+            lp,
+            rays,
+            foot,
+            rect,
+            owner: &setup.owner,
+            width: setup.width as usize,
+            max_dist,
+        }
+    }
+
+    /// The rectangle's width and height in texels.
+    fn size(&self) -> (usize, usize) {
+        let r = &self.rect;
+        ((r.x1 - r.x0) as usize, (r.y1 - r.y0) as usize)
+    }
+
+    /// Texel `(x, y)`'s index within the rectangle.
+    fn local(&self, x: usize, y: usize) -> usize {
+        (y - self.rect.y0 as usize) * self.size().0 + (x - self.rect.x0 as usize)
+    }
+
+    /// The texels of the rectangle whose centres a high triangle with
+    /// `corners` (in the rays' frame) may cover, as inclusive column and
+    /// row ranges: its projected box widened by the rounding; the whole
+    /// rectangle where the rays' frame is too thin to tell texels apart
+    /// (a needle of a low triangle). `None` where it holds none.
+    fn texel_box(&self, corners: &[DVec3; 3]) -> Option<([usize; 2], [usize; 2])> {
+        let (foot, rect) = (&self.foot, &self.rect);
+        let q = corners.map(|p| foot.texel(&p));
+        let (mut mn, mut mx) = (q[0], q[0]);
+        for p in &q[1..] {
+            mn = mn.min(*p);
+            mx = mx.max(*p);
+        }
+        let (lo, hi) = (
+            glam::DVec2::new(rect.x0 as f64, rect.y0 as f64),
+            glam::DVec2::new(rect.x1 as f64 - 1.0, rect.y1 as f64 - 1.0),
+        );
+        let eps = foot.rounding(corners, &q);
+        let (first, last) = if (mn - eps).is_finite() && (mx + eps).is_finite() {
+            ((mn - eps).max(lo), (mx + eps).min(hi))
+        } else {
+            (lo, hi)
+        };
+        if first.x > last.x || first.y > last.y {
+            return None;
+        }
+        // Within the rect, so non-negative: casts round down.
+        let ceil = |v: f64| {
+            let i = v as usize;
+            i + ((i as f64) < v) as usize
+        };
+        Some((
+            [ceil(first.x), last.x as usize],
+            [ceil(first.y), last.y as usize],
+        ))
+    }
+
+    /// Each owned texel's ray against the candidates binned at its texel
+    /// (`entries`, as [`RayOracle::candidates`] gives them): the hits and
+    /// the number of rays cast.
+    fn cast(
+        &self,
+        high: &HighMesh,
+        cands: &[Candidate],
+        entries: &[(u32, u32)],
+    ) -> (Vec<Hit>, u64) {
+        let (rw, rh) = self.size();
+        let (start, bins) = bins_by_texel(entries, rw * rh);
+        let (w, max_dist) = (self.width, self.max_dist);
+        let mut hits = Vec::new();
+        let mut cast = 0;
+        for y in self.rect.y0 as usize..self.rect.y1 as usize {
+            for x in self.rect.x0 as usize..self.rect.x1 as usize {
+                if self.owner[y * w + x] != self.i {
+                    continue;
+                }
+                cast += 1;
+                let origin = self.rays.origin(x, y);
+                let l = self.local(x, y);
+                let mut best = None;
+                for &slot in &bins[start[l] as usize..start[l + 1] as usize] {
+                    let (k, corners) = &cands[slot as usize];
+                    if let Some(d) = hit(origin, corners) {
+                        if (0.0..=2.0 * max_dist).contains(&d) {
+                            best = nearer(best, d, high.ids[*k as usize]);
+                        }
+                    }
+                }
+                if let Some((t, hid)) = best {
+                    hits.push((y * w + x, hid, depth(max_dist - t, max_dist)));
+                }
+            }
+        }
+        (hits, cast)
+    }
+}
+
+/// `(texel, slot)` entries binned by texel, a counting sort over `texels`
+/// texels: texel `l`'s slots are `bins[start[l]..start[l + 1]]` (the order
+/// within a bin does not matter: `nearer` is a total order).
+fn bins_by_texel(entries: &[(u32, u32)], texels: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut start = vec![0u32; texels + 1];
+    for &(l, _) in entries {
+        start[l as usize + 1] += 1;
+    }
+    for l in 0..texels {
+        start[l + 1] += start[l];
+    }
+    let mut fill = start.clone();
+    let mut bins = vec![0u32; entries.len()];
+    for &(l, slot) in entries {
+        bins[fill[l as usize] as usize] = slot;
+        fill[l as usize] += 1;
+    }
+    (start, bins)
 }
