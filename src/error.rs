@@ -41,8 +41,9 @@ pub enum Error {
     Gpu(String),
     /// No low triangle owns a texel of the map: there is nothing to bake
     /// (a wrong UV channel, a layout on another UV tile, degenerate
-    /// triangles). `BakeParams::allow_empty` bakes the empty map anyway.
-    #[error("{}: nothing to bake: none of the {triangles} low triangles owns a texel of the {width}x{height} map ({reasons}); --allow-empty bakes an empty map on purpose", path.display())]
+    /// triangles). `BakeParams::allow_empty` bakes the empty map anyway
+    /// (`bake --allow-empty`, which the command line names after it).
+    #[error("{}: nothing to bake: none of the {triangles} low triangles owns a texel of the {width}x{height} map ({reasons})", path.display())]
     EmptyBake {
         /// The low mesh.
         path: PathBuf,

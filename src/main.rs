@@ -22,7 +22,10 @@ use cli::args::*;
 
 fn main() -> ExitCode {
     keep_freed_memory();
-    let result = match Cli::parse().command {
+    let command = Cli::parse().command;
+    // Only `bake` can bake an empty map on purpose.
+    let can_bake_empty = matches!(command, Command::Bake(_));
+    let result = match command {
         Command::Bake(args) => bake(&args).map(|()| true),
         Command::Compare(args) => compare(&args),
         Command::Reconstruct(args) => reconstruct(&args).map(|()| true),
@@ -34,7 +37,13 @@ fn main() -> ExitCode {
         Ok(true) => ExitCode::SUCCESS,
         Ok(false) => ExitCode::from(2),
         Err(e) => {
-            eprintln!("error: {e}");
+            // The error is the last line, whole (scripts read it so).
+            let hint = if can_bake_empty && matches!(e, Error::EmptyBake { .. }) {
+                "; --allow-empty bakes the empty map on purpose (one tile of a multi-tile UV layout)"
+            } else {
+                ""
+            };
+            eprintln!("error: {e}{hint}");
             ExitCode::FAILURE
         }
     }

@@ -328,6 +328,49 @@ fn stderr_of(args: &[&str]) -> String {
     run(args).2
 }
 
+/// Where no low triangle owns a texel, `verify` and `compare` fail with the
+/// reasons, as `bake` does, but do not point at `bake`'s `--allow-empty`,
+/// which they lack.
+#[test]
+fn only_bake_suggests_baking_an_empty_map() {
+    let dir = temp_dir("cli-empty");
+    let w = |name: &str, bytes: &[u8]| {
+        std::fs::write(dir.join(name), bytes).unwrap();
+        dir.join(name).to_str().unwrap().to_string()
+    };
+    let high = w("high.obj", HIGH_OBJ.as_bytes());
+    let elsewhere = w(
+        "elsewhere.obj",
+        LOW_OBJ
+            .replace(
+                "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1",
+                "vt 2 0\nvt 3 0\nvt 3 1\nvt 2 1",
+            )
+            .as_bytes(),
+    );
+    let mut png = std::io::Cursor::new(Vec::new());
+    image::DynamicImage::ImageLuma16(image::ImageBuffer::from_pixel(8, 8, image::Luma([0u16])))
+        .write_to(&mut png, image::ImageFormat::Png)
+        .unwrap();
+    let map = w("map.png", &png.into_inner());
+    let out = dir.join("out");
+    let out = out.to_str().unwrap();
+    let pair = ["--high", &high, "--low", &elsewhere, "--out", out];
+    for (command, more, hint) in [
+        ("bake", &["--size", "8"][..], true),
+        ("verify", &["--map", &map], false),
+        ("compare", &["--size", "8", "--backends", "cpu,ray"], false),
+    ] {
+        let (code, _, err) = run(&[&[command][..], &pair, more].concat());
+        assert_eq!(code, 1, "{command}: {err}");
+        assert!(
+            err.contains("nothing to bake") && err.contains("2 outside the map's UV square"),
+            "{command}: {err}"
+        );
+        assert_eq!(err.contains("--allow-empty"), hint, "{command}: {err}");
+    }
+}
+
 #[test]
 fn every_row_of_the_bad_input_table() {
     let dir = temp_dir("cli-bad-input");
