@@ -90,10 +90,20 @@ impl BakeParams {
     /// # Errors
     /// [`Error::InvalidParams`] with both figures.
     pub fn check_memory(&self, limit: u64) -> Result<()> {
-        let need = self.texel_bytes();
+        self.check_memory_beside(0, "", limit)
+    }
+
+    /// [`BakeParams::check_memory`] for work that holds `extra` bytes
+    /// beside the map's texels, `what` in words (` and the verdict's
+    /// images`): `verify`'s verdict, `compare`'s other maps.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParams`] with both figures.
+    pub fn check_memory_beside(&self, extra: u64, what: &str, limit: u64) -> Result<()> {
+        let need = self.texel_bytes().saturating_add(extra);
         if need > limit {
             return Err(Error::InvalidParams(format!(
-                "a {}x{} map needs {} of memory for its texels, more than the {} available",
+                "a {}x{} map needs {} of memory for its texels{what}, more than the {} available",
                 self.width,
                 self.height,
                 crate::human_bytes(need),

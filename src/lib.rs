@@ -86,13 +86,15 @@ pub use verify::{
     VerifyOptions, Worst, ISLAND_TEXELS,
 };
 
-/// Bytes in MiB or GiB, for messages.
+/// Bytes in KiB, MiB or GiB, for messages.
 #[must_use]
 pub fn human_bytes(b: u64) -> String {
     if b >= 1 << 30 {
         format!("{:.1} GiB", b as f64 / (1u64 << 30) as f64)
-    } else {
+    } else if b >= 1 << 20 {
         format!("{:.1} MiB", b as f64 / (1u64 << 20) as f64)
+    } else {
+        format!("{:.1} KiB", b as f64 / 1024.0)
     }
 }
 

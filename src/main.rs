@@ -157,9 +157,7 @@ fn bake_params(args: &BakeArgs) -> Result<BakeParams, Error> {
     params.validate()?;
     let limit = args
         .max_memory
-        .map_or_else(dispbake::available_memory, |gib| {
-            (gib * (1u64 << 30) as f64) as u64
-        });
+        .map_or_else(dispbake::available_memory, gib_bytes);
     params.check_memory(limit)?;
     Ok(params)
 }
@@ -225,6 +223,17 @@ fn compare(args: &CompareArgs) -> Result<bool, Error> {
     let mut params = BakeParams::new(args.size, args.size, args.pair.max_dist.unwrap_or(1.0));
     params.cull_backfaces = args.pair.cull_backfaces;
     params.validate()?;
+    // Every backend's map is held till the end: a winner and a depth (12
+    // bytes a texel) each beside the first's (the owner map is shared).
+    let others = (names.len() as u64 - 1) * 12 * u64::from(args.size).pow(2);
+    let limit = args
+        .max_memory
+        .map_or_else(dispbake::available_memory, gib_bytes);
+    params.check_memory_beside(
+        others,
+        &format!(" and {} more maps, one a backend", names.len() - 1),
+        limit,
+    )?;
     dispbake::prepare_folder(&args.out)?;
     let (pair, high, low, max_dist, _) = cli::load_pair(&args.pair)?;
     params.max_dist = max_dist;

@@ -371,6 +371,58 @@ fn only_bake_suggests_baking_an_empty_map() {
     }
 }
 
+/// `verify` and `compare` refuse, before baking, a size whose maps need
+/// more memory than `--max-memory` gives them (an 8 x 8 map needs a few
+/// kB: the reference's texels and the verdict's images, or a map a
+/// backend), and run where it is enough.
+#[test]
+fn verify_and_compare_refuse_maps_beyond_max_memory() {
+    let dir = temp_dir("cli-max-memory");
+    let w = |name: &str, bytes: &[u8]| {
+        std::fs::write(dir.join(name), bytes).unwrap();
+        dir.join(name).to_str().unwrap().to_string()
+    };
+    let (high, low) = (
+        w("high.obj", HIGH_OBJ.as_bytes()),
+        w("low.obj", LOW_OBJ.as_bytes()),
+    );
+    let mut png = std::io::Cursor::new(Vec::new());
+    image::DynamicImage::ImageLuma16(image::ImageBuffer::from_pixel(8, 8, image::Luma([0u16])))
+        .write_to(&mut png, image::ImageFormat::Png)
+        .unwrap();
+    let map = w("map.png", &png.into_inner());
+    let out = dir.join("out");
+    let pair = [
+        "--high",
+        &high,
+        "--low",
+        &low,
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    for (command, more, what) in [
+        ("verify", &["--map", &map][..], "and the verdict's images"),
+        (
+            "compare",
+            &["--size", "8", "--backends", "cpu,ray"],
+            "and 1 more maps",
+        ),
+    ] {
+        let args = [&[command][..], &pair, more].concat();
+        let (code, _, err) = run(&[&args[..], &["--max-memory", "0.000001"]].concat());
+        assert_eq!(code, 1, "{command}: {err}");
+        assert!(
+            err.contains("a 8x8 map needs")
+                && err.contains(what)
+                && err.contains("more than the 1.0 KiB available"),
+            "{command}: {err}"
+        );
+        assert!(!err.contains("baking"), "{command} baked: {err}");
+        let (code, _, err) = run(&[&args[..], &["--max-memory", "1"]].concat());
+        assert!(code == 0 || code == 2, "{command}: {err}");
+    }
+}
+
 #[test]
 fn every_row_of_the_bad_input_table() {
     let dir = temp_dir("cli-bad-input");

@@ -430,6 +430,34 @@ fn a_map_sampled_on_another_texel_grid_is_named() {
             .into_iter()
             .find(|f| f.contains("than at SPEC 1's texel centres"))
     };
+    // Within --max-memory: 800 kB hold the reference and the verdict at
+    // 128 x 128 (about 45 bytes a texel), not the grids' bakes beside
+    // them; 100 kB not even the reference.
+    let corners = moved(&|[u, v]| [u + 0.5 / n, v - 0.5 / n]);
+    let lines = std::cell::RefCell::new(Vec::new());
+    let log = |line: &str| lines.borrow_mut().push(line.to_string());
+    let tight = |bytes: u64| VerifyOptions {
+        max_memory: Some(bytes),
+        ..options(&baker, Profile::Ray)
+    };
+    let v = baker
+        .verify_with_progress(&corners, &tight(800_000), &log)
+        .unwrap();
+    assert!(!v.within_bounds, "{:?}", v.failures);
+    assert!(
+        !v.failures.join("; ").contains("texel centres"),
+        "{:?}",
+        v.failures
+    );
+    assert_eq!(lines.borrow().len(), 1, "{lines:?}");
+    let err = baker
+        .verify(&corners, &tight(100_000))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("a 128x128 map needs") && err.contains("the verdict's images"),
+        "{err}"
+    );
     // The good map: within bounds after the reference's bake alone.
     let lines = std::cell::RefCell::new(Vec::new());
     let log = |line: &str| lines.borrow_mut().push(line.to_string());

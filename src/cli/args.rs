@@ -178,6 +178,10 @@ pub(crate) struct CompareArgs {
     /// Backends, comma-separated.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu,gpu")]
     pub(crate) backends: Vec<BackendName>,
+    /// Refuse a size whose maps (one a backend) need more memory than this
+    /// many GiB [default: the memory the system has available].
+    #[arg(long, value_name = "GIB")]
+    pub(crate) max_memory: Option<f64>,
     /// Output folder for compare.json and the difference pictures.
     #[arg(long, default_value = "out")]
     pub(crate) out: PathBuf,
@@ -325,6 +329,10 @@ pub(crate) struct VerifyArgs {
     /// Override the profile's least share of texels within it.
     #[arg(long)]
     pub(crate) min_agree: Option<f64>,
+    /// Refuse a map whose reference bake and verdict need more memory
+    /// than this many GiB [default: the memory the system has available].
+    #[arg(long, value_name = "GIB")]
+    pub(crate) max_memory: Option<f64>,
     /// Output folder for verify.json, diff.png and report.html.
     #[arg(long, default_value = "out")]
     pub(crate) out: PathBuf,
@@ -341,6 +349,11 @@ pub(crate) enum ProfileName {
     Ray,
 }
 
+/// `--max-memory`'s GiB as bytes (a negative or NaN amount as none).
+pub(crate) fn gib_bytes(gib: f64) -> u64 {
+    (gib * (1u64 << 30) as f64) as u64
+}
+
 impl VerifyArgs {
     /// The library's options, with `D`.
     pub(crate) fn options(&self, max_dist: f64) -> dispbake::VerifyOptions {
@@ -354,6 +367,7 @@ impl VerifyArgs {
             flip_v: self.flip_v,
             negate: self.negate,
             cull_backfaces: self.cull_backfaces,
+            max_memory: self.max_memory.map(gib_bytes),
         }
     }
 }

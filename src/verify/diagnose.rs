@@ -169,13 +169,15 @@ impl Baker {
     /// baker or a writer off by half a texel or a whole one, or averaging
     /// samples. Each grid but the whole-texel shifts bakes the reference
     /// again (at the map's size, or `sub` times it), where memory allows;
-    /// only for a map out of bounds. Tells `log` before it bakes.
+    /// only for a map out of bounds, each bake where half of `memory`
+    /// holds it. Tells `log` before it bakes.
     pub(super) fn another_grid(
         &self,
         params: &BakeParams,
         reference: &TexelMap,
         read: &[f32],
         tol: f64,
+        memory: u64,
         log: &dyn Fn(&str),
     ) -> Option<String> {
         let tol = tol.max(1e-3);
@@ -187,8 +189,10 @@ impl Baker {
         if size[0] * size[1] > SUPERSAMPLED_TEXELS as f64 {
             return None;
         }
-        log("the values are out of bounds and no other reading fits them: baking the reference on other texel grids, to say why");
-        let memory = crate::available_memory() / 2;
+        let memory = memory / 2;
+        if params.check_memory(memory).is_ok() {
+            log("the values are out of bounds and no other reading fits them: baking the reference on other texel grids, to say why");
+        }
         let (best, grid) = Grid::others()
             .into_iter()
             .filter_map(|g| {

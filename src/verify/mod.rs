@@ -20,6 +20,11 @@ use diagnose::{another_projection, hint, where_uvs_overlap};
 pub use file::{MapFile, Samples};
 use judge::{judge, JudgeBounds};
 
+/// Bytes a verdict holds per texel beside the reference's bake: the map
+/// as read and the reference as `f32`, the difference picture (RGB) and
+/// each texel's island.
+const VERDICT_BYTES_PER_TEXEL: u64 = 4 + 4 + 3 + 8;
+
 /// Which bounds a map is judged by (SPEC 9).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -84,6 +89,10 @@ pub struct VerifyOptions {
     pub negate: bool,
     /// The map was baked ignoring back faces.
     pub cull_backfaces: bool,
+    /// The most bytes the reference's bake and the verdict may take
+    /// (`None`: the memory the system has available); a larger map is
+    /// refused before the reference is baked.
+    pub max_memory: Option<u64>,
 }
 
 impl VerifyOptions {
@@ -102,6 +111,7 @@ impl VerifyOptions {
             flip_v: false,
             negate: false,
             cull_backfaces: false,
+            max_memory: None,
         }
     }
 }
@@ -370,7 +380,9 @@ impl Baker {
     ///
     /// # Errors
     /// [`Error::InvalidParams`] for a range that is not two different
-    /// finite numbers; as [`Baker::bake`], for the reference.
+    /// finite numbers, or a map whose reference and verdict need more
+    /// memory than [`VerifyOptions::max_memory`]; as [`Baker::bake`], for
+    /// the reference.
     pub fn verify(&self, file: &MapFile, opts: &VerifyOptions) -> Result<Verdict> {
         self.verify_with_progress(file, opts, &|_| {})
     }
@@ -396,6 +408,11 @@ impl Baker {
         }
         let mut params = BakeParams::new(file.width, file.height, opts.max_dist);
         params.cull_backfaces = opts.cull_backfaces;
+        let limit = opts.max_memory.unwrap_or_else(crate::available_memory);
+        let texels = u64::from(file.width) * u64::from(file.height);
+        let verdict_bytes = VERDICT_BYTES_PER_TEXEL.saturating_mul(texels);
+        params.check_memory_beside(verdict_bytes, " and the verdict's images", limit)?;
+        let held = params.texel_bytes().saturating_add(verdict_bytes);
         log(&format!(
             "baking the CPU reference at {}x{} (D = {})",
             file.width, file.height, opts.max_dist
@@ -437,7 +454,9 @@ impl Baker {
             v.failures.push(h.clone());
         } else if v.values_out() && opts.profile != Profile::Exact {
             // (The exact profile asks for bits, not for a convention.)
-            let grid = self.another_grid(&params, &reference, &v.read, tol, log);
+            // What is left of the budget, the reference and verdict held.
+            let memory = crate::available_memory().min(limit.saturating_sub(held));
+            let grid = self.another_grid(&params, &reference, &v.read, tol, memory, log);
             v.failures
                 .extend(grid.or_else(|| another_projection(&reference, &v.read, tol)));
         }
