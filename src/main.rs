@@ -39,7 +39,7 @@ fn main() -> ExitCode {
         Err(e) => {
             // The error is the last line, whole (scripts read it so).
             let hint = if can_bake_empty && matches!(e, Error::EmptyBake { .. }) {
-                "; --allow-empty bakes the empty map on purpose (one tile of a multi-tile UV layout)"
+                "; --tile N bakes another UDIM tile, --allow-empty the empty map on purpose"
             } else {
                 ""
             };
@@ -115,6 +115,7 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         high,
         low,
         max_dist_source: source,
+        tile: args.pair.tile,
         padding: args.padding,
         load_ms,
         output_ms: 0.0,
@@ -155,6 +156,7 @@ fn bake_params(args: &BakeArgs) -> Result<BakeParams, Error> {
     params.use_tree = !args.no_tree;
     params.allow_empty = args.allow_empty;
     params.validate()?;
+    dispbake::udim_corner(args.pair.tile)?;
     let limit = args
         .max_memory
         .map_or_else(dispbake::available_memory, gib_bytes);
@@ -223,6 +225,7 @@ fn compare(args: &CompareArgs) -> Result<bool, Error> {
     let mut params = BakeParams::new(args.size, args.size, args.pair.max_dist.unwrap_or(1.0));
     params.cull_backfaces = args.pair.cull_backfaces;
     params.validate()?;
+    dispbake::udim_corner(args.pair.tile)?;
     // Every backend's map is held till the end: a winner and a depth (12
     // bytes a texel) each beside the first's (the owner map is shared).
     let others = (names.len() as u64 - 1) * 12 * u64::from(args.size).pow(2);
@@ -429,8 +432,9 @@ fn verify(args: &VerifyArgs) -> Result<bool, Error> {
             "verify needs --high, --low and --map, or --cases and --maps".into(),
         ));
     };
+    dispbake::udim_corner(args.tile)?;
     let file = dispbake::MapFile::read(map, channel, mask)?;
-    let pair = Pair::load(high, low)?;
+    let pair = Pair::load(high, low)?.on_tile(args.tile)?;
     let opts = args.options(args.max_dist.unwrap_or_else(|| pair.default_max_dist()));
     let v = Baker::new(pair, TreeKind::Octree).verify_with_progress(&file, &opts, &|line| {
         eprintln!("{line}");

@@ -84,6 +84,8 @@ pub struct Report {
     pub max_dist: f64,
     /// Where `D` came from.
     pub max_dist_source: String,
+    /// The UDIM tile baked (1001: the UV square `[0, 1]`, the default).
+    pub tile: u32,
     /// Map width.
     pub width: u32,
     /// Map height.
@@ -186,6 +188,8 @@ pub struct RunInfo {
     pub low: String,
     /// Where `D` came from.
     pub max_dist_source: String,
+    /// The UDIM tile baked.
+    pub tile: u32,
     /// Rings of padding applied.
     pub padding: u32,
     /// Reading and validating both meshes, ms.
@@ -220,6 +224,7 @@ impl Report {
             backend: bake.backend.label().into(),
             max_dist: params.max_dist,
             max_dist_source: run.max_dist_source,
+            tile: run.tile,
             width: params.width,
             height: params.height,
             cull_backfaces: params.cull_backfaces,

@@ -423,6 +423,83 @@ fn verify_and_compare_refuse_maps_beyond_max_memory() {
     }
 }
 
+/// `--tile 1012` bakes the low square moved one tile right and one up as
+/// the square itself (the same EXR bytes), records the tile, and
+/// `verify --tile` judges that map against the same tile; a number that is
+/// no UDIM tile is refused before anything is written.
+#[test]
+fn a_udim_tile_is_baked_and_verified_as_its_uv_square() {
+    let dir = temp_dir("cli-tile");
+    let w = |name: &str, bytes: &[u8]| {
+        std::fs::write(dir.join(name), bytes).unwrap();
+        dir.join(name).to_str().unwrap().to_string()
+    };
+    let high = w("high.obj", HIGH_OBJ.as_bytes());
+    let low = w("low.obj", LOW_OBJ.as_bytes());
+    let moved = w(
+        "moved.obj",
+        LOW_OBJ
+            .replace(
+                "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1",
+                "vt 1 1\nvt 2 1\nvt 2 2\nvt 1 2",
+            )
+            .as_bytes(),
+    );
+    let out = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    let bake = |low: &str, more: &[&str], to: &str| {
+        let args = [
+            &["bake", "--high", &high, "--low", low, "--size", "32"][..],
+            &["--max-dist", "0.5", "--out", to],
+            more,
+        ];
+        run(&args.concat())
+    };
+    let (code, _, err) = bake(&low, &[], &out("square"));
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = bake(&moved, &["--tile", "1012"], &out("tile"));
+    assert_eq!(code, 0, "{err}");
+    let exr = |d: &str| std::fs::read(dir.join(d).join("displacement.exr")).unwrap();
+    assert_eq!(exr("square"), exr("tile"));
+    let report = std::fs::read_to_string(dir.join("tile").join("report.json")).unwrap();
+    assert!(report.contains("\"tile\": 1012"), "{report}");
+    assert!(report.contains("\"hit\": 1024"), "{report}");
+    // As tile 1001 the moved square owns nothing.
+    let (code, _, err) = bake(&moved, &[], &out("none"));
+    assert!(code == 1 && err.contains("nothing to bake"), "{err}");
+    let map = dir.join("tile").join("displacement.exr");
+    let verify = |tile: &str| {
+        let args = [
+            "verify",
+            "--high",
+            &high,
+            "--low",
+            &moved,
+            "--map",
+            map.to_str().unwrap(),
+        ];
+        let more = ["--max-dist", "0.5", "--tile", tile, "--out", &out("v")];
+        run(&[&args[..], &more].concat())
+    };
+    let (code, text, err) = verify("1012");
+    assert_eq!(code, 0, "{text}{err}");
+    for tile in ["1000", "1101"] {
+        let (code, _, err) = bake(&moved, &["--tile", tile], &out("bad"));
+        assert!(
+            code == 1 && err.contains(&format!("UDIM tile {tile}:")),
+            "{err}"
+        );
+        assert!(
+            !dir.join("bad").exists(),
+            "written before the tile was checked"
+        );
+        let (code, _, err) = verify(tile);
+        assert!(
+            code == 1 && err.contains(&format!("UDIM tile {tile}:")),
+            "{err}"
+        );
+    }
+}
+
 #[test]
 fn every_row_of_the_bad_input_table() {
     let dir = temp_dir("cli-bad-input");

@@ -89,3 +89,44 @@ fn split_in_two_keeps_the_surface() {
     assert!((a - b).abs() < 1e-6 * a, "{a} vs {b}");
     assert_eq!(high.bounds(), split.bounds());
 }
+
+/// The bunny's low mesh moved onto UDIM tile 1024 (three tiles right, two
+/// up) bakes, as that tile, the same bits as where it was, and owns no
+/// texel of tile 1001. Its UVs are first rounded to 2^-16, so that the
+/// move there is exact too.
+#[test]
+fn a_udim_tile_bakes_as_the_uv_square() {
+    let mut pair = bunny_pair();
+    for t in &mut pair.low {
+        for uv in &mut t.uv {
+            *uv = uv.map(|c| (c * 65536.0).round() / 65536.0);
+        }
+    }
+    let p = BakeParams::new(256, 256, pair.default_max_dist());
+    let here = Baker::new(pair.clone(), TreeKind::Octree)
+        .bake(&p)
+        .unwrap()
+        .map;
+    let mut moved = pair;
+    for t in &mut moved.low {
+        for uv in &mut t.uv {
+            *uv = [uv[0] + 3.0, uv[1] + 2.0];
+        }
+    }
+    let err = Baker::new(moved.clone(), TreeKind::Octree)
+        .bake(&p)
+        .unwrap_err();
+    assert!(
+        err.to_string().contains("outside the map's UV square"),
+        "{err}"
+    );
+    let tile = moved.on_tile(1024).unwrap();
+    let there = Baker::new(tile, TreeKind::Octree).bake(&p).unwrap().map;
+    assert!(here.counts().hit > 20_000, "{:?}", here.counts());
+    assert_same_bits(&here, &there, "tile 1024");
+    assert_eq!(dispbake::udim_corner(1024).unwrap(), [3, 2]);
+    for tile in [1000, 1101, 0] {
+        let err = dispbake::udim_corner(tile).unwrap_err().to_string();
+        assert!(err.contains(&format!("UDIM tile {tile}:")), "{err}");
+    }
+}

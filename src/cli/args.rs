@@ -65,6 +65,11 @@ pub(crate) struct PairArgs {
     /// Ignore high triangles facing away from the low triangle.
     #[arg(long)]
     pub(crate) cull_backfaces: bool,
+    /// The UDIM tile to bake, 1001 to 1100: tile 1001 + u + 10 v is the UV
+    /// square from (u, v) to (u + 1, v + 1); the low triangles of other
+    /// tiles fall outside the map.
+    #[arg(long, default_value_t = 1001)]
+    pub(crate) tile: u32,
 }
 
 #[derive(Args)]
@@ -274,6 +279,10 @@ pub(crate) struct VerifyArgs {
     /// floats).
     #[arg(long, required_unless_present = "cases")]
     pub(crate) map: Option<PathBuf>,
+    /// The UDIM tile the map is of, 1001 to 1100 (1001 + u + 10 v: the UV
+    /// square from (u, v) to (u + 1, v + 1)); with --map.
+    #[arg(long, default_value_t = 1001, conflicts_with = "cases")]
+    pub(crate) tile: u32,
     /// Judge every case of a folder `dispbake cases` wrote, with the maps
     /// in --maps (NAME.exr, NAME.png, NAME.tif or NAME/displacement.exr);
     /// each case's files go to OUT/NAME/, every verdict to

@@ -21,6 +21,7 @@ pub(crate) fn progress_bar(low_triangles: u64) -> indicatif::ProgressBar {
 /// The pair (the Sphere sample without files), its names, `D` and where
 /// `D` came from.
 pub(crate) fn load_pair(args: &PairArgs) -> Result<(Pair, String, String, f64, String), Error> {
+    dispbake::udim_corner(args.tile)?;
     let (pair, high, low) = match (&args.high, &args.low) {
         (Some(h), Some(l)) => (
             Pair::load(h, l)?,
@@ -46,5 +47,5 @@ pub(crate) fn load_pair(args: &PairArgs) -> Result<(Pair, String, String, f64, S
             ),
         ),
     };
-    Ok((pair, high, low, d, source))
+    Ok((pair.on_tile(args.tile)?, high, low, d, source))
 }

@@ -440,11 +440,50 @@ impl Pair {
         Pair::new(&high?, &low?)
     }
 
+    /// The pair with the low UVs of UDIM tile `tile` moved onto the map's
+    /// UV square (`u - a`, `v - b` for tile `1001 + a + 10 b`), so that a
+    /// bake makes that tile's map; the other tiles' triangles fall outside
+    /// it (SPEC 1). The move is exact for every UV within the tile (a
+    /// difference of two floats within a factor of two of each other), so
+    /// tile 1002 of a mesh bakes the same bits as the same mesh one tile
+    /// to the left.
+    ///
+    /// # Errors
+    /// As [`udim_corner`].
+    pub fn on_tile(mut self, tile: u32) -> Result<Pair> {
+        let [a, b] = udim_corner(tile)?.map(|c| c as f32);
+        if [a, b] != [0.0, 0.0] {
+            for t in &mut self.low {
+                for uv in &mut t.uv {
+                    *uv = [uv[0] - a, uv[1] - b];
+                }
+            }
+        }
+        Ok(self)
+    }
+
     /// The default `D` (SPEC 1): 2% of the high mesh's bounding-box diagonal.
     #[must_use]
     pub fn default_max_dist(&self) -> f64 {
         DEFAULT_MAX_DIST_FRACTION * self.high.diagonal()
     }
+}
+
+/// UDIM tiles: tile `1001 + a + 10 b` is the UV square `[a, a + 1] x
+/// [b, b + 1]`, for `a` and `b` from 0 to 9.
+pub const UDIM_TILES: std::ops::RangeInclusive<u32> = 1001..=1100;
+
+/// UDIM tile `tile`'s lower corner `[a, b]` in UV.
+///
+/// # Errors
+/// [`Error::InvalidParams`] for a number outside [`UDIM_TILES`].
+pub fn udim_corner(tile: u32) -> Result<[u32; 2]> {
+    if !UDIM_TILES.contains(&tile) {
+        return Err(Error::InvalidParams(format!(
+            "UDIM tile {tile}: tiles are numbered 1001 to 1100 (1001 + u + 10 v for the UV square from (u, v), u and v from 0 to 9)"
+        )));
+    }
+    Ok([(tile - 1001) % 10, (tile - 1001) / 10])
 }
 
 /// The default `D` as a fraction of the high mesh's bounding-box diagonal.
