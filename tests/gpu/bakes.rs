@@ -306,8 +306,13 @@ pub fn bunny_on_the_gpu_within_the_bounds_of_each_mode(g: &Arc<Gpu>) {
     }
 }
 
+/// On the bunny (the paper's 138902 high triangles) onto every eighth of
+/// its low triangles, spread over the map: without the tree that is 29
+/// million pairs, 5 to 12 s a bake on lavapipe (all 1698 took four
+/// minutes for the three bakes).
 pub fn bunny_gpu_with_tree_equals_gpu_without(g: &Arc<Gpu>) {
-    let pair = bunny();
+    let mut pair = bunny();
+    pair.low = pair.low.into_iter().step_by(8).collect();
     let d = pair.default_max_dist();
     let b = baker(g, pair, TreeKind::Octree);
     for (size, mode) in [
