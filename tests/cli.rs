@@ -482,6 +482,20 @@ fn a_udim_tile_is_baked_and_verified_as_its_uv_square() {
     };
     let (code, text, err) = verify("1012");
     assert_eq!(code, 0, "{text}{err}");
+    let compare = ["compare", "--high", &high, "--low", &moved, "--size", "32"];
+    let more = [
+        "--max-dist",
+        "0.5",
+        "--tile",
+        "1012",
+        "--backends",
+        "cpu,ray",
+    ];
+    let (code, text, err) = run(&[&compare[..], &more, &["--out", &out("c")]].concat());
+    assert!(
+        code == 0 && err.contains("1024 hit of 1024 owned"),
+        "{text}{err}"
+    );
     for tile in ["1000", "1101"] {
         let (code, _, err) = bake(&moved, &["--tile", tile], &out("bad"));
         assert!(
