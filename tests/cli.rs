@@ -322,10 +322,35 @@ fn bake_with_quality_then_reconstruct() {
     assert!(!other.exists());
 }
 
-/// Every row of the README's table of bad input: the message, exit status
-/// 1, the earlier outputs intact, and no partial or temporary file left.
 fn stderr_of(args: &[&str]) -> String {
     run(args).2
+}
+
+/// Writes a file into `dir` and gives its path as text.
+fn writer(dir: &Path) -> impl Fn(&str, &[u8]) -> String + '_ {
+    move |name, bytes| {
+        std::fs::write(dir.join(name), bytes).unwrap();
+        dir.join(name).to_str().unwrap().to_string()
+    }
+}
+
+/// [`LOW_OBJ`]'s square with its UVs moved onto the unit square from
+/// `(u, v)`.
+fn square_at(u: u32, v: u32) -> String {
+    let (u1, v1) = (u + 1, v + 1);
+    LOW_OBJ.replace(
+        "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1",
+        &format!("vt {u} {v}\nvt {u1} {v}\nvt {u1} {v1}\nvt {u} {v1}"),
+    )
+}
+
+/// An 8 x 8 grey 16-bit PNG of zeros.
+fn zero_png() -> Vec<u8> {
+    let mut png = std::io::Cursor::new(Vec::new());
+    image::DynamicImage::ImageLuma16(image::ImageBuffer::from_pixel(8, 8, image::Luma([0u16])))
+        .write_to(&mut png, image::ImageFormat::Png)
+        .unwrap();
+    png.into_inner()
 }
 
 /// Where no low triangle owns a texel, `verify` and `compare` fail with the
@@ -334,25 +359,10 @@ fn stderr_of(args: &[&str]) -> String {
 #[test]
 fn only_bake_suggests_baking_an_empty_map() {
     let dir = temp_dir("cli-empty");
-    let w = |name: &str, bytes: &[u8]| {
-        std::fs::write(dir.join(name), bytes).unwrap();
-        dir.join(name).to_str().unwrap().to_string()
-    };
+    let w = writer(&dir);
     let high = w("high.obj", HIGH_OBJ.as_bytes());
-    let elsewhere = w(
-        "elsewhere.obj",
-        LOW_OBJ
-            .replace(
-                "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1",
-                "vt 2 0\nvt 3 0\nvt 3 1\nvt 2 1",
-            )
-            .as_bytes(),
-    );
-    let mut png = std::io::Cursor::new(Vec::new());
-    image::DynamicImage::ImageLuma16(image::ImageBuffer::from_pixel(8, 8, image::Luma([0u16])))
-        .write_to(&mut png, image::ImageFormat::Png)
-        .unwrap();
-    let map = w("map.png", &png.into_inner());
+    let elsewhere = w("elsewhere.obj", square_at(2, 0).as_bytes());
+    let map = w("map.png", &zero_png());
     let out = dir.join("out");
     let out = out.to_str().unwrap();
     let pair = ["--high", &high, "--low", &elsewhere, "--out", out];
@@ -378,19 +388,12 @@ fn only_bake_suggests_baking_an_empty_map() {
 #[test]
 fn verify_and_compare_refuse_maps_beyond_max_memory() {
     let dir = temp_dir("cli-max-memory");
-    let w = |name: &str, bytes: &[u8]| {
-        std::fs::write(dir.join(name), bytes).unwrap();
-        dir.join(name).to_str().unwrap().to_string()
-    };
+    let w = writer(&dir);
     let (high, low) = (
         w("high.obj", HIGH_OBJ.as_bytes()),
         w("low.obj", LOW_OBJ.as_bytes()),
     );
-    let mut png = std::io::Cursor::new(Vec::new());
-    image::DynamicImage::ImageLuma16(image::ImageBuffer::from_pixel(8, 8, image::Luma([0u16])))
-        .write_to(&mut png, image::ImageFormat::Png)
-        .unwrap();
-    let map = w("map.png", &png.into_inner());
+    let map = w("map.png", &zero_png());
     let out = dir.join("out");
     let pair = [
         "--high",
@@ -430,21 +433,10 @@ fn verify_and_compare_refuse_maps_beyond_max_memory() {
 #[test]
 fn a_udim_tile_is_baked_and_verified_as_its_uv_square() {
     let dir = temp_dir("cli-tile");
-    let w = |name: &str, bytes: &[u8]| {
-        std::fs::write(dir.join(name), bytes).unwrap();
-        dir.join(name).to_str().unwrap().to_string()
-    };
+    let w = writer(&dir);
     let high = w("high.obj", HIGH_OBJ.as_bytes());
     let low = w("low.obj", LOW_OBJ.as_bytes());
-    let moved = w(
-        "moved.obj",
-        LOW_OBJ
-            .replace(
-                "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1",
-                "vt 1 1\nvt 2 1\nvt 2 2\nvt 1 2",
-            )
-            .as_bytes(),
-    );
+    let moved = w("moved.obj", square_at(1, 1).as_bytes());
     let out = |name: &str| dir.join(name).to_str().unwrap().to_string();
     let bake = |low: &str, more: &[&str], to: &str| {
         let args = [
@@ -514,13 +506,12 @@ fn a_udim_tile_is_baked_and_verified_as_its_uv_square() {
     }
 }
 
+/// Every row of the README's table of bad input: the message, exit status
+/// 1, the earlier outputs intact, and no partial or temporary file left.
 #[test]
 fn every_row_of_the_bad_input_table() {
     let dir = temp_dir("cli-bad-input");
-    let w = |name: &str, bytes: &[u8]| {
-        std::fs::write(dir.join(name), bytes).unwrap();
-        dir.join(name).to_str().unwrap().to_string()
-    };
+    let w = writer(&dir);
     let low = w("low.obj", LOW_OBJ.as_bytes());
     let high = w("high.obj", HIGH_OBJ.as_bytes());
     let truncated = w("truncated.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\x00\x00");
@@ -561,15 +552,7 @@ fn every_row_of_the_bad_input_table() {
             .replace("f 1/1 3/3 4/4", "f -1/-1 -3/-3 -9/-4")
             .as_bytes(),
     );
-    let elsewhere = w(
-        "elsewhere.obj",
-        LOW_OBJ
-            .replace(
-                "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1",
-                "vt 2 0\nvt 3 0\nvt 3 1\nvt 2 1",
-            )
-            .as_bytes(),
-    );
+    let elsewhere = w("elsewhere.obj", square_at(2, 0).as_bytes());
     let gap = w(
         "gap.obj",
         LOW_OBJ.replace("f 1/1 3/3 4/4", "f 1 3 4").as_bytes(),
