@@ -157,6 +157,13 @@ fn bake_params(args: &BakeArgs) -> Result<BakeParams, Error> {
     params.allow_empty = args.allow_empty;
     params.validate()?;
     dispbake::udim_corner(args.pair.tile)?;
+    if args.quality && args.pair.tile != 1001 {
+        // SPEC 10 moves every low triangle by the one map's values.
+        return Err(Error::InvalidParams(format!(
+            "--quality is measured on tile 1001 only, not {}: SPEC 10 moves every low triangle by one map's values, and a mesh over several tiles has a map a tile",
+            args.pair.tile
+        )));
+    }
     let limit = args
         .max_memory
         .map_or_else(dispbake::available_memory, gib_bytes);

@@ -488,6 +488,11 @@ fn a_udim_tile_is_baked_and_verified_as_its_uv_square() {
         code == 0 && err.contains("1024 hit of 1024 owned"),
         "{text}{err}"
     );
+    let (code, _, err) = bake(&moved, &["--tile", "1012", "--quality"], &out("bad"));
+    assert!(
+        code == 1 && err.contains("--quality is measured on tile 1001 only"),
+        "{err}"
+    );
     for tile in ["1000", "1101"] {
         let (code, _, err) = bake(&moved, &["--tile", tile], &out("bad"));
         assert!(
