@@ -120,8 +120,8 @@ pub(crate) struct BakeArgs {
     /// maps, slower) or none (fastest, largest).
     #[arg(long, value_enum, default_value_t = ExrCompressionName::Rle)]
     pub(crate) exr_compression: ExrCompressionName,
-    /// Bake even when no low triangle owns a texel of the map (one tile of
-    /// a multi-tile UV layout, on purpose); otherwise that is an error.
+    /// Bake even when no low triangle owns a texel of the map (a tile with
+    /// nothing on it, in a script over tiles); otherwise that is an error.
     #[arg(long)]
     pub(crate) allow_empty: bool,
     /// Output folder; created if missing.
