@@ -357,6 +357,7 @@ impl Baker {
                 width: params.width,
                 height: params.height,
                 reasons: skips.describe(),
+                outside_map: skips.outside_map,
             });
         }
         let used_tree = params.use_tree && self.tree.is_some() && backend.uses_tree();

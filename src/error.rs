@@ -55,6 +55,9 @@ pub enum Error {
         height: u32,
         /// Why they own nothing, counted by reason.
         reasons: String,
+        /// How many of them lie wholly outside the map's UV square (on
+        /// other UV tiles).
+        outside_map: usize,
     },
     /// An output file could not be written; nothing half-written is left.
     #[error("cannot write {}: {message}", path.display())]

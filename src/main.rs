@@ -38,10 +38,14 @@ fn main() -> ExitCode {
         Ok(false) => ExitCode::from(2),
         Err(e) => {
             // The error is the last line, whole (scripts read it so).
-            let hint = if can_bake_empty && matches!(e, Error::EmptyBake { .. }) {
-                "; --tile N bakes another UDIM tile, --allow-empty the empty map on purpose"
-            } else {
-                ""
+            let hint = match e {
+                Error::EmptyBake { outside_map, .. } if can_bake_empty && outside_map > 0 => {
+                    "; --tile N bakes another UDIM tile, --allow-empty the empty map on purpose"
+                }
+                Error::EmptyBake { .. } if can_bake_empty => {
+                    "; --allow-empty bakes the empty map on purpose"
+                }
+                _ => "",
             };
             eprintln!("error: {e}{hint}");
             ExitCode::FAILURE

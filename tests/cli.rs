@@ -182,6 +182,12 @@ fn an_unwritable_output_folder_is_an_error() {
         stderr.contains("cannot write") && stderr.contains("file/out"),
         "{stderr}"
     );
+    // `--out` naming the file itself: said so, and the file left as it was.
+    let file = dir.join("file");
+    let (code, _, stderr) = run(&["bake", "--size", "8", "--out", file.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("it is a file, not a folder"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "not a folder");
 }
 
 #[test]
@@ -378,7 +384,26 @@ fn only_bake_suggests_baking_an_empty_map() {
             "{command}: {err}"
         );
         assert_eq!(err.contains("--allow-empty"), hint, "{command}: {err}");
+        assert_eq!(err.contains("--tile N"), hint, "{command}: {err}");
     }
+    // A square too small to cover a texel centre of a 2 x 2 map is on the
+    // map: no other tile is suggested.
+    let tiny = LOW_OBJ.replace(
+        "vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1",
+        "vt 0.1 0.1\nvt 0.2 0.1\nvt 0.2 0.2\nvt 0.1 0.2",
+    );
+    let tiny = w("tiny.obj", tiny.as_bytes());
+    let (code, _, err) = run(&[
+        "bake", "--high", &high, "--low", &tiny, "--size", "2", "--out", out,
+    ]);
+    assert!(
+        code == 1 && err.contains("covering no texel centre"),
+        "{err}"
+    );
+    assert!(
+        err.contains("--allow-empty") && !err.contains("--tile"),
+        "{err}"
+    );
 }
 
 /// `verify` and `compare` refuse, before baking, a size whose maps need

@@ -405,6 +405,12 @@ pub fn folder_names(dir: &Path) -> Vec<String> {
 /// # Errors
 /// [`Error::Output`] naming the folder.
 pub fn prepare_folder(dir: &Path) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(Error::Output {
+            path: dir.into(),
+            message: "it is a file, not a folder: the outputs need a folder of their own".into(),
+        });
+    }
     std::fs::create_dir_all(dir).map_err(|e| Error::Output {
         path: dir.into(),
         message: e.to_string(),
