@@ -306,13 +306,45 @@ pub(super) fn hint(
     // Conventions are judged at the ray profile's tolerance at least: the
     // question is which reading the map was meant in, not its precision.
     let tol = tol.max(1e-3);
-    let d = reference.max_dist;
     let base = share(reference, read, tol);
     // No reading can then agree by the fifth more asked below (a share is
     // at most 1): the readings are not made. Most maps judged are so.
     if base + 0.2 > 1.0 {
         return None;
     }
+    let (s, r) = best_reading(reference, file, reading, tol)?;
+    if s < base + 0.2 || s < 0.5 {
+        return None;
+    }
+    let mut text = format!(
+        "the map reads better another way: read {}, {:.1}% agree (against {:.1}% as read)",
+        options_between(reading, r).join(" "),
+        100.0 * s,
+        100.0 * agree.max(base)
+    );
+    // A range symmetric about 0 is the normalized encoding of another D.
+    if let Some([lo, hi]) = r
+        .range
+        .filter(|[lo, hi]| (lo + hi).abs() <= 1e-3 * (hi - lo).abs())
+    {
+        let other = six_digits(0.5 * (hi - lo).abs());
+        text.push_str(&format!(
+            "; a range of -{other} to {other} is the normalized encoding with D = {other}: was the map baked with --max-dist {other}?"
+        ));
+    }
+    Some(text)
+}
+
+/// Of the readings other than `reading` (every encoding, flip and sign,
+/// and the range fitted with the rows either way), the one that agrees
+/// best within `tol D`, with its share.
+fn best_reading(
+    reference: &TexelMap,
+    file: &MapFile,
+    reading: Reading,
+    tol: f64,
+) -> Option<(f64, Reading)> {
+    let d = reference.max_dist;
     let mut best: Option<(f64, Reading)> = None;
     for encoding in [Encoding::Raw, Encoding::Normalized] {
         for flip_v in [false, true] {
@@ -350,10 +382,12 @@ pub(super) fn hint(
             best = Some((s, r));
         }
     }
-    let (s, r) = best?;
-    if s < base + 0.2 || s < 0.5 {
-        return None;
-    }
+    best
+}
+
+/// The options that turn reading `from` into `to`, as a hint names them
+/// (`with --flip-v`, `without --negate`, `with --range 0 2`).
+fn options_between(from: Reading, to: Reading) -> Vec<String> {
     let flag = |on: bool, option: &str| {
         if on {
             format!("with {option}")
@@ -362,43 +396,27 @@ pub(super) fn hint(
         }
     };
     let mut opts = Vec::new();
-    if r.flip_v != reading.flip_v {
-        opts.push(flag(r.flip_v, "--flip-v"));
+    if to.flip_v != from.flip_v {
+        opts.push(flag(to.flip_v, "--flip-v"));
     }
-    if r.negate != reading.negate {
-        opts.push(flag(r.negate, "--negate"));
+    if to.negate != from.negate {
+        opts.push(flag(to.negate, "--negate"));
     }
-    match (r.range, reading.range) {
+    match (to.range, from.range) {
         (Some([lo, hi]), _) => opts.push(format!("with --range {lo} {hi}")),
         (None, given) => {
             if given.is_some() {
                 opts.push("without --range".into());
             }
-            if r.encoding != reading.encoding || given.is_some() {
-                opts.push(match r.encoding {
+            if to.encoding != from.encoding || given.is_some() {
+                opts.push(match to.encoding {
                     Encoding::Raw => "with --encoding raw".into(),
                     Encoding::Normalized => "with --encoding normalized".into(),
                 });
             }
         }
     }
-    let mut text = format!(
-        "the map reads better another way: read {}, {:.1}% agree (against {:.1}% as read)",
-        opts.join(" "),
-        100.0 * s,
-        100.0 * agree.max(base)
-    );
-    // A range symmetric about 0 is the normalized encoding of another D.
-    if let Some([lo, hi]) = r
-        .range
-        .filter(|[lo, hi]| (lo + hi).abs() <= 1e-3 * (hi - lo).abs())
-    {
-        let other = six_digits(0.5 * (hi - lo).abs());
-        text.push_str(&format!(
-            "; a range of -{other} to {other} is the normalized encoding with D = {other}: was the map baked with --max-dist {other}?"
-        ));
-    }
-    Some(text)
+    opts
 }
 
 /// The range `[lo, hi]` (to six significant digits) that best maps the
