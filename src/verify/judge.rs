@@ -162,47 +162,13 @@ pub(super) fn judge(
     } else {
         agreeing as f64 / compared as f64
     };
-    let mut failures = Vec::new();
-    if compared == 0 {
-        failures.push("nothing to compare: the map has no value where the reference hits".into());
-    } else if agree < min_agree {
-        failures.push(format!(
-            "{:.3}% of the compared texels within {tol} D, fewer than {:.1}%",
-            100.0 * agree,
-            100.0 * min_agree
-        ));
-    }
+    let mut failures: Vec<String> = share_failure(agree, &cov, &b).into_iter().collect();
     failures.extend(island_failures(&mut islands, island_agree));
+    failures.extend(coverage_failures(&cov, &b));
     let failed_islands = islands.iter().filter(|i| !i.within_bounds).count();
-    let lacks = lacking(cov.inside_missing, cov.inside);
-    if 1.0 - lacks < min_agree {
-        failures.push(format!(
-            "the map has no value on {:.3}% of the texels inside UV islands that the reference hits ({} of {}), more than {:.1}%: skipped triangles or islands?",
-            100.0 * lacks,
-            cov.inside_missing,
-            cov.inside,
-            100.0 * (1.0 - min_agree)
-        ));
-    }
-    if cov.only_reference + cov.only_map > 0 && profile != Profile::Ray {
-        let n = cov.both + cov.only_reference + cov.only_map;
-        let hit_share = cov.both as f64 / n as f64;
-        if hit_share < min_agree {
-            failures.push(format!(
-                "the map and the reference have values on {:.3}% of the same texels",
-                100.0 * hit_share
-            ));
-        }
-    }
     // Islands holding most of the disagreement first.
     islands.sort_by_key(|i| std::cmp::Reverse(i.compared - i.agree + i.inside_missing));
-    // The largest, and the 99.9th percentile as the sorted list's
-    // element, found without sorting a million differences.
-    let max = diffs.iter().copied().max_by(f64::total_cmp).unwrap_or(0.0);
-    let p999 = match ((diffs.len() as f64 * 0.999).ceil() as usize).checked_sub(1) {
-        Some(k) if k < diffs.len() => *diffs.select_nth_unstable_by(k, f64::total_cmp).1,
-        _ => 0.0,
-    };
+    let (max, p999) = max_and_p999(&mut diffs);
     Verdict {
         within_bounds: failures.is_empty(),
         width: reference.width,
@@ -229,6 +195,64 @@ pub(super) fn judge(
             .map(|t| reference.displacement(t).map_or(f32::NAN, |d| d as f32))
             .collect(),
     }
+}
+
+/// Where the overall share within the tolerance fails the bounds, or
+/// there was nothing to compare, in words.
+fn share_failure(agree: f64, cov: &Coverage, b: &JudgeBounds) -> Option<String> {
+    if cov.both == 0 {
+        Some("nothing to compare: the map has no value where the reference hits".into())
+    } else if agree < b.min_agree {
+        Some(format!(
+            "{:.3}% of the compared texels within {} D, fewer than {:.1}%",
+            100.0 * agree,
+            b.tol,
+            100.0 * b.min_agree
+        ))
+    } else {
+        None
+    }
+}
+
+/// What fails the bounds in what the map has values on: the texels it
+/// lacks inside islands and, but for the ray profile, those only one of
+/// the two has a value on.
+fn coverage_failures(cov: &Coverage, b: &JudgeBounds) -> Vec<String> {
+    let min_agree = b.min_agree;
+    let mut failures = Vec::new();
+    let lacks = lacking(cov.inside_missing, cov.inside);
+    if 1.0 - lacks < min_agree {
+        failures.push(format!(
+            "the map has no value on {:.3}% of the texels inside UV islands that the reference hits ({} of {}), more than {:.1}%: skipped triangles or islands?",
+            100.0 * lacks,
+            cov.inside_missing,
+            cov.inside,
+            100.0 * (1.0 - min_agree)
+        ));
+    }
+    if cov.only_reference + cov.only_map > 0 && b.profile != Profile::Ray {
+        let n = cov.both + cov.only_reference + cov.only_map;
+        let hit_share = cov.both as f64 / n as f64;
+        if hit_share < min_agree {
+            failures.push(format!(
+                "the map and the reference have values on {:.3}% of the same texels",
+                100.0 * hit_share
+            ));
+        }
+    }
+    failures
+}
+
+/// The largest of the differences, and their 99.9th percentile as the
+/// sorted list's element, found without sorting a million of them; 0
+/// where there are none.
+fn max_and_p999(diffs: &mut [f64]) -> (f64, f64) {
+    let max = diffs.iter().copied().max_by(f64::total_cmp).unwrap_or(0.0);
+    let p999 = match ((diffs.len() as f64 * 0.999).ceil() as usize).checked_sub(1) {
+        Some(k) if k < diffs.len() => *diffs.select_nth_unstable_by(k, f64::total_cmp).1,
+        _ => 0.0,
+    };
+    (max, p999)
 }
 
 /// Whether owned texel `t`'s four neighbours are owned too: a texel whose
