@@ -130,3 +130,29 @@ fn a_udim_tile_bakes_as_the_uv_square() {
         assert!(err.contains(&format!("UDIM tile {tile}:")), "{err}");
     }
 }
+
+/// Every UV within a tile comes onto the map's square exactly: moved back,
+/// it is the UV it was, for random UVs over all of tiles 1002 to 1100.
+#[test]
+fn the_move_onto_a_tile_is_exact() {
+    let mut rng = dispbake::samples::Rng::new(7);
+    let mut bunny = bunny_pair();
+    bunny.low.truncate(64);
+    for tile in 1002..=1100 {
+        let [a, b] = dispbake::udim_corner(tile).unwrap().map(|c| c as f32);
+        let mut pair = bunny.clone();
+        for t in &mut pair.low {
+            for uv in &mut t.uv {
+                let f = |r: u64| (r >> 40) as f32 / (1u64 << 24) as f32;
+                *uv = [a + f(rng.next_u64()), b + f(rng.next_u64())];
+            }
+        }
+        let moved = pair.clone().on_tile(tile).unwrap();
+        for (t, m) in pair.low.iter().zip(&moved.low) {
+            for (uv, q) in t.uv.iter().zip(&m.uv) {
+                assert!((0.0..=1.0).contains(&q[0]) && (0.0..=1.0).contains(&q[1]));
+                assert_eq!([q[0] + a, q[1] + b], *uv, "tile {tile}");
+            }
+        }
+    }
+}
