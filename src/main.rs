@@ -335,7 +335,20 @@ fn compare(args: &CompareArgs) -> Result<bool, Error> {
 }
 
 fn reconstruct(args: &ReconstructArgs) -> Result<(), Error> {
-    let low = dispbake::Mesh::load(&args.low)?.low_triangles()?;
+    if let Some(tile) = args.tile {
+        dispbake::udim_corner(tile)?;
+    }
+    let mut low = dispbake::Mesh::load(&args.low)?.low_triangles()?;
+    if let Some(tile) = args.tile {
+        dispbake::move_to_tile(&mut low, tile)?;
+        // The tile's triangles: those whose UVs' box overlaps its square
+        // (one that only touches it covers none of its texels).
+        low.retain(|t| {
+            let on =
+                |k: usize| t.uv.iter().any(|uv| uv[k] > 0.0) && t.uv.iter().any(|uv| uv[k] < 1.0);
+            on(0) && on(1)
+        });
+    }
     let image = dispbake::DisplacementImage::read_exr(&args.map)?;
     let start = Instant::now();
     let recon = dispbake::reconstruct(&low, &image);

@@ -513,6 +513,30 @@ fn a_udim_tile_is_baked_and_verified_as_its_uv_square() {
         code == 0 && err.contains("1024 hit of 1024 owned"),
         "{text}{err}"
     );
+    // Rebuilt from the tile's map as the square from its own, the square on
+    // tile 1001 of a mesh over both tiles left out.
+    let rebuilt = |low: &str, map: &str, more: &[&str], obj: &str| {
+        let exr = dir.join(map).join("displacement.exr");
+        let args = ["reconstruct", "--low", low, "--map", exr.to_str().unwrap()];
+        let (code, _, err) = run(&[&args[..], &["--out", &out(obj)], more].concat());
+        assert_eq!(code, 0, "{err}");
+        std::fs::read(dir.join(obj)).unwrap()
+    };
+    let square = rebuilt(&low, "square", &[], "square.obj");
+    assert_eq!(
+        square,
+        rebuilt(&moved, "tile", &["--tile", "1012"], "tile.obj")
+    );
+    let both = w(
+        "both.obj",
+        format!("{LOW_OBJ}vt 1 1\nvt 2 1\nvt 2 2\nvt 1 2\nf 1/5 2/6 3/7\nf 1/5 3/7 4/8\n")
+            .as_bytes(),
+    );
+    assert_eq!(
+        square,
+        rebuilt(&both, "tile", &["--tile", "1012"], "both.obj")
+    );
+    assert_ne!(square, rebuilt(&both, "tile", &[], "all.obj"));
     let (code, _, err) = bake(&moved, &["--tile", "1012", "--quality"], &out("bad"));
     assert!(
         code == 1 && err.contains("--quality is measured on tile 1001 only"),

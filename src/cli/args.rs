@@ -250,6 +250,11 @@ pub(crate) struct ReconstructArgs {
     /// the extension .quality.json].
     #[arg(long, requires = "high")]
     pub(crate) json: Option<PathBuf>,
+    /// The map is of UDIM tile N (as bake's --tile): the low UVs are moved
+    /// as bake moves them, and only the low triangles on that tile are
+    /// rebuilt [default: every low triangle, against the one map].
+    #[arg(long, value_name = "N")]
+    pub(crate) tile: Option<u32>,
 }
 
 #[derive(Args)]

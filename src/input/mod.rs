@@ -451,14 +451,7 @@ impl Pair {
     /// # Errors
     /// As [`udim_corner`].
     pub fn on_tile(mut self, tile: u32) -> Result<Pair> {
-        let [a, b] = udim_corner(tile)?.map(|c| c as f32);
-        if [a, b] != [0.0, 0.0] {
-            for t in &mut self.low {
-                for uv in &mut t.uv {
-                    *uv = [uv[0] - a, uv[1] - b];
-                }
-            }
-        }
+        move_to_tile(&mut self.low, tile)?;
         Ok(self)
     }
 
@@ -484,6 +477,23 @@ pub fn udim_corner(tile: u32) -> Result<[u32; 2]> {
         )));
     }
     Ok([(tile - 1001) % 10, (tile - 1001) / 10])
+}
+
+/// Moves low triangles' UVs from UDIM tile `tile` onto the map's UV square,
+/// as [`Pair::on_tile`] does.
+///
+/// # Errors
+/// As [`udim_corner`].
+pub fn move_to_tile(low: &mut [LowTri], tile: u32) -> Result<()> {
+    let [a, b] = udim_corner(tile)?.map(|c| c as f32);
+    if [a, b] != [0.0, 0.0] {
+        for t in low {
+            for uv in &mut t.uv {
+                *uv = [uv[0] - a, uv[1] - b];
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The default `D` as a fraction of the high mesh's bounding-box diagonal.
