@@ -122,11 +122,8 @@ fn bake(args: &BakeArgs) -> Result<(), Error> {
         tile: args.pair.tile,
         padding: args.padding,
         load_ms,
-        output_ms: 0.0,
-        padding_ms: 0.0,
-        encode_ms: 0.0,
-        quality: None,
-        outputs: Vec::new(),
+        // The output's timings, quality and files: `write_bake`'s.
+        ..RunInfo::default()
     };
     let report = write_bake(args, &baker, &mut baked, &params, run)?;
     let c = baked.counts;

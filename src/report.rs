@@ -180,7 +180,7 @@ impl QualityReport {
 
 /// What a run knows about a bake that the bake itself does not: where the
 /// meshes and `D` came from, and the stages around the bake.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct RunInfo {
     /// The high mesh (a path or the name of a built-in sample).
     pub high: String,

@@ -14,6 +14,19 @@ fn options(baker: &Baker, profile: Profile) -> VerifyOptions {
     VerifyOptions::new(profile, baker.pair().default_max_dist())
 }
 
+/// `baker.verify_with_progress`'s verdict, and the progress lines it told.
+fn logged(
+    baker: &Baker,
+    file: &MapFile,
+    opts: &VerifyOptions,
+) -> (dispbake::Result<dispbake::Verdict>, Vec<String>) {
+    let lines = std::cell::RefCell::new(Vec::new());
+    let v = baker.verify_with_progress(file, opts, &|line| {
+        lines.borrow_mut().push(line.to_string())
+    });
+    (v, lines.into_inner())
+}
+
 /// The outputs of a bake with `backend` at `size`, as the command line
 /// writes them.
 fn written(baker: &Baker, backend: Backend, size: u32, dir: &std::path::Path) {
@@ -412,14 +425,10 @@ fn a_map_sampled_on_another_texel_grid_is_named() {
         *v = (hits.iter().sum::<f64>() / hits.len() as f64) as f32;
     }
     let named = |file: &MapFile| {
-        let lines = std::cell::RefCell::new(Vec::new());
-        let log = |line: &str| lines.borrow_mut().push(line.to_string());
-        let v = baker
-            .verify_with_progress(file, &options(&baker, Profile::Ray), &log)
-            .unwrap();
+        let (v, lines) = logged(&baker, file, &options(&baker, Profile::Ray));
+        let v = v.unwrap();
         assert!(!v.within_bounds && v.hint.is_none(), "{:?}", v.failures);
         // The reference's bake, then the grids' bakes, each said first.
-        let lines = lines.into_inner();
         assert!(
             lines.len() == 2
                 && lines[0].starts_with("baking the CPU reference at 128x128")
@@ -434,22 +443,19 @@ fn a_map_sampled_on_another_texel_grid_is_named() {
     // 128 x 128 (about 45 bytes a texel), not the grids' bakes beside
     // them; 100 kB not even the reference.
     let corners = moved(&|[u, v]| [u + 0.5 / n, v - 0.5 / n]);
-    let lines = std::cell::RefCell::new(Vec::new());
-    let log = |line: &str| lines.borrow_mut().push(line.to_string());
     let tight = |bytes: u64| VerifyOptions {
         max_memory: Some(bytes),
         ..options(&baker, Profile::Ray)
     };
-    let v = baker
-        .verify_with_progress(&corners, &tight(800_000), &log)
-        .unwrap();
+    let (v, lines) = logged(&baker, &corners, &tight(800_000));
+    let v = v.unwrap();
     assert!(!v.within_bounds, "{:?}", v.failures);
     assert!(
         !v.failures.join("; ").contains("texel centres"),
         "{:?}",
         v.failures
     );
-    assert_eq!(lines.borrow().len(), 1, "{lines:?}");
+    assert_eq!(lines.len(), 1, "{lines:?}");
     let err = baker
         .verify(&corners, &tight(100_000))
         .unwrap_err()
@@ -459,12 +465,8 @@ fn a_map_sampled_on_another_texel_grid_is_named() {
         "{err}"
     );
     // The good map: within bounds after the reference's bake alone.
-    let lines = std::cell::RefCell::new(Vec::new());
-    let log = |line: &str| lines.borrow_mut().push(line.to_string());
-    let v = baker
-        .verify_with_progress(&good, &options(&baker, Profile::Ray), &log)
-        .unwrap();
-    assert!(v.within_bounds && lines.borrow().len() == 1, "{lines:?}");
+    let (v, lines) = logged(&baker, &good, &options(&baker, Profile::Ray));
+    assert!(v.unwrap().within_bounds && lines.len() == 1, "{lines:?}");
     for (file, at, off) in [
         (
             moved(&|[u, v]| [u + 0.5 / n, v - 0.5 / n]),

@@ -21,7 +21,6 @@ pub(crate) fn progress_bar(low_triangles: u64) -> indicatif::ProgressBar {
 /// The pair (the Sphere sample without files), its names, `D` and where
 /// `D` came from.
 pub(crate) fn load_pair(args: &PairArgs) -> Result<(Pair, String, String, f64, String), Error> {
-    dispbake::udim_corner(args.tile)?;
     let (pair, high, low) = match (&args.high, &args.low) {
         (Some(h), Some(l)) => (
             Pair::load(h, l)?,

@@ -405,7 +405,7 @@ pub fn folder_names(dir: &Path) -> Vec<String> {
 /// # Errors
 /// [`Error::Output`] naming the folder.
 pub fn prepare_folder(dir: &Path) -> Result<()> {
-    if dir.exists() && !dir.is_dir() {
+    if std::fs::metadata(dir).is_ok_and(|m| !m.is_dir()) {
         return Err(Error::Output {
             path: dir.into(),
             message: "it is a file, not a folder: the outputs need a folder of their own".into(),

@@ -3,7 +3,7 @@
 //! overlapping UVs, each named only where it agrees far better than the
 //! map as read.
 
-use super::{displacements, share, share_by, within, Encoding, MapFile, Reading};
+use super::{displacements, within, Encoding, MapFile, Reading};
 use crate::bake::{BakeParams, Baker};
 use crate::map::TexelMap;
 
@@ -38,6 +38,28 @@ pub(super) fn where_uvs_overlap(
             100.0 * agree as f64 / compared.max(1) as f64
         )
     })
+}
+
+/// The share of texels where the reference hits and the map has a value
+/// that agree within `tol` (a fraction of `D`).
+fn share(reference: &TexelMap, read: &[f32], tol: f64) -> f64 {
+    share_by(|t| reference.displacement(t), read, reference.max_dist, tol)
+}
+
+/// [`share`] against the reference's displacement `at(t)` of each texel.
+fn share_by(at: impl Fn(usize) -> Option<f64>, read: &[f32], d: f64, tol: f64) -> f64 {
+    let (mut n, mut ok) = (0u64, 0u64);
+    for (t, &m) in read.iter().enumerate() {
+        if let (Some(r), false) = (at(t), m.is_nan()) {
+            n += 1;
+            ok += u64::from(within(r, m, d, tol));
+        }
+    }
+    if n == 0 {
+        0.0
+    } else {
+        ok as f64 / n as f64
+    }
 }
 
 /// A texel grid a baker may sample on instead of SPEC 1's centres: texel

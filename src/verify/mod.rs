@@ -10,7 +10,6 @@ use serde::Serialize;
 
 use crate::bake::{BakeParams, Baker};
 use crate::error::{Error, Result};
-use crate::map::TexelMap;
 
 mod diagnose;
 mod file;
@@ -340,28 +339,6 @@ fn displacements(file: &MapFile, reading: Reading, d: f64) -> Vec<f32> {
         }
     }
     out
-}
-
-/// The share of texels where the reference hits and the map has a value
-/// that agree within `tol` (a fraction of `D`).
-fn share(reference: &TexelMap, read: &[f32], tol: f64) -> f64 {
-    share_by(|t| reference.displacement(t), read, reference.max_dist, tol)
-}
-
-/// [`share`] against the reference's displacement `at(t)` of each texel.
-fn share_by(at: impl Fn(usize) -> Option<f64>, read: &[f32], d: f64, tol: f64) -> f64 {
-    let (mut n, mut ok) = (0u64, 0u64);
-    for (t, &m) in read.iter().enumerate() {
-        if let (Some(r), false) = (at(t), m.is_nan()) {
-            n += 1;
-            ok += u64::from(within(r, m, d, tol));
-        }
-    }
-    if n == 0 {
-        0.0
-    } else {
-        ok as f64 / n as f64
-    }
 }
 
 /// Whether the map's value agrees with the reference: the same `f32` bits
