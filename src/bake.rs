@@ -8,7 +8,7 @@ use std::time::Instant;
 use crate::backend::{self, Backend, GpuReport, Job, RayReport};
 use crate::cull::{Tree, TreeKind};
 use crate::error::{Error, Result};
-use crate::input::{LowTri, Pair};
+use crate::input::{HighMesh, LowTri, Pair};
 use crate::limits::{BYTES_PER_TEXEL, MAX_SIZE};
 use crate::map::{TexelCounts, TexelMap};
 use crate::setup::{LowSetup, LowSkips};
@@ -443,6 +443,23 @@ impl Baker {
             high: &self.pair.high,
             setup: &setup,
             tree: self.tree.as_ref().filter(|_| params.use_tree),
+            max_dist: params.max_dist,
+            cull_backfaces: params.cull_backfaces,
+            progress: &|_| {},
+        };
+        backend::cpu::bake(&job, None).0
+    }
+
+    /// The CPU bake of `part` alone (some of the pair's high triangles,
+    /// with their input indices) onto the same low mesh: the texels those
+    /// triangles reach, for a verdict's diagnosis.
+    pub(crate) fn bake_part(&self, params: &BakeParams, part: &HighMesh) -> TexelMap {
+        let setup = self.low_setup(params.width, params.height);
+        let tree = Tree::build(part, self.kind);
+        let job = Job {
+            high: part,
+            setup: &setup,
+            tree: tree.as_ref().filter(|_| params.use_tree),
             max_dist: params.max_dist,
             cull_backfaces: params.cull_backfaces,
             progress: &|_| {},

@@ -309,22 +309,28 @@ impl HighMesh {
                 ),
             ));
         }
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for c in tris.iter().flatten() {
-            for k in 0..3 {
-                lo[k] = lo[k].min(c[k]);
-                hi[k] = hi[k].max(c[k]);
-            }
-        }
         let skipped = high.triangles.len() - tris.len();
         Ok(HighMesh {
+            bounds: corner_bounds(&tris),
             tris,
             ids,
             input_triangles: high.triangles.len(),
             skipped_degenerate: skipped,
-            bounds: (lo, hi),
         })
+    }
+
+    /// The triangles `keep` (indices into `tris`, ascending) alone, with
+    /// their input indices: a mesh to bake for where they reach.
+    #[must_use]
+    pub fn part(&self, keep: &[usize]) -> HighMesh {
+        let tris: Vec<[[f32; 3]; 3]> = keep.iter().map(|&k| self.tris[k]).collect();
+        HighMesh {
+            bounds: corner_bounds(&tris),
+            tris,
+            ids: keep.iter().map(|&k| self.ids[k]).collect(),
+            input_triangles: self.input_triangles,
+            skipped_degenerate: self.skipped_degenerate,
+        }
     }
 
     /// The largest magnitude of any coordinate: what the culling planes'
@@ -373,6 +379,19 @@ impl Mesh {
             })
             .collect())
     }
+}
+
+/// The bounding box of triangles' corners.
+fn corner_bounds(tris: &[[[f32; 3]; 3]]) -> ([f32; 3], [f32; 3]) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for c in tris.iter().flatten() {
+        for k in 0..3 {
+            lo[k] = lo[k].min(c[k]);
+            hi[k] = hi[k].max(c[k]);
+        }
+    }
+    (lo, hi)
 }
 
 /// One low-poly triangle: corners and their UVs.

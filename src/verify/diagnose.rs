@@ -7,6 +7,60 @@ use super::{displacements, within, Encoding, MapFile, Reading};
 use crate::bake::{BakeParams, Baker};
 use crate::map::TexelMap;
 
+/// The compared texels (those the verdict compares) split by a flag:
+/// those beyond the tolerance, how many of them are flagged, how many
+/// flagged texels were compared, and how many of the others agree.
+struct Split {
+    beyond: u64,
+    beyond_flagged: u64,
+    flagged: u64,
+    others: u64,
+    others_agree: u64,
+}
+
+impl Split {
+    fn new(reference: &TexelMap, read: &[f32], tol: f64, flag: impl Fn(usize) -> bool) -> Split {
+        let d = reference.max_dist;
+        let mut s = Split {
+            beyond: 0,
+            beyond_flagged: 0,
+            flagged: 0,
+            others: 0,
+            others_agree: 0,
+        };
+        for (t, &m) in read.iter().enumerate() {
+            let (Some(r), false) = (reference.displacement(t), m.is_nan()) else {
+                continue;
+            };
+            let (ok, f) = (within(r, m, d, tol), flag(t));
+            s.flagged += u64::from(f);
+            s.beyond += u64::from(!ok);
+            s.beyond_flagged += u64::from(!ok && f);
+            s.others += u64::from(!f);
+            s.others_agree += u64::from(!f && ok);
+        }
+        s
+    }
+
+    /// Whether half or more of the texels beyond the tolerance are flagged.
+    fn explains(&self) -> bool {
+        self.beyond_flagged > 0 && 2 * self.beyond_flagged >= self.beyond
+    }
+
+    /// The sentence's end: the share of the others that agrees.
+    fn without(&self) -> String {
+        if self.others == 0 {
+            "every compared texel lies there".to_string()
+        } else {
+            format!(
+                "without them, {:.3}% of the other {} agree",
+                100.0 * self.others_agree as f64 / self.others as f64,
+                self.others
+            )
+        }
+    }
+}
+
 /// Where most of the compared texels beyond the tolerance lie where low
 /// triangles overlap in UV: SPEC 4's owner (the lowest index) against
 /// another baker's choice (often the last drawn), which is a convention
@@ -18,26 +72,73 @@ pub(super) fn where_uvs_overlap(
     read: &[f32],
     tol: f64,
 ) -> Option<String> {
-    let d = reference.max_dist;
-    let (mut beyond, mut beyond_there, mut there, mut compared, mut agree) = (0u64, 0, 0, 0, 0);
-    for (t, (&m, &o)) in read.iter().zip(overlapped).enumerate() {
-        // The texels `share` and the verdict compare.
-        let (Some(r), false) = (reference.displacement(t), m.is_nan()) else {
-            continue;
-        };
-        let ok = within(r, m, d, tol);
-        there += u64::from(o);
-        beyond += u64::from(!ok);
-        beyond_there += u64::from(!ok && o);
-        compared += u64::from(!o);
-        agree += u64::from(!o && ok);
-    }
-    (beyond_there > 0 && 2 * beyond_there >= beyond).then(|| {
+    let s = Split::new(reference, read, tol, |t| overlapped[t]);
+    s.explains().then(|| {
         format!(
-            "{beyond_there} of the {beyond} compared texels beyond the tolerance lie where two or more low triangles cover the texel's centre (overlapping UVs; {there} such texels compared): SPEC 4 gives each to the lowest-indexed of them, and a baker that gives it to another differs there; without them, {:.3}% of the other {compared} agree",
-            100.0 * agree as f64 / compared.max(1) as f64
+            "{} of the {} compared texels beyond the tolerance lie where two or more low triangles cover the texel's centre (overlapping UVs; {} such texels compared): SPEC 4 gives each to the lowest-indexed of them, and a baker that gives it to another differs there; {}",
+            s.beyond_flagged, s.beyond, s.flagged, s.without()
         )
     })
+}
+
+/// The largest magnitude of a triangle's coordinates: a 32-bit float holds
+/// such a coordinate, and what is computed from it, to about that times
+/// `f32::EPSILON`.
+fn magnitude(c: &[[f32; 3]; 3]) -> f64 {
+    c.iter()
+        .flatten()
+        .map(|v| f64::from(v.abs()))
+        .fold(0.0, f64::max)
+}
+
+impl Baker {
+    /// Where most of the compared texels beyond the tolerance lie under
+    /// high triangles with corners so far from the origin that 32-bit
+    /// floats step there by more than the tolerance: a baker that computes
+    /// in them (most ray casters do) cannot place its hits there within
+    /// it, where the reference computes in 64 bits. A texel is under such
+    /// a triangle where the triangle covers its centre within the depth
+    /// range, the winner or not (rounding can make it one): what a bake of
+    /// those triangles alone reaches, made where half of `memory` holds
+    /// it. Says how many, and the share that agrees without them; the
+    /// verdict stands.
+    pub(super) fn where_floats_fall_short(
+        &self,
+        params: &BakeParams,
+        reference: &TexelMap,
+        read: &[f32],
+        tol: f64,
+        memory: u64,
+        log: &dyn Fn(&str),
+    ) -> Option<String> {
+        let step = tol * reference.max_dist;
+        let high = &self.pair().high;
+        let far: Vec<usize> = (0..high.tris.len())
+            .filter(|&k| magnitude(&high.tris[k]) * f64::from(f32::EPSILON) > step)
+            .collect();
+        if step <= 0.0 || far.is_empty() {
+            return None;
+        }
+        let from = step / f64::from(f32::EPSILON);
+        let reached = if far.len() == high.tris.len() {
+            reference.winner.clone()
+        } else {
+            params.check_memory(memory / 2).ok()?;
+            log(&format!("the values are out of bounds, and {} high triangles have corners {from:.1e} or more from the origin: baking them alone, to say where 32-bit floats fall short", far.len()));
+            self.bake_part(params, &high.part(&far)).winner
+        };
+        let s = Split::new(reference, read, tol, |t| reached[t] != crate::NONE);
+        let most = far
+            .iter()
+            .map(|&k| magnitude(&high.tris[k]))
+            .fold(0.0, f64::max);
+        s.explains().then(|| {
+            format!(
+                "{} of the {} compared texels beyond the tolerance lie under high triangles with corners {from:.1e} or more from the origin (up to {most:.1e}; {} such texels compared), where 32-bit floats step by more than the tolerance ({tol} D): a baker computing in them cannot place its hits there within it, where SPEC's reference computes in 64 bits; {}",
+                s.beyond_flagged, s.beyond, s.flagged, s.without()
+            )
+        })
+    }
 }
 
 /// The share of texels where the reference hits and the map has a value
@@ -613,6 +714,100 @@ mod tests {
             "{:?}",
             v.failures
         );
+    }
+
+    /// A high triangle with corners a million units away lies over half
+    /// of the map: where a map differs under it, the verdict says 32-bit
+    /// floats fall short there, with the share that agrees without those
+    /// texels; where a map differs as much elsewhere, it does not, and
+    /// nor under a triangle whose corners 32-bit floats hold closely
+    /// enough (a thousand units away).
+    #[test]
+    fn disagreement_under_far_triangles_is_named() {
+        let (size, d) = (96, 0.2);
+        let with_triangle = |reach: f32| {
+            let (mut high, low) = crate::samples::heightfield_pair(3, 12);
+            let far = [[0.5, -reach, 0.0], [0.5, reach, 0.0], [-reach, 0.0, 0.0]];
+            let n = high.positions.len() as u32;
+            high.positions.extend(far);
+            high.triangles.push([n, n + 1, n + 2]);
+            let alone = crate::Mesh {
+                positions: far.to_vec(),
+                triangles: vec![[0, 1, 2]],
+                ..crate::Mesh::default()
+            };
+            let under = Baker::new(
+                crate::Pair::new(&alone, &low).unwrap(),
+                crate::TreeKind::Octree,
+            )
+            .bake(&BakeParams::new(size, size, d))
+            .unwrap()
+            .map
+            .winner;
+            let pair = crate::Pair::new(&high, &low).unwrap();
+            (Baker::new(pair, crate::TreeKind::Octree), under)
+        };
+        let named = |reach: f32, differ_under: bool| {
+            let (baker, under) = with_triangle(reach);
+            let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+            let mut values: Vec<f32> = (0..reference.winner.len())
+                .map(|t| reference.displacement(t).map_or(f32::NAN, |v| v as f32))
+                .collect();
+            let texels: Vec<usize> = (0..values.len())
+                .filter(|&t| !values[t].is_nan() && (under[t] != crate::NONE) == differ_under)
+                .collect();
+            assert!(texels.len() > 1000, "{}", texels.len());
+            for &t in &texels[..1000] {
+                values[t] += (0.5 * d) as f32;
+            }
+            let v = baker
+                .verify(&square_map(size, values), &ray_options(d))
+                .unwrap();
+            assert!(!v.within_bounds);
+            v.failures.into_iter().find(|f| f.contains("32-bit floats"))
+        };
+        let said = named(1e6, true).expect("the far triangle named");
+        assert!(
+            said.starts_with("1000 of the 1000 compared texels beyond the tolerance lie under high triangles with corners 1.7e3 or more from the origin (up to 1.0e6;")
+                && said.contains("without them, 100.000%"),
+            "{said}"
+        );
+        assert_eq!(named(1e6, false), None);
+        assert_eq!(named(1e3, true), None);
+        // The whole pair far from the origin: every texel lies under far
+        // triangles (found without another bake).
+        let (mut high, mut low) = crate::samples::heightfield_pair(3, 12);
+        for p in high.positions.iter_mut().chain(low.positions.iter_mut()) {
+            p[0] += 3e4;
+        }
+        let baker = Baker::new(
+            crate::Pair::new(&high, &low).unwrap(),
+            crate::TreeKind::Octree,
+        );
+        let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+        let values = (0..reference.winner.len())
+            .map(|t| {
+                reference
+                    .displacement(t)
+                    .map_or(f32::NAN, |v| (v + 0.5 * d) as f32)
+            })
+            .collect();
+        let logged = std::cell::Cell::new(0);
+        let v = baker
+            .verify_with_progress(&square_map(size, values), &ray_options(d), &|_| {
+                logged.set(logged.get() + 1);
+            })
+            .unwrap();
+        let said = v.failures.iter().find(|f| f.contains("32-bit floats"));
+        assert!(
+            said.is_some_and(|f| f.ends_with("every compared texel lies there")),
+            "{:?}",
+            v.failures
+        );
+        // The reference's bake alone: a range fits (the hint), so no grid
+        // is baked, and the part is not either.
+        assert_eq!(logged.get(), 1);
+        assert!(v.hint.is_some());
     }
 
     /// A raw map at half scale fits the range 0 to 2 (in world units), and

@@ -256,7 +256,9 @@ pub struct Verdict {
     /// Another reading that agrees far better, if one does, naming the
     /// options: the usual first mistake is a convention.
     pub hint: Option<String>,
-    /// What fails, in words.
+    /// What fails, in words, and then why where a diagnosis can say: the
+    /// file's rounding, another reading (the hint), grid or projection,
+    /// overlapping UVs, high triangles beyond 32-bit floats.
     pub failures: Vec<String>,
     /// Per texel, as RGB: grey within, magenta beyond, blue only the
     /// reference, cyan only the map, black not judged.
@@ -365,8 +367,9 @@ impl Baker {
     }
 
     /// [`Baker::verify`], telling `log` a line before each stage that can
-    /// take seconds: the reference's bake, and the bakes on other texel
-    /// grids that a map out of bounds may get (see [`Verdict::failures`]).
+    /// take seconds: the reference's bake, and the bakes that a map out of
+    /// bounds may get, on other texel grids or of the high triangles
+    /// beyond 32-bit floats alone (see [`Verdict::failures`]).
     ///
     /// # Errors
     /// As [`Baker::verify`].
@@ -429,10 +432,11 @@ impl Baker {
         v.hint = hint(&reference, file, (reading, &v.read), tol, v.agree);
         if let Some(h) = &v.hint {
             v.failures.push(h.clone());
-        } else if v.values_out() && opts.profile != Profile::Exact {
+        }
+        // What is left of the budget, the reference and verdict held.
+        let memory = crate::available_memory().min(limit.saturating_sub(held));
+        if v.hint.is_none() && v.values_out() && opts.profile != Profile::Exact {
             // (The exact profile asks for bits, not for a convention.)
-            // What is left of the budget, the reference and verdict held.
-            let memory = crate::available_memory().min(limit.saturating_sub(held));
             let grid = self.another_grid(&params, &reference, &v.read, tol, memory, log);
             v.failures
                 .extend(grid.or_else(|| another_projection(&reference, &v.read, tol)));
@@ -441,6 +445,9 @@ impl Baker {
             let overlapped = self.low_setup(file.width, file.height).overlapped();
             v.failures
                 .extend(where_uvs_overlap(&reference, &overlapped, &v.read, tol));
+            v.failures.extend(
+                self.where_floats_fall_short(&params, &reference, &v.read, tol, memory, log),
+            );
         }
         Ok(v)
     }
