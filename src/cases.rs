@@ -45,7 +45,7 @@ pub struct CaseEntry {
 }
 
 const KINDS: [&str; 5] = [
-    "overlapping, sliver, zero-area, out-of-range and far UVs over a soup of triangles on and near the low edges",
+    "overlapping, sliver, zero-area, out-of-range and far UVs over a soup of triangles on and near the low edges, some with corners up to 1e9 units away (where a baker in 32-bit floats cannot be within 1e-3 D; the verdict says so)",
     "the same layouts over a jittered heightfield (a surface)",
     "a UV island mirrored in u beside its original, over a heightfield",
     "two layers of surface under the layout, both within D (the nearer must win)",
