@@ -1062,3 +1062,30 @@ fn verify_cases_writes_each_cases_files_and_a_summary() {
     // Its verdict of the run before is gone, not left to be read as this one's.
     assert!(files_in(&out.join("case-002")).is_empty());
 }
+
+/// `verify --srgb` reads Blender's map saved through its sRGB display
+/// transform: without it the verdict is out of bounds (exit 2) and names
+/// the option, with it within bounds (exit 0).
+#[test]
+fn verify_decodes_srgb_when_asked() {
+    let dir = temp_dir("cli-srgb");
+    let data = meshes_dir();
+    let path = |f: &str| data.join(f).to_str().unwrap().to_string();
+    let (high, low, map) = (
+        path("stanford-bunny.obj"),
+        path("bunny_low.obj"),
+        path("blender-bunny-256-srgb.png"),
+    );
+    let out = dir.join("v").to_str().unwrap().to_string();
+    let args = ["verify", "--high", &high, "--low", &low, "--map", &map];
+    let more = ["--channel", "R", "--mask-channel", "A", "--out", &out];
+    let (code, text, err) = run(&[&args[..], &more].concat());
+    assert_eq!(code, 2, "{text}{err}");
+    assert!(
+        format!("{text}{err}").contains("read with --srgb, 99.8% agree"),
+        "{text}{err}"
+    );
+    let (code, text, err) = run(&[&args[..], &more, &["--srgb"]].concat());
+    assert_eq!(code, 0, "{text}{err}");
+    assert!(text.contains("within bounds"), "{text}");
+}

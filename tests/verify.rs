@@ -548,6 +548,42 @@ fn blenders_16_bit_tiff_is_judged_as_its_exr() {
     assert!(v.hint.expect("a hint").contains("normalized"));
 }
 
+/// Blender's bake saved as a 16-bit PNG through its sRGB display transform
+/// (the map saved as colour, a common mistake): out of bounds as read,
+/// with a hint to decode it, and within bounds so decoded, on the same
+/// texels as the EXR's verdict; the EXR decoded so is out of bounds.
+#[test]
+fn blenders_srgb_png_is_named_and_read_decoded() {
+    let baker = bunny_baker();
+    let exr = baker
+        .verify(&blender_map(), &options(&baker, Profile::Ray))
+        .unwrap();
+    let path = meshes_dir().join("blender-bunny-256-srgb.png");
+    let png = MapFile::read(&path, Some("R"), Some("A")).unwrap();
+    let v = baker.verify(&png, &options(&baker, Profile::Ray)).unwrap();
+    assert!(!v.within_bounds && v.agree < 0.01, "{}", v.agree);
+    let hint = v.hint.expect("a hint");
+    assert!(
+        hint.starts_with("the map reads better another way: read with --srgb, 99.8% agree"),
+        "{hint}"
+    );
+    let mut o = options(&baker, Profile::Ray);
+    o.srgb = true;
+    let v = baker.verify(&png, &o).unwrap();
+    assert!(v.within_bounds, "{:?}", v.failures);
+    assert_eq!(v.compared, exr.compared);
+    assert!(
+        (v.agree - exr.agree).abs() < 1e-3,
+        "{} vs {}",
+        v.agree,
+        exr.agree
+    );
+    let tiff = MapFile::read(&meshes_dir().join("blender-bunny-256.tif"), None, Some("A")).unwrap();
+    let v = baker.verify(&tiff, &o).unwrap();
+    assert!(!v.within_bounds);
+    assert!(v.hint.expect("a hint").contains("without --srgb"));
+}
+
 #[test]
 fn blenders_bake_passes_the_ray_profile_and_mistakes_with_it_fail() {
     let baker = bunny_baker();

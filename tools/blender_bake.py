@@ -3,7 +3,7 @@ ray-casting baker to check `dispbake verify` against.
 
     blender -b --factory-startup -P tools/blender_bake.py -- \
         --high HIGH.obj --low LOW.obj --size 256 [--max-dist D] --out map.exr
-        [--format exr|tiff16] [--smooth]
+        [--format exr|tiff16|png16] [--srgb] [--smooth]
 
 Three bakes onto the low mesh (flat shaded, axes as in the files):
 selected-to-active POSITION with cage extrusion D and max ray distance 2D
@@ -13,7 +13,11 @@ displacement is (hit - p) . N. The EXR has channels R = G = B = the
 displacement in world units, and A = 1 where the ray hit (0 elsewhere): read
 it with `dispbake verify --channel R --mask-channel A`. With `--format
 tiff16`, a 16-bit RGBA TIFF of the same channels, R = G = B the
-displacement as a fraction of [-D, D] (`(d + D) / 2D`).
+displacement as a fraction of [-D, D] (`(d + D) / 2D`); with `--format
+png16`, a 16-bit RGBA PNG of the same. With `--srgb`, those fractions go out
+through Blender's sRGB display transform (the Standard view), as a map does
+that is saved with colour management left on: read it with `dispbake verify
+--srgb`.
 """
 import argparse
 import sys
@@ -28,7 +32,9 @@ ap.add_argument("--low", required=True)
 ap.add_argument("--size", type=int, default=256)
 ap.add_argument("--max-dist", type=float, default=None)
 ap.add_argument("--out", required=True)
-ap.add_argument("--format", choices=["exr", "tiff16"], default="exr")
+ap.add_argument("--format", choices=["exr", "tiff16", "png16"], default="exr")
+# The mistake of saving a map as colour: the sRGB transfer on the way out.
+ap.add_argument("--srgb", action="store_true")
 # Most bakers' default: rays along the low mesh's interpolated normals, not
 # SPEC 5's flat face normal (another map; see the README).
 ap.add_argument("--smooth", action="store_true")
@@ -98,7 +104,9 @@ ok = covered & np.isfinite(d) & (np.abs(d) <= D * (1 + 1e-6))
 d = np.where(ok, d, 0.0).astype(np.float32)
 out = np.stack([d, d, d, ok.astype(np.float32)], axis=1).reshape(-1)
 result = bpy.data.images.new("displacement", n, n, float_buffer=True, alpha=True)
-result.colorspace_settings.name = "Non-Color"
+# A colour image (not Non-Color data) where --srgb: the display transform
+# applies to it on the way out.
+result.colorspace_settings.name = "Linear" if a.srgb else "Non-Color"
 result.pixels.foreach_set(out)
 settings = scene.render.image_settings
 settings.color_mode = "RGBA"
@@ -108,13 +116,17 @@ if a.format == "exr":
     settings.exr_codec = "ZIP"
 else:
     # 16-bit fractions of [-D, D], as a PNG16 of the project's; no view or
-    # display transform on the way out.
+    # display transform on the way out, but with --srgb the sRGB one.
     out[0::4] = out[1::4] = out[2::4] = (out[0::4] + D) / (2 * D)
     result.pixels.foreach_set(out)
     scene.view_settings.view_transform = "Standard"
-    scene.display_settings.display_device = "None"
-    settings.file_format = "TIFF"
+    scene.display_settings.display_device = "sRGB" if a.srgb else "None"
     settings.color_depth = "16"
-    settings.tiff_codec = "DEFLATE"
+    if a.format == "tiff16":
+        settings.file_format = "TIFF"
+        settings.tiff_codec = "DEFLATE"
+    else:
+        settings.file_format = "PNG"
+        settings.compression = 100
 result.save_render(a.out, scene=scene)
 print(f"blender_bake: {n}x{n}, D = {D}, {int(ok.sum())} texels hit -> {a.out}")

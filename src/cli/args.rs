@@ -327,6 +327,11 @@ pub(crate) struct VerifyArgs {
     /// The map's positive direction is inward.
     #[arg(long)]
     pub(crate) negate: bool,
+    /// The file's values went out through the sRGB transfer function, as
+    /// those of a map saved as a colour image (colour management left
+    /// on) do: decode them to linear first.
+    #[arg(long)]
+    pub(crate) srgb: bool,
     /// The map was baked ignoring back faces.
     #[arg(long)]
     pub(crate) cull_backfaces: bool,
@@ -380,6 +385,7 @@ impl VerifyArgs {
             range: self.range.as_deref().map(|r| [r[0], r[1]]),
             flip_v: self.flip_v,
             negate: self.negate,
+            srgb: self.srgb,
             cull_backfaces: self.cull_backfaces,
             max_memory: self.max_memory.map(gib_bytes),
         }

@@ -459,8 +459,9 @@ pub(super) fn hint(
 }
 
 /// Of the readings other than `reading` (every encoding, flip and sign,
-/// and the range fitted with the rows either way), the one that agrees
-/// best within `tol D`, with its share.
+/// and the range fitted with the rows either way; each also decoded from
+/// sRGB where the file holds fractions, as an image saved as colour
+/// does), the one that agrees best within `tol D`, with its share.
 fn best_reading(
     reference: &TexelMap,
     file: &MapFile,
@@ -469,40 +470,51 @@ fn best_reading(
 ) -> Option<(f64, Reading)> {
     let d = reference.max_dist;
     let mut best: Option<(f64, Reading)> = None;
-    for encoding in [Encoding::Raw, Encoding::Normalized] {
-        for flip_v in [false, true] {
-            for negate in [false, true] {
-                let r = Reading {
-                    encoding,
-                    range: None,
-                    flip_v,
-                    negate,
-                };
-                if r == reading {
-                    continue;
-                }
-                let s = share(reference, &displacements(file, r, d), tol);
-                if best.is_none_or(|(b, _)| s > b) {
-                    best = Some((s, r));
+    let transfers: &[bool] = if file.holds_fractions() || reading.srgb {
+        &[false, true]
+    } else {
+        &[false]
+    };
+    for &srgb in transfers {
+        for encoding in [Encoding::Raw, Encoding::Normalized] {
+            for flip_v in [false, true] {
+                for negate in [false, true] {
+                    let r = Reading {
+                        encoding,
+                        range: None,
+                        flip_v,
+                        negate,
+                        srgb,
+                    };
+                    if r == reading {
+                        continue;
+                    }
+                    let s = share(reference, &displacements(file, r, d), tol);
+                    if best.is_none_or(|(b, _)| s > b) {
+                        best = Some((s, r));
+                    }
                 }
             }
         }
     }
-    for flip_v in [false, true] {
-        let Some(range) = fitted_range(reference, file, flip_v, tol) else {
-            continue;
-        };
-        let r = Reading {
-            encoding: reading.encoding,
-            range: Some(range),
-            flip_v,
-            negate: false,
-        };
-        let s = share(reference, &displacements(file, r, d), tol);
-        // Only where the conventions above fall short: a fit always
-        // agrees a little better than the reading it approximates.
-        if best.is_none_or(|(b, _)| s > b + 0.01) {
-            best = Some((s, r));
+    for &srgb in transfers {
+        for flip_v in [false, true] {
+            let Some(range) = fitted_range(reference, file, (flip_v, srgb), tol) else {
+                continue;
+            };
+            let r = Reading {
+                encoding: reading.encoding,
+                range: Some(range),
+                flip_v,
+                negate: false,
+                srgb,
+            };
+            let s = share(reference, &displacements(file, r, d), tol);
+            // Only where the conventions above fall short: a fit always
+            // agrees a little better than the reading it approximates.
+            if best.is_none_or(|(b, _)| s > b + 0.01) {
+                best = Some((s, r));
+            }
         }
     }
     best
@@ -525,6 +537,9 @@ fn options_between(from: Reading, to: Reading) -> Vec<String> {
     if to.negate != from.negate {
         opts.push(flag(to.negate, "--negate"));
     }
+    if to.srgb != from.srgb {
+        opts.push(flag(to.srgb, "--srgb"));
+    }
     match (to.range, from.range) {
         (Some([lo, hi]), _) => opts.push(format!("with --range {lo} {hi}")),
         (None, given) => {
@@ -544,15 +559,21 @@ fn options_between(from: Reading, to: Reading) -> Vec<String> {
 
 /// The range `[lo, hi]` (to six significant digits) that best maps the
 /// file's values onto the reference's displacements, rows flipped where
-/// `flip_v`: a least-squares line, fitted twice more on the texels within
+/// `flip_v` and values decoded from sRGB where `srgb`: a least-squares line, fitted twice more on the texels within
 /// `20 tol D` of the last (silhouettes and creases pull a plain fit off).
 /// `None` where fewer than 16 texels or a single value are there.
-fn fitted_range(reference: &TexelMap, file: &MapFile, flip_v: bool, tol: f64) -> Option<[f64; 2]> {
+fn fitted_range(
+    reference: &TexelMap,
+    file: &MapFile,
+    (flip_v, srgb): (bool, bool),
+    tol: f64,
+) -> Option<[f64; 2]> {
     let raw = Reading {
         encoding: Encoding::Raw,
         range: None,
         flip_v,
         negate: false,
+        srgb,
     };
     let values = displacements(file, raw, reference.max_dist);
     // Each texel with a value in both, as (value, reference); not kept in

@@ -63,6 +63,13 @@ impl Samples {
             (None, Encoding::Raw) => (1.0, d),
             (None, Encoding::Normalized) => (2.0 * d, 1.0),
         };
+        // A step between stored values, decoded from sRGB, grows by the
+        // curve's slope: at most its steepest.
+        let scale = if reading.srgb {
+            scale * super::SRGB_STEEPEST
+        } else {
+            scale
+        };
         match self {
             Samples::F32 | Samples::U32 => 0.0,
             // Half of f16's spacing of 2^-10 of the value's binade.

@@ -86,6 +86,10 @@ pub struct VerifyOptions {
     pub flip_v: bool,
     /// The map's positive direction is inward.
     pub negate: bool,
+    /// The file's values went out through the sRGB transfer function (a
+    /// map saved as a colour image): decoded to linear before anything
+    /// else.
+    pub srgb: bool,
     /// The map was baked ignoring back faces.
     pub cull_backfaces: bool,
     /// The most bytes the reference's bake and the verdict may take
@@ -109,6 +113,7 @@ impl VerifyOptions {
             range: None,
             flip_v: false,
             negate: false,
+            srgb: false,
             cull_backfaces: false,
             max_memory: None,
         }
@@ -127,6 +132,8 @@ pub struct Reading {
     pub flip_v: bool,
     /// Sign flipped.
     pub negate: bool,
+    /// Values decoded from the sRGB transfer function first.
+    pub srgb: bool,
 }
 
 impl Reading {
@@ -143,6 +150,9 @@ impl Reading {
         }
         if self.negate {
             parts.push("negated (--negate)".into());
+        }
+        if self.srgb {
+            parts.push("decoded from sRGB (--srgb)".into());
         }
         parts.join(", ")
     }
@@ -328,7 +338,10 @@ fn displacements(file: &MapFile, reading: Reading, d: f64) -> Vec<f32> {
             if file.mask.as_ref().is_some_and(|m| !m[t]) {
                 continue;
             }
-            let v = file.values[t] as f64;
+            let mut v = file.values[t] as f64;
+            if reading.srgb {
+                v = srgb_to_linear(v);
+            }
             let mut disp = match (reading.range, reading.encoding) {
                 (Some([lo, hi]), _) => lo + v * (hi - lo),
                 (None, Encoding::Raw) => v,
@@ -342,6 +355,22 @@ fn displacements(file: &MapFile, reading: Reading, d: f64) -> Vec<f32> {
     }
     out
 }
+
+/// The sRGB transfer function undone (IEC 61966-2-1's decoding), odd
+/// about 0 for the values outside `[0, 1]` that a float file may hold.
+fn srgb_to_linear(v: f64) -> f64 {
+    let a = v.abs();
+    let linear = if a <= 0.04045 {
+        a / 12.92
+    } else {
+        ((a + 0.055) / 1.055).powf(2.4)
+    };
+    linear.copysign(v)
+}
+
+/// The steepest slope of [`srgb_to_linear`] on `[0, 1]` (at 1): how much
+/// a step between stored values can grow when decoded.
+const SRGB_STEEPEST: f64 = 2.4 / 1.055;
 
 /// Whether the map's value agrees with the reference: the same `f32` bits
 /// at tolerance 0 (the exact profile), else within `tol D`.
@@ -410,6 +439,7 @@ impl Baker {
             range: opts.range,
             flip_v: opts.flip_v,
             negate: opts.negate,
+            srgb: opts.srgb,
         };
         let read = displacements(file, reading, opts.max_dist);
         let bounds = JudgeBounds {
@@ -458,12 +488,26 @@ mod tests {
     use super::*;
 
     #[test]
+    fn srgb_is_decoded_as_iec_61966_2_1() {
+        assert_eq!(srgb_to_linear(0.0), 0.0);
+        assert!((srgb_to_linear(1.0) - 1.0).abs() < 1e-15);
+        assert!((srgb_to_linear(0.5) - 0.214_041_140_482_232_55).abs() < 1e-12);
+        assert_eq!(srgb_to_linear(0.04), 0.04 / 12.92);
+        assert_eq!(srgb_to_linear(-0.5), -srgb_to_linear(0.5));
+        // Steepest at 1, as the rounding bound takes it.
+        let slope = |v: f64| (srgb_to_linear(v) - srgb_to_linear(v - 1e-7)) / 1e-7;
+        assert!((slope(1.0) - SRGB_STEEPEST).abs() < 1e-5, "{}", slope(1.0));
+        assert!((0..100).all(|k| slope(0.01 * f64::from(k) + 1e-6) < SRGB_STEEPEST));
+    }
+
+    #[test]
     fn a_reading_is_described_by_its_options() {
         let mut r = Reading {
             encoding: Encoding::Raw,
             range: None,
             flip_v: false,
             negate: false,
+            srgb: false,
         };
         assert_eq!(r.describe(), "world units (--encoding raw)");
         (r.encoding, r.flip_v, r.negate) = (Encoding::Normalized, true, true);
@@ -471,6 +515,8 @@ mod tests {
             r.describe(),
             "[0, 1] as [-D, D] (--encoding normalized), the first row at v = 0 (--flip-v), negated (--negate)"
         );
+        r.srgb = true;
+        assert!(r.describe().ends_with(", decoded from sRGB (--srgb)"));
         r.range = Some([-0.5, 2.0]);
         assert!(r
             .describe()
