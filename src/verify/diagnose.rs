@@ -112,11 +112,16 @@ impl Baker {
         log: &dyn Fn(&str),
     ) -> Option<String> {
         let step = tol * reference.max_dist;
+        // (The exact profile asks for bits; a verdict out on coverage alone
+        // has no texel to explain.)
+        if step <= 0.0 || Split::new(reference, read, tol, |_| false).beyond == 0 {
+            return None;
+        }
         let high = &self.pair().high;
         let far: Vec<usize> = (0..high.tris.len())
             .filter(|&k| magnitude(&high.tris[k]) * f64::from(f32::EPSILON) > step)
             .collect();
-        if step <= 0.0 || far.is_empty() {
+        if far.is_empty() {
             return None;
         }
         let from = step / f64::from(f32::EPSILON);
