@@ -522,6 +522,19 @@ fn a_map_sampled_on_another_texel_grid_is_named() {
     );
 }
 
+/// Within bounds on the same texels as `exr`'s verdict, with the same
+/// share within a thousandth.
+fn assert_judged_as(v: &dispbake::Verdict, exr: &dispbake::Verdict) {
+    assert!(v.within_bounds, "{:?}", v.failures);
+    assert_eq!(v.compared, exr.compared);
+    assert!(
+        (v.agree - exr.agree).abs() < 1e-3,
+        "{} vs {}",
+        v.agree,
+        exr.agree
+    );
+}
+
 #[test]
 fn blenders_16_bit_tiff_is_judged_as_its_exr() {
     let baker = bunny_baker();
@@ -532,14 +545,7 @@ fn blenders_16_bit_tiff_is_judged_as_its_exr() {
     let tiff = MapFile::read(&path, None, Some("A")).unwrap();
     assert!(tiff.holds_fractions() && (tiff.width, tiff.height) == (256, 256));
     let v = baker.verify(&tiff, &options(&baker, Profile::Ray)).unwrap();
-    assert!(v.within_bounds, "{:?}", v.failures);
-    assert_eq!(v.compared, exr.compared);
-    assert!(
-        (v.agree - exr.agree).abs() < 1e-3,
-        "{} vs {}",
-        v.agree,
-        exr.agree
-    );
+    assert_judged_as(&v, &exr);
     // Its fractions read as world units: out of bounds, and hinted.
     let mut o = options(&baker, Profile::Ray);
     o.encoding = Some(Encoding::Raw);
@@ -569,15 +575,7 @@ fn blenders_srgb_png_is_named_and_read_decoded() {
     );
     let mut o = options(&baker, Profile::Ray);
     o.srgb = true;
-    let v = baker.verify(&png, &o).unwrap();
-    assert!(v.within_bounds, "{:?}", v.failures);
-    assert_eq!(v.compared, exr.compared);
-    assert!(
-        (v.agree - exr.agree).abs() < 1e-3,
-        "{} vs {}",
-        v.agree,
-        exr.agree
-    );
+    assert_judged_as(&baker.verify(&png, &o).unwrap(), &exr);
     let tiff = MapFile::read(&meshes_dir().join("blender-bunny-256.tif"), None, Some("A")).unwrap();
     let v = baker.verify(&tiff, &o).unwrap();
     assert!(!v.within_bounds);
