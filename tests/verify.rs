@@ -1203,3 +1203,156 @@ fn tiffs_are_read_as_floats_in_world_units_or_integer_fractions() {
     let e = MapFile::read(&cut, None, None).unwrap_err().to_string();
     assert!(e.contains("cut.tif") && e.contains("TIFF"), "{e}");
 }
+
+/// How a property case's map is made from the reference: a convention
+/// other bakers use, rows flipped and sign negated or not.
+#[derive(Clone, Copy, Debug)]
+enum Made {
+    /// World units, as `f32`.
+    Raw,
+    /// `[0, 1]` for `[-D, D]`, 16-bit fractions.
+    Normalized,
+    /// The same, through the sRGB transfer function.
+    Srgb,
+    /// Fractions of a range of the baker's own.
+    Range([f64; 2]),
+}
+
+/// The sRGB transfer function (IEC 61966-2-1's encoding).
+fn srgb_encode(v: f64) -> f64 {
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// The map `made` from `reference`, rows flipped where `flip`, the sign
+/// negated where `negate`; NaN (no value) where the reference misses.
+fn made_map(reference: &dispbake::TexelMap, made: Made, flip: bool, negate: bool) -> MapFile {
+    let (w, h) = (reference.width as usize, reference.height as usize);
+    let d = reference.max_dist;
+    let mut values = vec![f32::NAN; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let Some(mut disp) = reference.displacement(y * w + x) else {
+                continue;
+            };
+            if negate {
+                disp = -disp;
+            }
+            let fraction = |f: f64| (f.clamp(0.0, 1.0) * 65535.0).round() / 65535.0;
+            let v = match made {
+                Made::Raw => disp,
+                Made::Normalized => fraction((disp + d) / (2.0 * d)),
+                Made::Srgb => fraction(srgb_encode((disp + d) / (2.0 * d))),
+                Made::Range([lo, hi]) => fraction((disp - lo) / (hi - lo)),
+            };
+            let row = if flip { h - 1 - y } else { y };
+            values[row * w + x] = v as f32;
+        }
+    }
+    MapFile {
+        width: reference.width,
+        height: reference.height,
+        values,
+        mask: None,
+        samples: match made {
+            Made::Raw => dispbake::Samples::F32,
+            _ => dispbake::Samples::Fraction(16),
+        },
+    }
+}
+
+/// The options that read `file` in `reading`.
+fn reading_options(d: f64, reading: &dispbake::Reading) -> VerifyOptions {
+    VerifyOptions {
+        encoding: Some(reading.encoding),
+        range: reading.range,
+        flip_v: reading.flip_v,
+        negate: reading.negate,
+        srgb: reading.srgb,
+        ..VerifyOptions::new(Profile::Ray, d)
+    }
+}
+
+/// One property case: the map made by a convention, judged as its file
+/// says. Read as made, it passes; a hint's words match the verdict of the
+/// reading it names, and a range it names is the one made; a map that
+/// agrees on less than four texels in five as read gets a hint, and the
+/// reading it names passes.
+fn hinted_reading_case(seed: u64, size: u32, made: Made, flip: bool, negate: bool) {
+    let (high, low) = dispbake::samples::heightfield_pair(seed, 10);
+    let baker = Baker::new(dispbake::Pair::new(&high, &low).unwrap(), TreeKind::Octree);
+    let d = 0.2;
+    let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+    if reference.counts().hit < 64 {
+        return;
+    }
+    let file = made_map(&reference, made, flip, negate);
+    let truth = dispbake::Reading {
+        encoding: match made {
+            Made::Raw => Encoding::Raw,
+            _ => Encoding::Normalized,
+        },
+        range: match made {
+            Made::Range(r) => Some(r),
+            _ => None,
+        },
+        flip_v: flip,
+        negate,
+        srgb: matches!(made, Made::Srgb),
+    };
+    let right = baker.verify(&file, &reading_options(d, &truth)).unwrap();
+    assert!(
+        right.within_bounds,
+        "{made:?} as made: {:?}",
+        right.failures
+    );
+    let v = baker
+        .verify(&file, &VerifyOptions::new(Profile::Ray, d))
+        .unwrap();
+    match (&v.hint, &v.hint_reading) {
+        (Some(text), Some(r)) => {
+            let named = baker.verify(&file, &reading_options(d, r)).unwrap();
+            let said = format!(", {:.1}% agree (against", 100.0 * named.agree);
+            assert!(text.contains(&said), "{text} against {}", named.agree);
+            if v.agree < 0.8 {
+                assert!(named.within_bounds, "{text}: {:?}", named.failures);
+            }
+            // A range named is the one made, in round numbers (negated,
+            // where the sign went into it).
+            if let (Made::Range([lo, hi]), Some(range)) = (made, r.range) {
+                assert!(range == [lo, hi] || range == [-lo, -hi], "{text}");
+            }
+        }
+        (None, None) => assert!(
+            v.within_bounds || v.agree >= 0.8,
+            "{made:?} flip {flip} negate {negate}: no hint at {}: {:?}",
+            v.agree,
+            v.failures
+        ),
+        _ => panic!("a hint without its reading, or the reverse"),
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+    #[test]
+    fn a_hint_names_a_reading_that_agrees_as_it_says(
+        seed in proptest::prelude::any::<u64>(),
+        size in 24u32..64,
+        kind in 0usize..5,
+        flip in proptest::prelude::any::<bool>(),
+        negate in proptest::prelude::any::<bool>(),
+    ) {
+        let made = match kind {
+            0 => Made::Raw,
+            1 => Made::Normalized,
+            2 => Made::Srgb,
+            3 => Made::Range([-0.25, 0.45]),
+            _ => Made::Range([0.3, -0.3]),
+        };
+        hinted_reading_case(seed, size, made, flip, negate);
+    }
+}

@@ -423,14 +423,15 @@ pub(super) fn another_projection(reference: &TexelMap, read: &[f32], tol: f64) -
 }
 
 /// Another reading of the file that agrees far better than `reading`.
-/// `read` is the map as `reading` gives it (already computed).
+/// `read` is the map as `reading` gives it (already computed). The hint in
+/// words, and the reading.
 pub(super) fn hint(
     reference: &TexelMap,
     file: &MapFile,
     (reading, read): (Reading, &[f32]),
     tol: f64,
     agree: f64,
-) -> Option<String> {
+) -> Option<(String, Reading)> {
     // Conventions are judged at the ray profile's tolerance at least: the
     // question is which reading the map was meant in, not its precision.
     let tol = tol.max(1e-3);
@@ -460,7 +461,7 @@ pub(super) fn hint(
             "; a range of -{other} to {other} is the normalized encoding with D = {other}: was the map baked with --max-dist {other}?"
         ));
     }
-    Some(text)
+    Some((text, r))
 }
 
 /// Of the readings other than `reading` (every encoding, flip and sign,
@@ -518,7 +519,7 @@ fn best_reading(
             // Only where the conventions above fall short: a fit always
             // agrees a little better than the reading it approximates.
             if best.is_none_or(|(b, _)| s > b + 0.01) {
-                best = Some((s, r));
+                best = Some(round_range(reference, file, (s, r), tol));
             }
         }
     }
@@ -622,6 +623,43 @@ fn fitted_range(
     let step = (1e-6 * lo.abs().max(hi.abs())).min(0.1 * tol * reference.max_dist);
     let (lo, hi) = (to_step(lo, step), to_step(hi, step));
     (lo.is_finite() && hi.is_finite() && lo != hi).then_some([lo, hi])
+}
+
+/// A fitted reading `r` (agreeing on share `s`) with its range's ends at
+/// the fewest significant digits (of the larger end, up to six) that
+/// agree on as large a share, and at a tenth of the tolerance too (so
+/// that the rounding does not move the displacements much within it),
+/// with that share: a fit to 16-bit values of `[0.3, -0.3]` lands on
+/// `0.2999994 -0.2999993`, and reads `0.3 -0.3`.
+fn round_range(
+    reference: &TexelMap,
+    file: &MapFile,
+    (s, r): (f64, Reading),
+    tol: f64,
+) -> (f64, Reading) {
+    let Some([lo, hi]) = r.range else {
+        return (s, r);
+    };
+    let d = reference.max_dist;
+    let tight = share(reference, &displacements(file, r, d), 0.1 * tol);
+    let top = lo.abs().max(hi.abs());
+    for digits in 1..=6 {
+        let step = 10f64.powi(top.log10().floor() as i32 + 1 - digits);
+        let range = [to_step(lo, step), to_step(hi, step)];
+        if range[0] == range[1] {
+            continue;
+        }
+        let c = Reading {
+            range: Some(range),
+            ..r
+        };
+        let read = displacements(file, c, d);
+        let cs = share(reference, &read, tol);
+        if cs >= s && share(reference, &read, 0.1 * tol) >= tight {
+            return (cs, c);
+        }
+    }
+    (s, r)
 }
 
 /// `x` rounded to a multiple of the power of ten at or below `step`, as a

@@ -188,6 +188,7 @@ pub(super) fn judge(
         islands,
         failed_islands,
         hint: None,
+        hint_reading: None,
         failures,
         picture,
         read,

@@ -266,6 +266,9 @@ pub struct Verdict {
     /// Another reading that agrees far better, if one does, naming the
     /// options: the usual first mistake is a convention.
     pub hint: Option<String>,
+    /// The reading the hint names, for a script to apply (its options are
+    /// [`VerifyOptions`]' `encoding`, `range`, `flip_v`, `negate`, `srgb`).
+    pub hint_reading: Option<Reading>,
     /// What fails, in words, and then why where a diagnosis can say: the
     /// file's rounding, another reading (the hint), grid or projection,
     /// overlapping UVs, high triangles beyond 32-bit floats.
@@ -459,9 +462,9 @@ impl Baker {
                 (rounding / opts.max_dist * 1.1).max(tol)
             ));
         }
-        v.hint = hint(&reference, file, (reading, &v.read), tol, v.agree);
-        if let Some(h) = &v.hint {
-            v.failures.push(h.clone());
+        if let Some((text, r)) = hint(&reference, file, (reading, &v.read), tol, v.agree) {
+            v.failures.push(text.clone());
+            (v.hint, v.hint_reading) = (Some(text), Some(r));
         }
         // What is left of the budget, the reference and verdict held.
         let memory = crate::available_memory().min(limit.saturating_sub(held));
