@@ -422,6 +422,35 @@ pub(super) fn another_projection(reference: &TexelMap, read: &[f32], tol: f64) -
     })
 }
 
+/// Where half or more of the compared texels beyond the tolerance hold
+/// values beyond `±D` (by more than the tolerance), which SPEC 5 cannot
+/// give: no surface farther than `D` along the normal is looked for, so
+/// the map was baked with a larger distance (its rays found outer
+/// surfaces the reference's did not), or is scaled otherwise. Names the
+/// largest value as the distance to try.
+pub(super) fn beyond_max_dist(reference: &TexelMap, read: &[f32], tol: f64) -> Option<String> {
+    let d = reference.max_dist;
+    let limit = (1.0 + tol) * d;
+    let outside = |m: f32| f64::from(m).abs() > limit;
+    let s = Split::new(reference, read, tol, |t| outside(read[t]));
+    let (mut all, mut largest) = (0u64, 0.0f64);
+    for &m in read.iter().filter(|m| !m.is_nan()) {
+        if outside(m) {
+            all += 1;
+            largest = largest.max(f64::from(m).abs());
+        }
+    }
+    s.explains().then(|| {
+        format!(
+            "{} of the {} compared texels beyond the tolerance hold values outside [-D, D] ({all} of the map's texels in all, the largest {:.3} D): SPEC 5 looks for no surface farther than D = {d} along the normal, so the map was baked with a larger distance (--max-dist {} or more?) or is scaled otherwise",
+            s.beyond_flagged,
+            s.beyond,
+            largest / d,
+            six_digits(largest)
+        )
+    })
+}
+
 /// Another reading of the file that agrees far better than `reading`.
 /// `read` is the map as `reading` gives it (already computed). The hint in
 /// words, and the reading.
@@ -872,6 +901,57 @@ mod tests {
         // is baked, and the part is not either.
         assert_eq!(logged.get(), 1);
         assert!(v.hint.is_some());
+    }
+
+    /// A second surface 2.5 D out over the first: a map baked with 4 D
+    /// finds it, SPEC 5 with D does not, and the verdict names the larger
+    /// distance; a map as wrong but within [-D, D] is not put down to it.
+    #[test]
+    fn a_map_baked_farther_out_is_named() {
+        let mut rng = crate::samples::Rng::new(7);
+        let mut high = crate::samples::heightfield(&mut rng, 10, 0.0);
+        let outer = crate::samples::heightfield(&mut rng, 10, 0.5);
+        let base = high.positions.len() as u32;
+        high.positions.extend(&outer.positions);
+        high.triangles
+            .extend(outer.triangles.iter().map(|t| t.map(|i| i + base)));
+        let (_, low) = crate::samples::heightfield_pair(3, 2);
+        let baker = Baker::new(
+            crate::Pair::new(&high, &low).unwrap(),
+            crate::TreeKind::Octree,
+        );
+        let (size, d) = (64, 0.2);
+        let as_map = |m: &TexelMap| {
+            let values = (0..m.winner.len())
+                .map(|t| m.displacement(t).map_or(f32::NAN, |v| v as f32))
+                .collect();
+            square_map(size, values)
+        };
+        let far = baker
+            .bake(&BakeParams::new(size, size, 4.0 * d))
+            .unwrap()
+            .map;
+        let v = baker.verify(&as_map(&far), &ray_options(d)).unwrap();
+        assert!(!v.within_bounds);
+        let said = v.failures.iter().find(|f| f.contains("outside [-D, D]"));
+        assert!(
+            said.is_some_and(
+                |f| f.contains("so the map was baked with a larger distance (--max-dist 0.")
+            ),
+            "{:?}",
+            v.failures
+        );
+        let mut wrong = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+        for z in wrong.depth.iter_mut().step_by(3) {
+            *z = 1.0 - *z;
+        }
+        let v = baker.verify(&as_map(&wrong), &ray_options(d)).unwrap();
+        assert!(!v.within_bounds);
+        assert!(
+            !v.failures.iter().any(|f| f.contains("outside [-D, D]")),
+            "{:?}",
+            v.failures
+        );
     }
 
     /// A raw map at half scale fits the range 0 to 2 (in world units), and

@@ -15,7 +15,7 @@ mod diagnose;
 mod file;
 mod judge;
 
-use diagnose::{another_projection, hint, where_uvs_overlap};
+use diagnose::{another_projection, beyond_max_dist, hint, where_uvs_overlap};
 pub use file::{MapFile, Samples};
 use judge::{judge, JudgeBounds};
 
@@ -470,9 +470,11 @@ impl Baker {
         let memory = crate::available_memory().min(limit.saturating_sub(held));
         if v.hint.is_none() && v.values_out() && opts.profile != Profile::Exact {
             // (The exact profile asks for bits, not for a convention.)
-            let grid = self.another_grid(&params, &reference, &v.read, tol, memory, log);
-            v.failures
-                .extend(grid.or_else(|| another_projection(&reference, &v.read, tol)));
+            // A map baked with a larger distance needs no other grid.
+            let why = beyond_max_dist(&reference, &v.read, tol)
+                .or_else(|| self.another_grid(&params, &reference, &v.read, tol, memory, log))
+                .or_else(|| another_projection(&reference, &v.read, tol));
+            v.failures.extend(why);
         }
         if !v.within_bounds {
             let overlapped = self.low_setup(file.width, file.height).overlapped();
