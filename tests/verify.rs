@@ -428,11 +428,13 @@ fn a_map_sampled_on_another_texel_grid_is_named() {
         let (v, lines) = logged(&baker, file, &options(&baker, Profile::Ray));
         let v = v.unwrap();
         assert!(!v.within_bounds && v.hint.is_none(), "{:?}", v.failures);
-        // The reference's bake, then the grids' bakes, each said first.
+        // The reference's bake, the one with back faces culled, then the
+        // grids' bakes, each said first.
         assert!(
-            lines.len() == 2
+            lines.len() == 3
                 && lines[0].starts_with("baking the CPU reference at 128x128")
-                && lines[1].contains("baking the reference on other texel grids"),
+                && lines[1].contains("baking the reference with --cull-backfaces")
+                && lines[2].contains("baking the reference on other texel grids"),
             "{lines:?}"
         );
         v.failures

@@ -345,9 +345,7 @@ impl Baker {
                 Some((s, g))
             })
             .max_by(|a, b| a.0.total_cmp(&b.0))?;
-        // Far better: at least half, and a quarter of the texels out at
-        // the centres out at most, a hundredth more in.
-        if best < 0.5 || 4.0 * (1.0 - best) > 1.0 - base || best < base + 0.01 {
+        if !far_better(best, base) {
             return None;
         }
         let how = match grid.sub {
@@ -361,6 +359,55 @@ impl Baker {
             100.0 * base,
             grid.cause()
         ))
+    }
+}
+
+/// Whether a share agrees far better than the map's as judged (`base`):
+/// at least half, and a quarter of the texels out at most of those out
+/// as judged, a hundredth more in.
+fn far_better(best: f64, base: f64) -> bool {
+    best >= 0.5 && 4.0 * (1.0 - best) <= 1.0 - base && best >= base + 0.01
+}
+
+impl Baker {
+    /// Where the map agrees far better with the reference baked with back
+    /// faces treated the other way (culled where they were not, or kept
+    /// where they were): its baker's choice, which the file cannot show.
+    /// One bake, where half of `memory` holds it; tells `log` first.
+    pub(super) fn other_faces(
+        &self,
+        params: &BakeParams,
+        reference: &TexelMap,
+        read: &[f32],
+        tol: f64,
+        memory: u64,
+        log: &dyn Fn(&str),
+    ) -> Option<String> {
+        let tol = tol.max(1e-3);
+        let mut p = params.clone();
+        p.cull_backfaces = !params.cull_backfaces;
+        p.check_memory(memory / 2).ok()?;
+        let (with, how) = if p.cull_backfaces {
+            (
+                "with --cull-backfaces",
+                "ignores high triangles facing away from the low one",
+            )
+        } else {
+            (
+                "without --cull-backfaces",
+                "keeps high triangles facing away from the low one",
+            )
+        };
+        log(&format!("the values are out of bounds and no other reading fits them: baking the reference {with}, to say why"));
+        let other = self.bake(&p).ok()?.map;
+        let (best, base) = (share(&other, read, tol), share(reference, read, tol));
+        far_better(best, base).then(|| {
+            format!(
+                "the map agrees far better with the reference baked {with}: {:.1}% within {tol} D against {:.1}%; its baker {how}",
+                100.0 * best,
+                100.0 * base
+            )
+        })
     }
 }
 
@@ -952,6 +999,60 @@ mod tests {
             "{:?}",
             v.failures
         );
+    }
+
+    /// An outer layer wound inward over the surface: with back faces
+    /// culled the surface wins, else the layer. A map baked one way and
+    /// judged the other is out of bounds, and the verdict names the
+    /// option; judged as baked, it passes.
+    #[test]
+    fn a_map_baked_with_back_faces_treated_otherwise_is_named() {
+        let mut rng = crate::samples::Rng::new(11);
+        let mut high = crate::samples::heightfield(&mut rng, 10, 0.0);
+        let outer = crate::samples::heightfield(&mut rng, 10, 0.12);
+        let base = high.positions.len() as u32;
+        high.positions.extend(&outer.positions);
+        high.triangles.extend(
+            outer
+                .triangles
+                .iter()
+                .map(|&[a, b, c]| [a + base, c + base, b + base]),
+        );
+        let (_, low) = crate::samples::heightfield_pair(3, 2);
+        let baker = Baker::new(
+            crate::Pair::new(&high, &low).unwrap(),
+            crate::TreeKind::Octree,
+        );
+        let (size, d) = (64, 0.3);
+        let baked = |cull: bool| {
+            let mut p = BakeParams::new(size, size, d);
+            p.cull_backfaces = cull;
+            let m = baker.bake(&p).unwrap().map;
+            let values = (0..m.winner.len())
+                .map(|t| m.displacement(t).map_or(f32::NAN, |v| v as f32))
+                .collect();
+            square_map(size, values)
+        };
+        let judged = |map: &MapFile, cull: bool| {
+            let opts = VerifyOptions {
+                cull_backfaces: cull,
+                ..ray_options(d)
+            };
+            baker.verify(map, &opts).unwrap()
+        };
+        for cull in [false, true] {
+            let map = baked(cull);
+            assert!(judged(&map, cull).within_bounds);
+            let v = judged(&map, !cull);
+            assert!(!v.within_bounds);
+            let with = if cull { "with" } else { "without" };
+            let said = format!("the map agrees far better with the reference baked {with} --cull-backfaces: 100.0% within 0.001 D");
+            assert!(
+                v.failures.iter().any(|f| f.starts_with(&said)),
+                "{:?}",
+                v.failures
+            );
+        }
     }
 
     /// A raw map at half scale fits the range 0 to 2 (in world units), and

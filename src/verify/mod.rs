@@ -472,6 +472,7 @@ impl Baker {
             // (The exact profile asks for bits, not for a convention.)
             // A map baked with a larger distance needs no other grid.
             let why = beyond_max_dist(&reference, &v.read, tol)
+                .or_else(|| self.other_faces(&params, &reference, &v.read, tol, memory, log))
                 .or_else(|| self.another_grid(&params, &reference, &v.read, tol, memory, log))
                 .or_else(|| another_projection(&reference, &v.read, tol));
             v.failures.extend(why);
