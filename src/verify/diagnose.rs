@@ -3,7 +3,9 @@
 //! overlapping UVs, each named only where it agrees far better than the
 //! map as read.
 
-use super::{displacements, within, Encoding, MapFile, Reading};
+use rayon::prelude::*;
+
+use super::{displacement_at, displacements, within, Encoding, MapFile, Reading};
 use crate::bake::{BakeParams, Baker};
 use crate::map::TexelMap;
 
@@ -161,6 +163,32 @@ fn share_by(at: impl Fn(usize) -> Option<f64>, read: &[f32], d: f64, tol: f64) -
             ok += u64::from(within(r, m, d, tol));
         }
     }
+    if n == 0 {
+        0.0
+    } else {
+        ok as f64 / n as f64
+    }
+}
+
+/// [`share`] of the file read as `reading`, made a row at a time in
+/// parallel without the map read so in memory: what the hint's many
+/// readings of a large map are judged by.
+fn reading_share(reference: &TexelMap, file: &MapFile, reading: Reading, tol: f64) -> f64 {
+    let (w, d) = (file.width as usize, reference.max_dist);
+    let (n, ok) = (0..file.height as usize)
+        .into_par_iter()
+        .map(|y| {
+            let (mut n, mut ok) = (0u64, 0u64);
+            for x in 0..w {
+                let m = displacement_at(file, reading, d, [x, y]);
+                if let (Some(r), false) = (reference.displacement(y * w + x), m.is_nan()) {
+                    n += 1;
+                    ok += u64::from(within(r, m, d, tol));
+                }
+            }
+            (n, ok)
+        })
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
     if n == 0 {
         0.0
     } else {
@@ -550,7 +578,6 @@ fn best_reading(
     reading: Reading,
     tol: f64,
 ) -> Option<(f64, Reading)> {
-    let d = reference.max_dist;
     let mut best: Option<(f64, Reading)> = None;
     let transfers: &[bool] = if file.holds_fractions() || reading.srgb {
         &[false, true]
@@ -571,7 +598,7 @@ fn best_reading(
                     if r == reading {
                         continue;
                     }
-                    let s = share(reference, &displacements(file, r, d), tol);
+                    let s = reading_share(reference, file, r, tol);
                     if best.is_none_or(|(b, _)| s > b) {
                         best = Some((s, r));
                     }
@@ -591,7 +618,7 @@ fn best_reading(
                 negate: false,
                 srgb,
             };
-            let s = share(reference, &displacements(file, r, d), tol);
+            let s = reading_share(reference, file, r, tol);
             // Only where the conventions above fall short: a fit always
             // agrees a little better than the reading it approximates.
             if best.is_none_or(|(b, _)| s > b + 0.01) {
@@ -716,8 +743,7 @@ fn round_range(
     let Some([lo, hi]) = r.range else {
         return (s, r);
     };
-    let d = reference.max_dist;
-    let tight = share(reference, &displacements(file, r, d), 0.1 * tol);
+    let tight = reading_share(reference, file, r, 0.1 * tol);
     let top = lo.abs().max(hi.abs());
     for digits in 1..=6 {
         let step = 10f64.powi(top.log10().floor() as i32 + 1 - digits);
@@ -729,9 +755,8 @@ fn round_range(
             range: Some(range),
             ..r
         };
-        let read = displacements(file, c, d);
-        let cs = share(reference, &read, tol);
-        if cs >= s && share(reference, &read, 0.1 * tol) >= tight {
+        let cs = reading_share(reference, file, c, tol);
+        if cs >= s && reading_share(reference, file, c, 0.1 * tol) >= tight {
             return (cs, c);
         }
     }

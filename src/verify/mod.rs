@@ -334,29 +334,63 @@ impl Verdict {
 fn displacements(file: &MapFile, reading: Reading, d: f64) -> Vec<f32> {
     let (w, h) = (file.width as usize, file.height as usize);
     let mut out = vec![f32::NAN; w * h];
-    for y in 0..h {
-        let src = if reading.flip_v { h - 1 - y } else { y };
-        for x in 0..w {
-            let t = src * w + x;
-            if file.mask.as_ref().is_some_and(|m| !m[t]) {
-                continue;
-            }
-            let mut v = file.values[t] as f64;
-            if reading.srgb {
-                v = srgb_to_linear(v);
-            }
-            let mut disp = match (reading.range, reading.encoding) {
-                (Some([lo, hi]), _) => lo + v * (hi - lo),
-                (None, Encoding::Raw) => v,
-                (None, Encoding::Normalized) => (2.0 * v - 1.0) * d,
-            };
-            if reading.negate {
-                disp = -disp;
-            }
-            out[y * w + x] = disp as f32;
+    for (y, row) in out.chunks_exact_mut(w.max(1)).enumerate().take(h) {
+        for (x, o) in row.iter_mut().enumerate() {
+            *o = displacement_at(file, reading, d, [x, y]);
         }
     }
     out
+}
+
+/// Texel `(x, y)`'s value (row 0 at the top) as a displacement under
+/// `reading`; NaN where the file's mask says it has none.
+#[inline]
+fn displacement_at(file: &MapFile, reading: Reading, d: f64, [x, y]: [usize; 2]) -> f32 {
+    let (w, h) = (file.width as usize, file.height as usize);
+    let src = if reading.flip_v { h - 1 - y } else { y };
+    let t = src * w + x;
+    if file.mask.as_ref().is_some_and(|m| !m[t]) {
+        return f32::NAN;
+    }
+    let stored = file.values[t];
+    let v = if reading.srgb {
+        srgb_decoded(stored, file.samples)
+    } else {
+        f64::from(stored)
+    };
+    let disp = match (reading.range, reading.encoding) {
+        (Some([lo, hi]), _) => lo + v * (hi - lo),
+        (None, Encoding::Raw) => v,
+        (None, Encoding::Normalized) => (2.0 * v - 1.0) * d,
+    };
+    (if reading.negate { -disp } else { disp }) as f32
+}
+
+/// [`srgb_to_linear`] of a stored value, from a table where the file holds
+/// 8- or 16-bit fractions (the same numbers: each entry is the value the
+/// reader makes of an integer, and the function of it), a `powf` a texel
+/// costing a hint's sRGB readings most of their time.
+fn srgb_decoded(stored: f32, samples: Samples) -> f64 {
+    static TABLES: [std::sync::OnceLock<Vec<(f32, f64)>>; 2] =
+        [std::sync::OnceLock::new(), std::sync::OnceLock::new()];
+    let (table, largest) = match samples {
+        Samples::Fraction(8) => (&TABLES[0], 255u16),
+        Samples::Fraction(16) => (&TABLES[1], u16::MAX),
+        _ => return srgb_to_linear(f64::from(stored)),
+    };
+    let table = table.get_or_init(|| {
+        (0..=largest)
+            .map(|k| {
+                let v = f32::from(k) / f32::from(largest);
+                (v, srgb_to_linear(f64::from(v)))
+            })
+            .collect()
+    });
+    let k = (stored * f32::from(largest)).round();
+    match table.get(k as usize) {
+        Some(&(v, linear)) if v == stored && k >= 0.0 => linear,
+        _ => srgb_to_linear(f64::from(stored)),
+    }
 }
 
 /// The sRGB transfer function undone (IEC 61966-2-1's decoding), odd
@@ -504,6 +538,23 @@ mod tests {
         let slope = |v: f64| (srgb_to_linear(v) - srgb_to_linear(v - 1e-7)) / 1e-7;
         assert!((slope(1.0) - SRGB_STEEPEST).abs() < 1e-5, "{}", slope(1.0));
         assert!((0..100).all(|k| slope(0.01 * f64::from(k) + 1e-6) < SRGB_STEEPEST));
+    }
+
+    /// The table gives the function's own numbers, for every 8- and
+    /// 16-bit value and for values no integer makes.
+    #[test]
+    fn srgb_tables_are_the_function() {
+        for (bits, largest) in [(8, 255u16), (16, u16::MAX)] {
+            for k in 0..=largest {
+                let v = f32::from(k) / f32::from(largest);
+                let decoded = srgb_decoded(v, Samples::Fraction(bits));
+                assert_eq!(decoded.to_bits(), srgb_to_linear(f64::from(v)).to_bits());
+            }
+            for v in [0.3f32, -0.2, 1.5, f32::NAN] {
+                let decoded = srgb_decoded(v, Samples::Fraction(bits));
+                assert_eq!(decoded.to_bits(), srgb_to_linear(f64::from(v)).to_bits());
+            }
+        }
     }
 
     #[test]
