@@ -1,7 +1,9 @@
 //! Why a map fails, where its file cannot say: another reading of its
-//! values (a convention), another texel grid, another projection, or
-//! overlapping UVs, each named only where it agrees far better than the
-//! map as read.
+//! values (a convention), a larger distance, back faces treated the other
+//! way, another texel grid or another projection, each named only where
+//! it agrees far better than the map as read; and where most of the
+//! texels that differ lie, overlapping UVs or high triangles beyond
+//! 32-bit floats.
 
 use rayon::prelude::*;
 

@@ -270,7 +270,8 @@ pub struct Verdict {
     /// [`VerifyOptions`]' `encoding`, `range`, `flip_v`, `negate`, `srgb`).
     pub hint_reading: Option<Reading>,
     /// What fails, in words, and then why where a diagnosis can say: the
-    /// file's rounding, another reading (the hint), grid or projection,
+    /// file's rounding, another reading (the hint), a larger distance,
+    /// back faces treated the other way, another grid or projection,
     /// overlapping UVs, high triangles beyond 32-bit floats.
     pub failures: Vec<String>,
     /// Per texel, as RGB: grey within, magenta beyond, blue only the
