@@ -23,8 +23,13 @@ use cli::args::*;
 fn main() -> ExitCode {
     keep_freed_memory();
     let command = Cli::parse().command;
-    // Only `bake` can bake an empty map on purpose.
+    // Only `bake` can bake an empty map on purpose; it, `compare` and
+    // `verify` can bake another UDIM tile.
     let can_bake_empty = matches!(command, Command::Bake(_));
+    let takes_tile = matches!(
+        command,
+        Command::Bake(_) | Command::Compare(_) | Command::Verify(_)
+    );
     let result = match command {
         Command::Bake(args) => bake(&args).map(|()| true),
         Command::Compare(args) => compare(&args),
@@ -38,12 +43,16 @@ fn main() -> ExitCode {
         Ok(false) => ExitCode::from(2),
         Err(e) => {
             // The error is the last line, whole (scripts read it so).
+            let elsewhere = matches!(e, Error::EmptyBake { outside_map, .. } if outside_map > 0);
             let hint = match e {
-                Error::EmptyBake { outside_map, .. } if can_bake_empty && outside_map > 0 => {
+                Error::EmptyBake { .. } if can_bake_empty && elsewhere => {
                     "; --tile N bakes another UDIM tile, --allow-empty the empty map on purpose"
                 }
                 Error::EmptyBake { .. } if can_bake_empty => {
                     "; --allow-empty bakes the empty map on purpose"
+                }
+                Error::EmptyBake { .. } if takes_tile && elsewhere => {
+                    "; --tile N bakes another UDIM tile"
                 }
                 _ => "",
             };

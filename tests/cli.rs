@@ -361,7 +361,8 @@ fn zero_png() -> Vec<u8> {
 
 /// Where no low triangle owns a texel, `verify` and `compare` fail with the
 /// reasons, as `bake` does, but do not point at `bake`'s `--allow-empty`,
-/// which they lack.
+/// which they lack; where the triangles lie on another tile, all three
+/// point at `--tile N`, which they take.
 #[test]
 fn only_bake_suggests_baking_an_empty_map() {
     let dir = temp_dir("cli-empty");
@@ -384,7 +385,11 @@ fn only_bake_suggests_baking_an_empty_map() {
             "{command}: {err}"
         );
         assert_eq!(err.contains("--allow-empty"), hint, "{command}: {err}");
-        assert_eq!(err.contains("--tile N"), hint, "{command}: {err}");
+        // Each of the three takes another tile.
+        assert!(
+            err.contains("; --tile N bakes another UDIM tile"),
+            "{command}: {err}"
+        );
     }
     // A square too small to cover a texel centre of a 2 x 2 map is on the
     // map: no other tile is suggested.
