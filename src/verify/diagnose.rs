@@ -508,7 +508,8 @@ pub(super) fn another_projection(reference: &TexelMap, read: &[f32], tol: f64) -
 pub(super) fn beyond_max_dist(reference: &TexelMap, read: &[f32], tol: f64) -> Option<String> {
     let d = reference.max_dist;
     let limit = (1.0 + tol) * d;
-    let outside = |m: f32| f64::from(m).abs() > limit;
+    // (Infinities are no distance: `infinite_values` names them.)
+    let outside = |m: f32| m.is_finite() && f64::from(m).abs() > limit;
     let s = Split::new(reference, read, tol, |t| outside(read[t]));
     let (mut all, mut largest) = (0u64, 0.0f64);
     for &m in read.iter().filter(|m| !m.is_nan()) {
@@ -519,12 +520,21 @@ pub(super) fn beyond_max_dist(reference: &TexelMap, read: &[f32], tol: f64) -> O
     }
     s.explains().then(|| {
         format!(
-            "{} of the {} compared texels beyond the tolerance hold values outside [-D, D] ({all} of the map's texels in all, the largest {:.3} D): SPEC 5 looks for no surface farther than D = {d} along the normal, so the map was baked with a larger distance (--max-dist {} or more?) or is scaled otherwise",
+            "{} of the {} compared texels beyond the tolerance hold values outside [-D, D] ({all} of the map's texels in all, the largest {} D): SPEC 5 looks for no surface farther than D = {d} along the normal, so the map was baked with a larger distance (--max-dist {} or more?) or is scaled otherwise",
             s.beyond_flagged,
             s.beyond,
-            largest / d,
-            six_digits(largest)
+            short(largest / d),
+            short(largest)
         )
+    })
+}
+
+/// How many of the map's values, as read, are infinite (no displacement
+/// is), where any are.
+pub(super) fn infinite_values(read: &[f32]) -> Option<String> {
+    let n = read.iter().filter(|m| m.is_infinite()).count();
+    (n > 0).then(|| {
+        format!("{n} of the map's values are infinite, which no displacement is: a division by zero in its baker, or a value it writes for a miss (a mask would say so)")
     })
 }
 
@@ -782,6 +792,21 @@ fn to_step(x: f64, step: f64) -> f64 {
         (x / scale).round() * scale
     };
     r + 0.0
+}
+
+/// `x` to six significant digits as a message prints it: in decimal
+/// between 1e-4 and 1e6, else with an exponent (`5e30`, not thirty-one
+/// digits).
+fn short(x: f64) -> String {
+    let a = x.abs();
+    if a == 0.0 || (1e-4..1e6).contains(&a) {
+        six_digits(x).to_string()
+    } else {
+        let text = format!("{x:.5e}");
+        let (mantissa, exponent) = text.split_once('e').unwrap_or((&text, "0"));
+        let mantissa = mantissa.trim_end_matches('0').trim_end_matches('.');
+        format!("{mantissa}e{exponent}")
+    }
 }
 
 /// `x` to six significant digits, as a hint prints it.
@@ -1082,6 +1107,38 @@ mod tests {
         }
     }
 
+    /// Infinite values are counted as such, not taken for a distance.
+    #[test]
+    fn infinite_values_are_named_as_such() {
+        let baker = heightfield_baker();
+        let (size, d) = (64, 0.2);
+        let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+        let values: Vec<f32> = (0..reference.winner.len())
+            .map(|t| match reference.displacement(t) {
+                Some(_) if t % 4 == 0 => f32::INFINITY,
+                Some(v) => v as f32,
+                None => f32::NAN,
+            })
+            .collect();
+        let n = values.iter().filter(|v| v.is_infinite()).count();
+        assert!(n > 100, "{n}");
+        let v = baker
+            .verify(&square_map(size, values), &ray_options(d))
+            .unwrap();
+        assert!(!v.within_bounds);
+        let said = format!("{n} of the map's values are infinite");
+        assert!(
+            v.failures.iter().any(|f| f.starts_with(&said)),
+            "{:?}",
+            v.failures
+        );
+        assert!(
+            !v.failures.iter().any(|f| f.contains("outside [-D, D]")),
+            "{:?}",
+            v.failures
+        );
+    }
+
     /// A raw map at half scale fits the range 0 to 2 (in world units), and
     /// the hint prints those ends as such, not the fit's `-1.7e-15`.
     #[test]
@@ -1109,5 +1166,14 @@ mod tests {
         assert_eq!(to_step(0.1 + 0.2, 1e-6).to_string(), "0.3");
         assert_eq!(to_step(1_234_567.0, 20.0), 1_234_570.0);
         assert_eq!(to_step(-0.000_050_049_34, 2e-6), -0.000_05);
+        for (x, text) in [
+            (3.9971234, "3.99712"),
+            (0.0200038, "0.0200038"),
+            (5e30, "5e30"),
+            (-1.234567e-7, "-1.23457e-7"),
+            (0.0, "0"),
+        ] {
+            assert_eq!(short(x), text);
+        }
     }
 }

@@ -15,7 +15,7 @@ mod diagnose;
 mod file;
 mod judge;
 
-use diagnose::{another_projection, beyond_max_dist, hint, where_uvs_overlap};
+use diagnose::{another_projection, beyond_max_dist, hint, infinite_values, where_uvs_overlap};
 pub use file::{MapFile, Samples};
 use judge::{judge, JudgeBounds};
 
@@ -513,6 +513,7 @@ impl Baker {
             v.failures.extend(why);
         }
         if !v.within_bounds {
+            v.failures.extend(infinite_values(&v.read));
             let overlapped = self.low_setup(file.width, file.height).overlapped();
             v.failures
                 .extend(where_uvs_overlap(&reference, &overlapped, &v.read, tol));
