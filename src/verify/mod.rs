@@ -272,7 +272,8 @@ pub struct Verdict {
     /// What fails, in words, and then why where a diagnosis can say: the
     /// file's rounding, another reading (the hint), a larger distance,
     /// back faces treated the other way, another grid or projection,
-    /// overlapping UVs, high triangles beyond 32-bit floats.
+    /// infinite values, overlapping UVs, high triangles beyond 32-bit
+    /// floats.
     pub failures: Vec<String>,
     /// Per texel, as RGB: grey within, magenta beyond, blue only the
     /// reference, cyan only the map, black not judged.
