@@ -851,6 +851,38 @@ mod tests {
         }
     }
 
+    /// A square map's displacements as a file holds them (`f32`, NaN where
+    /// it misses).
+    fn map_of(m: &TexelMap) -> MapFile {
+        let values = (0..m.winner.len())
+            .map(|t| m.displacement(t).map_or(f32::NAN, |v| v as f32))
+            .collect();
+        square_map(m.width, values)
+    }
+
+    /// A heightfield with a second one `offset` above it (wound inward
+    /// where `inward`), under a small low mesh.
+    fn layered_baker(seed: u64, offset: f64, inward: bool) -> Baker {
+        let mut rng = crate::samples::Rng::new(seed);
+        let mut high = crate::samples::heightfield(&mut rng, 10, 0.0);
+        let outer = crate::samples::heightfield(&mut rng, 10, offset);
+        let base = high.positions.len() as u32;
+        high.positions.extend(&outer.positions);
+        high.triangles
+            .extend(outer.triangles.iter().map(|&[a, b, c]| {
+                if inward {
+                    [a + base, c + base, b + base]
+                } else {
+                    [a + base, b + base, c + base]
+                }
+            }));
+        let (_, low) = crate::samples::heightfield_pair(3, 2);
+        Baker::new(
+            crate::Pair::new(&high, &low).unwrap(),
+            crate::TreeKind::Octree,
+        )
+    }
+
     /// The reference, except where low triangles overlap in UV: there
     /// another value, as a baker that gives those texels to another
     /// triangle has. Out of bounds, and the overlaps named, with the
@@ -868,9 +900,7 @@ mod tests {
             overlapped.iter().filter(|&&o| o).count() as u64,
             setup.overlap
         );
-        let exact: Vec<f32> = (0..reference.winner.len())
-            .map(|t| reference.displacement(t).map_or(f32::NAN, |v| v as f32))
-            .collect();
+        let exact = map_of(&reference).values;
         let hits = |o: bool| -> Vec<usize> {
             (0..exact.len())
                 .filter(|&t| !exact[t].is_nan() && overlapped[t] == o)
@@ -942,9 +972,7 @@ mod tests {
         let named = |reach: f32, differ_under: bool| {
             let (baker, under) = with_triangle(reach);
             let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
-            let mut values: Vec<f32> = (0..reference.winner.len())
-                .map(|t| reference.displacement(t).map_or(f32::NAN, |v| v as f32))
-                .collect();
+            let mut values = map_of(&reference).values;
             let texels: Vec<usize> = (0..values.len())
                 .filter(|&t| !values[t].is_nan() && (under[t] != crate::NONE) == differ_under)
                 .collect();
@@ -1007,30 +1035,13 @@ mod tests {
     /// distance; a map as wrong but within [-D, D] is not put down to it.
     #[test]
     fn a_map_baked_farther_out_is_named() {
-        let mut rng = crate::samples::Rng::new(7);
-        let mut high = crate::samples::heightfield(&mut rng, 10, 0.0);
-        let outer = crate::samples::heightfield(&mut rng, 10, 0.5);
-        let base = high.positions.len() as u32;
-        high.positions.extend(&outer.positions);
-        high.triangles
-            .extend(outer.triangles.iter().map(|t| t.map(|i| i + base)));
-        let (_, low) = crate::samples::heightfield_pair(3, 2);
-        let baker = Baker::new(
-            crate::Pair::new(&high, &low).unwrap(),
-            crate::TreeKind::Octree,
-        );
+        let baker = layered_baker(7, 0.5, false);
         let (size, d) = (64, 0.2);
-        let as_map = |m: &TexelMap| {
-            let values = (0..m.winner.len())
-                .map(|t| m.displacement(t).map_or(f32::NAN, |v| v as f32))
-                .collect();
-            square_map(size, values)
-        };
         let far = baker
             .bake(&BakeParams::new(size, size, 4.0 * d))
             .unwrap()
             .map;
-        let v = baker.verify(&as_map(&far), &ray_options(d)).unwrap();
+        let v = baker.verify(&map_of(&far), &ray_options(d)).unwrap();
         assert!(!v.within_bounds);
         let said = v.failures.iter().find(|f| f.contains("outside [-D, D]"));
         assert!(
@@ -1044,7 +1055,7 @@ mod tests {
         for z in wrong.depth.iter_mut().step_by(3) {
             *z = 1.0 - *z;
         }
-        let v = baker.verify(&as_map(&wrong), &ray_options(d)).unwrap();
+        let v = baker.verify(&map_of(&wrong), &ray_options(d)).unwrap();
         assert!(!v.within_bounds);
         assert!(
             !v.failures.iter().any(|f| f.contains("outside [-D, D]")),
@@ -1059,31 +1070,12 @@ mod tests {
     /// option; judged as baked, it passes.
     #[test]
     fn a_map_baked_with_back_faces_treated_otherwise_is_named() {
-        let mut rng = crate::samples::Rng::new(11);
-        let mut high = crate::samples::heightfield(&mut rng, 10, 0.0);
-        let outer = crate::samples::heightfield(&mut rng, 10, 0.12);
-        let base = high.positions.len() as u32;
-        high.positions.extend(&outer.positions);
-        high.triangles.extend(
-            outer
-                .triangles
-                .iter()
-                .map(|&[a, b, c]| [a + base, c + base, b + base]),
-        );
-        let (_, low) = crate::samples::heightfield_pair(3, 2);
-        let baker = Baker::new(
-            crate::Pair::new(&high, &low).unwrap(),
-            crate::TreeKind::Octree,
-        );
+        let baker = layered_baker(11, 0.12, true);
         let (size, d) = (64, 0.3);
         let baked = |cull: bool| {
             let mut p = BakeParams::new(size, size, d);
             p.cull_backfaces = cull;
-            let m = baker.bake(&p).unwrap().map;
-            let values = (0..m.winner.len())
-                .map(|t| m.displacement(t).map_or(f32::NAN, |v| v as f32))
-                .collect();
-            square_map(size, values)
+            map_of(&baker.bake(&p).unwrap().map)
         };
         let judged = |map: &MapFile, cull: bool| {
             let opts = VerifyOptions {
