@@ -158,18 +158,11 @@ fn share(reference: &TexelMap, read: &[f32], tol: f64) -> f64 {
 
 /// [`share`] against the reference's displacement `at(t)` of each texel.
 fn share_by(at: impl Fn(usize) -> Option<f64>, read: &[f32], d: f64, tol: f64) -> f64 {
-    let (mut n, mut ok) = (0u64, 0u64);
+    let mut tally = Tally::default();
     for (t, &m) in read.iter().enumerate() {
-        if let (Some(r), false) = (at(t), m.is_nan()) {
-            n += 1;
-            ok += u64::from(within(r, m, d, tol));
-        }
+        tally.add(at(t), m, d, tol);
     }
-    if n == 0 {
-        0.0
-    } else {
-        ok as f64 / n as f64
-    }
+    tally.share()
 }
 
 /// [`share`] of the file read as `reading`, made a row at a time in
@@ -177,24 +170,49 @@ fn share_by(at: impl Fn(usize) -> Option<f64>, read: &[f32], d: f64, tol: f64) -
 /// readings of a large map are judged by.
 fn reading_share(reference: &TexelMap, file: &MapFile, reading: Reading, tol: f64) -> f64 {
     let (w, d) = (file.width as usize, reference.max_dist);
-    let (n, ok) = (0..file.height as usize)
+    (0..file.height as usize)
         .into_par_iter()
         .map(|y| {
-            let (mut n, mut ok) = (0u64, 0u64);
+            let mut tally = Tally::default();
             for x in 0..w {
                 let m = displacement_at(file, reading, d, [x, y]);
-                if let (Some(r), false) = (reference.displacement(y * w + x), m.is_nan()) {
-                    n += 1;
-                    ok += u64::from(within(r, m, d, tol));
-                }
+                tally.add(reference.displacement(y * w + x), m, d, tol);
             }
-            (n, ok)
+            tally
         })
-        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-    if n == 0 {
-        0.0
-    } else {
-        ok as f64 / n as f64
+        .reduce(Tally::default, |a, b| Tally {
+            compared: a.compared + b.compared,
+            agree: a.agree + b.agree,
+        })
+        .share()
+}
+
+/// The texels a share counts: compared where the reference hits and the
+/// map has a value, and of those, the ones within the tolerance.
+#[derive(Clone, Copy, Default)]
+struct Tally {
+    compared: u64,
+    agree: u64,
+}
+
+impl Tally {
+    /// Counts a texel with the reference's displacement `r` (none: a miss)
+    /// and the map's value `m` (NaN: none).
+    #[inline]
+    fn add(&mut self, r: Option<f64>, m: f32, d: f64, tol: f64) {
+        if let (Some(r), false) = (r, m.is_nan()) {
+            self.compared += 1;
+            self.agree += u64::from(within(r, m, d, tol));
+        }
+    }
+
+    /// The share that agrees; 0 where nothing was compared.
+    fn share(self) -> f64 {
+        if self.compared == 0 {
+            0.0
+        } else {
+            self.agree as f64 / self.compared as f64
+        }
     }
 }
 
@@ -851,6 +869,11 @@ mod tests {
         }
     }
 
+    /// The verdict's failure line that contains `what`, if it has one.
+    fn said<'a>(v: &'a crate::Verdict, what: &str) -> Option<&'a String> {
+        v.failures.iter().find(|f| f.contains(what))
+    }
+
     /// A square map's displacements as a file holds them (`f32`, NaN where
     /// it misses).
     fn map_of(m: &TexelMap) -> MapFile {
@@ -918,24 +941,16 @@ mod tests {
         let opts = ray_options(d);
         let v = baker.verify(&map_with(&there), &opts).unwrap();
         assert!(!v.within_bounds);
-        let said = v
-            .failures
-            .iter()
-            .find(|f| f.contains("overlapping UVs"))
-            .unwrap_or_else(|| panic!("{:?}", v.failures));
+        let line = said(&v, "overlapping UVs").unwrap_or_else(|| panic!("{:?}", v.failures));
         assert!(
-            said.starts_with(&format!("{n} of the {n} compared", n = there.len()))
-                && said.contains("without them, 100.000%"),
-            "{said}"
+            line.starts_with(&format!("{n} of the {n} compared", n = there.len()))
+                && line.contains("without them, 100.000%"),
+            "{line}"
         );
         let elsewhere = &hits(false)[..there.len()];
         let v = baker.verify(&map_with(elsewhere), &opts).unwrap();
         assert!(!v.within_bounds);
-        assert!(
-            !v.failures.iter().any(|f| f.contains("overlapping UVs")),
-            "{:?}",
-            v.failures
-        );
+        assert!(said(&v, "overlapping UVs").is_none(), "{:?}", v.failures);
     }
 
     /// A high triangle with corners a million units away lies over half
@@ -984,13 +999,13 @@ mod tests {
                 .verify(&square_map(size, values), &ray_options(d))
                 .unwrap();
             assert!(!v.within_bounds);
-            v.failures.into_iter().find(|f| f.contains("32-bit floats"))
+            said(&v, "32-bit floats").cloned()
         };
-        let said = named(1e6, true).expect("the far triangle named");
+        let line = named(1e6, true).expect("the far triangle named");
         assert!(
-            said.starts_with("1000 of the 1000 compared texels beyond the tolerance lie under high triangles with corners 1.7e3 or more from the origin (up to 1.0e6;")
-                && said.contains("without them, 100.000%"),
-            "{said}"
+            line.starts_with("1000 of the 1000 compared texels beyond the tolerance lie under high triangles with corners 1.7e3 or more from the origin (up to 1.0e6;")
+                && line.contains("without them, 100.000%"),
+            "{line}"
         );
         assert_eq!(named(1e6, false), None);
         assert_eq!(named(1e3, true), None);
@@ -1018,9 +1033,9 @@ mod tests {
                 logged.set(logged.get() + 1);
             })
             .unwrap();
-        let said = v.failures.iter().find(|f| f.contains("32-bit floats"));
+        let line = said(&v, "32-bit floats");
         assert!(
-            said.is_some_and(|f| f.ends_with("every compared texel lies there")),
+            line.is_some_and(|f| f.ends_with("every compared texel lies there")),
             "{:?}",
             v.failures
         );
@@ -1043,9 +1058,9 @@ mod tests {
             .map;
         let v = baker.verify(&map_of(&far), &ray_options(d)).unwrap();
         assert!(!v.within_bounds);
-        let said = v.failures.iter().find(|f| f.contains("outside [-D, D]"));
+        let line = said(&v, "outside [-D, D]");
         assert!(
-            said.is_some_and(
+            line.is_some_and(
                 |f| f.contains("so the map was baked with a larger distance (--max-dist 0.")
             ),
             "{:?}",
@@ -1057,11 +1072,7 @@ mod tests {
         }
         let v = baker.verify(&map_of(&wrong), &ray_options(d)).unwrap();
         assert!(!v.within_bounds);
-        assert!(
-            !v.failures.iter().any(|f| f.contains("outside [-D, D]")),
-            "{:?}",
-            v.failures
-        );
+        assert!(said(&v, "outside [-D, D]").is_none(), "{:?}", v.failures);
     }
 
     /// An outer layer wound inward over the surface: with back faces
@@ -1090,9 +1101,9 @@ mod tests {
             let v = judged(&map, !cull);
             assert!(!v.within_bounds);
             let with = if cull { "with" } else { "without" };
-            let said = format!("the map agrees far better with the reference baked {with} --cull-backfaces: 100.0% within 0.001 D");
+            let start = format!("the map agrees far better with the reference baked {with} --cull-backfaces: 100.0% within 0.001 D");
             assert!(
-                v.failures.iter().any(|f| f.starts_with(&said)),
+                v.failures.iter().any(|f| f.starts_with(&start)),
                 "{:?}",
                 v.failures
             );
@@ -1118,17 +1129,13 @@ mod tests {
             .verify(&square_map(size, values), &ray_options(d))
             .unwrap();
         assert!(!v.within_bounds);
-        let said = format!("{n} of the map's values are infinite");
+        let start = format!("{n} of the map's values are infinite");
         assert!(
-            v.failures.iter().any(|f| f.starts_with(&said)),
+            v.failures.iter().any(|f| f.starts_with(&start)),
             "{:?}",
             v.failures
         );
-        assert!(
-            !v.failures.iter().any(|f| f.contains("outside [-D, D]")),
-            "{:?}",
-            v.failures
-        );
+        assert!(said(&v, "outside [-D, D]").is_none(), "{:?}", v.failures);
     }
 
     /// A raw map at half scale fits the range 0 to 2 (in world units), and

@@ -436,8 +436,9 @@ impl Baker {
 
     /// [`Baker::verify`], telling `log` a line before each stage that can
     /// take seconds: the reference's bake, and the bakes that a map out of
-    /// bounds may get, on other texel grids or of the high triangles
-    /// beyond 32-bit floats alone (see [`Verdict::failures`]).
+    /// bounds may get, with back faces treated the other way, on other
+    /// texel grids, or of the high triangles beyond 32-bit floats alone
+    /// (see [`Verdict::failures`]).
     ///
     /// # Errors
     /// As [`Baker::verify`].
