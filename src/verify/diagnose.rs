@@ -5,11 +5,75 @@
 //! texels that differ lie, overlapping UVs or high triangles beyond
 //! 32-bit floats.
 
+use std::cell::OnceCell;
+
 use rayon::prelude::*;
 
 use super::{displacement_at, displacements, within, Encoding, MapFile, Reading};
 use crate::bake::{BakeParams, Baker};
 use crate::map::TexelMap;
+
+/// A map out of bounds as the diagnoses see it: the verdict's bake
+/// parameters and reference, the map as read, the tolerance (a fraction
+/// of `D`), the memory a diagnosis's bakes may take, and where each bake
+/// is announced before it starts.
+pub(super) struct Case<'a> {
+    params: &'a BakeParams,
+    reference: &'a TexelMap,
+    read: &'a [f32],
+    tol: f64,
+    memory: u64,
+    log: &'a dyn Fn(&str),
+    /// The map's share as judged at [`Case::loose_tol`], made once for
+    /// the diagnoses that hold other bakes against it.
+    base: OnceCell<f64>,
+}
+
+impl<'a> Case<'a> {
+    pub(super) fn new(
+        params: &'a BakeParams,
+        reference: &'a TexelMap,
+        read: &'a [f32],
+        tol: f64,
+        memory: u64,
+        log: &'a dyn Fn(&str),
+    ) -> Case<'a> {
+        Case {
+            params,
+            reference,
+            read,
+            tol,
+            memory,
+            log,
+            base: OnceCell::new(),
+        }
+    }
+
+    /// The tolerance the bake-based diagnoses compare at: the verdict's,
+    /// and at least `1e-3 D` (a map judged for bits still differs from a
+    /// convention's bake by more than rounding).
+    fn loose_tol(&self) -> f64 {
+        self.tol.max(1e-3)
+    }
+
+    /// The map's share as judged, at [`Case::loose_tol`].
+    fn base(&self) -> f64 {
+        *self
+            .base
+            .get_or_init(|| share(self.reference, self.read, self.loose_tol()))
+    }
+
+    /// The compared texels split by `flag`, at the verdict's tolerance.
+    fn split(&self, flag: impl Fn(usize) -> bool) -> Split {
+        Split::new(self.reference, self.read, self.tol, flag)
+    }
+
+    /// Whether `best`, a share at [`Case::loose_tol`], agrees far better
+    /// than the map as judged.
+    fn far_better(&self, best: f64) -> bool {
+        far_better(best, self.base())
+    }
+}
 
 /// The compared texels (those the verdict compares) split by a flag:
 /// those beyond the tolerance, how many of them are flagged, how many
@@ -70,13 +134,8 @@ impl Split {
 /// another baker's choice (often the last drawn), which is a convention
 /// the file cannot show. Says how many, and the share that agrees
 /// without them; the verdict stands.
-pub(super) fn where_uvs_overlap(
-    reference: &TexelMap,
-    overlapped: &[bool],
-    read: &[f32],
-    tol: f64,
-) -> Option<String> {
-    let s = Split::new(reference, read, tol, |t| overlapped[t]);
+pub(super) fn where_uvs_overlap(case: &Case<'_>, overlapped: &[bool]) -> Option<String> {
+    let s = case.split(|t| overlapped[t]);
     s.explains().then(|| {
         format!(
             "{} of the {} compared texels beyond the tolerance lie where two or more low triangles cover the texel's centre (overlapping UVs; {} such texels compared): SPEC 4 gives each to the lowest-indexed of them, and a baker that gives it to another differs there; {}",
@@ -106,19 +165,19 @@ impl Baker {
     /// those triangles alone reaches, made where half of `memory` holds
     /// it. Says how many, and the share that agrees without them; the
     /// verdict stands.
-    pub(super) fn where_floats_fall_short(
-        &self,
-        params: &BakeParams,
-        reference: &TexelMap,
-        read: &[f32],
-        tol: f64,
-        memory: u64,
-        log: &dyn Fn(&str),
-    ) -> Option<String> {
+    pub(super) fn where_floats_fall_short(&self, case: &Case<'_>) -> Option<String> {
+        let Case {
+            params,
+            reference,
+            tol,
+            memory,
+            log,
+            ..
+        } = *case;
         let step = tol * reference.max_dist;
         // (The exact profile asks for bits; a verdict out on coverage alone
         // has no texel to explain.)
-        if step <= 0.0 || Split::new(reference, read, tol, |_| false).beyond == 0 {
+        if step <= 0.0 || case.split(|_| false).beyond == 0 {
             return None;
         }
         let high = &self.pair().high;
@@ -136,7 +195,7 @@ impl Baker {
             log(&format!("the values are out of bounds, and {} high triangles have corners {from:.1e} or more from the origin: baking them alone, to say where 32-bit floats fall short", far.len()));
             self.bake_part(params, &high.part(&far)).winner
         };
-        let s = Split::new(reference, read, tol, |t| reached[t] != crate::NONE);
+        let s = case.split(|t| reached[t] != crate::NONE);
         let most = far
             .iter()
             .map(|&k| magnitude(&high.tris[k]))
@@ -347,18 +406,17 @@ impl Baker {
     /// again (at the map's size, or `sub` times it), where memory allows;
     /// only for a map out of bounds, each bake where half of `memory`
     /// holds it. Tells `log` before it bakes.
-    pub(super) fn another_grid(
-        &self,
-        params: &BakeParams,
-        reference: &TexelMap,
-        read: &[f32],
-        tol: f64,
-        memory: u64,
-        log: &dyn Fn(&str),
-    ) -> Option<String> {
-        let tol = tol.max(1e-3);
+    pub(super) fn another_grid(&self, case: &Case<'_>) -> Option<String> {
+        let Case {
+            params,
+            reference,
+            read,
+            memory,
+            log,
+            ..
+        } = *case;
+        let tol = case.loose_tol();
         let d = reference.max_dist;
-        let base = share(reference, read, tol);
         let size = [f64::from(params.width), f64::from(params.height)];
         // Nine bakes of the map's size and more: up to 4096 x 4096 (a few
         // seconds at that size here).
@@ -393,7 +451,7 @@ impl Baker {
                 Some((s, g))
             })
             .max_by(|a, b| a.0.total_cmp(&b.0))?;
-        if !far_better(best, base) {
+        if !case.far_better(best) {
             return None;
         }
         let how = match grid.sub {
@@ -404,7 +462,7 @@ impl Baker {
             "the map agrees far better with the reference sampled {how} than at SPEC 1's texel centres, {}: {:.1}% within {tol} D against {:.1}%; {}",
             Grid::CENTRES.describe(),
             100.0 * best,
-            100.0 * base,
+            100.0 * case.base(),
             grid.cause()
         ))
     }
@@ -422,19 +480,11 @@ impl Baker {
     /// faces treated the other way (culled where they were not, or kept
     /// where they were): its baker's choice, which the file cannot show.
     /// One bake, where half of `memory` holds it; tells `log` first.
-    pub(super) fn other_faces(
-        &self,
-        params: &BakeParams,
-        reference: &TexelMap,
-        read: &[f32],
-        tol: f64,
-        memory: u64,
-        log: &dyn Fn(&str),
-    ) -> Option<String> {
-        let tol = tol.max(1e-3);
-        let mut p = params.clone();
-        p.cull_backfaces = !params.cull_backfaces;
-        p.check_memory(memory / 2).ok()?;
+    pub(super) fn other_faces(&self, case: &Case<'_>) -> Option<String> {
+        let tol = case.loose_tol();
+        let mut p = case.params.clone();
+        p.cull_backfaces = !p.cull_backfaces;
+        p.check_memory(case.memory / 2).ok()?;
         let (with, how) = if p.cull_backfaces {
             (
                 "with --cull-backfaces",
@@ -446,14 +496,14 @@ impl Baker {
                 "keeps high triangles facing away from the low one",
             )
         };
-        log(&format!("the values are out of bounds and no other reading fits them: baking the reference {with}, to say why"));
+        (case.log)(&format!("the values are out of bounds and no other reading fits them: baking the reference {with}, to say why"));
         let other = self.bake(&p).ok()?.map;
-        let (best, base) = (share(&other, read, tol), share(reference, read, tol));
-        far_better(best, base).then(|| {
+        let best = share(&other, case.read, tol);
+        case.far_better(best).then(|| {
             format!(
                 "the map agrees far better with the reference baked {with}: {:.1}% within {tol} D against {:.1}%; its baker {how}",
                 100.0 * best,
-                100.0 * base
+                100.0 * case.base()
             )
         })
     }
@@ -506,9 +556,10 @@ fn shifted_share(reference: &TexelMap, read: &[f32], [dx, dy]: [i64; 2], tol: f6
 /// in ten: the same surface, measured another way, and what that usually
 /// is. Blender's bake of the bunny along smooth normals agreed on 72% of
 /// the texels within `1e-3 D` and on 98% within `1e-2 D`.
-pub(super) fn another_projection(reference: &TexelMap, read: &[f32], tol: f64) -> Option<String> {
+pub(super) fn another_projection(case: &Case<'_>) -> Option<String> {
+    let tol = case.tol;
     let loose = (10.0 * tol).max(1e-2);
-    let near = share(reference, read, loose);
+    let near = share(case.reference, case.read, loose);
     (near >= 0.9).then(|| {
         format!(
             "{:.1}% of the compared texels agree within {loose} D, though not within {tol} D: the same surface, measured another way; the usual cause is a baker casting along the low mesh's interpolated (smooth) normals or a cage, where SPEC 5 projects along each low triangle's flat face normal: bake with face normals (flat shading); else the baker's precision (--tolerance)",
@@ -523,12 +574,12 @@ pub(super) fn another_projection(reference: &TexelMap, read: &[f32], tol: f64) -
 /// the map was baked with a larger distance (its rays found outer
 /// surfaces the reference's did not), or is scaled otherwise. Names the
 /// largest value as the distance to try.
-pub(super) fn beyond_max_dist(reference: &TexelMap, read: &[f32], tol: f64) -> Option<String> {
-    let d = reference.max_dist;
-    let limit = (1.0 + tol) * d;
+pub(super) fn beyond_max_dist(case: &Case<'_>) -> Option<String> {
+    let (read, d) = (case.read, case.reference.max_dist);
+    let limit = (1.0 + case.tol) * d;
     // (Infinities are no distance: `infinite_values` names them.)
     let outside = |m: f32| m.is_finite() && f64::from(m).abs() > limit;
-    let s = Split::new(reference, read, tol, |t| outside(read[t]));
+    let s = case.split(|t| outside(read[t]));
     let (mut all, mut largest) = (0u64, 0.0f64);
     for &m in read.iter().filter(|m| !m.is_nan()) {
         if outside(m) {

@@ -15,7 +15,9 @@ mod diagnose;
 mod file;
 mod judge;
 
-use diagnose::{another_projection, beyond_max_dist, hint, infinite_values, where_uvs_overlap};
+use diagnose::{
+    another_projection, beyond_max_dist, hint, infinite_values, where_uvs_overlap, Case,
+};
 pub use file::{MapFile, Samples};
 use judge::{judge, JudgeBounds};
 
@@ -505,24 +507,25 @@ impl Baker {
         }
         // What is left of the budget, the reference and verdict held.
         let memory = crate::available_memory().min(limit.saturating_sub(held));
+        let case = Case::new(&params, &reference, &v.read, tol, memory, log);
+        let mut why = Vec::new();
         if v.hint.is_none() && v.values_out() && opts.profile != Profile::Exact {
             // (The exact profile asks for bits, not for a convention.)
             // A map baked with a larger distance needs no other grid.
-            let why = beyond_max_dist(&reference, &v.read, tol)
-                .or_else(|| self.other_faces(&params, &reference, &v.read, tol, memory, log))
-                .or_else(|| self.another_grid(&params, &reference, &v.read, tol, memory, log))
-                .or_else(|| another_projection(&reference, &v.read, tol));
-            v.failures.extend(why);
-        }
-        if !v.within_bounds {
-            v.failures.extend(infinite_values(&v.read));
-            let overlapped = self.low_setup(file.width, file.height).overlapped();
-            v.failures
-                .extend(where_uvs_overlap(&reference, &overlapped, &v.read, tol));
-            v.failures.extend(
-                self.where_floats_fall_short(&params, &reference, &v.read, tol, memory, log),
+            why.extend(
+                beyond_max_dist(&case)
+                    .or_else(|| self.other_faces(&case))
+                    .or_else(|| self.another_grid(&case))
+                    .or_else(|| another_projection(&case)),
             );
         }
+        if !v.within_bounds {
+            why.extend(infinite_values(&v.read));
+            let overlapped = self.low_setup(file.width, file.height).overlapped();
+            why.extend(where_uvs_overlap(&case, &overlapped));
+            why.extend(self.where_floats_fall_short(&case));
+        }
+        v.failures.extend(why);
         Ok(v)
     }
 }
