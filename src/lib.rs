@@ -64,7 +64,7 @@ pub use compare::{compare, compare_where, snap_allowance, Bounds, Comparison};
 pub use cull::{Prism, Tree, TreeKind, TreeStats};
 pub use error::{Error, Result};
 pub use input::{
-    area_vector, move_to_tile, udim_corner, HighMesh, LowTri, Mesh, Pair,
+    area_vector, move_to_tile, udim_corner, udim_in_name, HighMesh, LowTri, Mesh, Pair,
     DEFAULT_MAX_DIST_FRACTION, UDIM_TILES,
 };
 pub use limits::{BYTES_PER_TEXEL, MAX_LOW_TRIANGLES, MAX_SIZE, NONE};

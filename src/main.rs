@@ -464,11 +464,28 @@ fn verify(args: &VerifyArgs) -> Result<bool, Error> {
     };
     dispbake::udim_corner(args.tile)?;
     let file = dispbake::MapFile::read(map, channel, mask)?;
+    // A map named for another tile than the one it is judged as.
+    let named = dispbake::udim_in_name(map).filter(|&n| n != args.tile);
+    let other_tile = named.map(|n| {
+        format!(
+            "the map's file name says UDIM tile {n}, and it was judged as tile {}: --tile {n}?",
+            args.tile
+        )
+    });
     let pair = Pair::load(high, low)?.on_tile(args.tile)?;
     let opts = args.options(args.max_dist.unwrap_or_else(|| pair.default_max_dist()));
-    let v = Baker::new(pair, TreeKind::Octree).verify_with_progress(&file, &opts, &|line| {
+    let verdict = Baker::new(pair, TreeKind::Octree).verify_with_progress(&file, &opts, &|line| {
         eprintln!("{line}");
+    });
+    let mut v = verdict.inspect_err(|e| {
+        if let (Error::EmptyBake { .. }, Some(other)) = (e, &other_tile) {
+            eprintln!("hint: {other}");
+        }
     })?;
+    if let Some(other) = other_tile.filter(|_| !v.within_bounds) {
+        eprintln!("hint: {other}");
+        v.failures.push(other);
+    }
     let title = format!("{} against the CPU reference", map.display());
     v.files(&args.out, &title)?.write(&args.out)?;
     println!("{}", v.summary(&map.display().to_string()));

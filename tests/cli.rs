@@ -565,6 +565,48 @@ fn a_udim_tile_is_baked_and_verified_as_its_uv_square() {
     }
 }
 
+/// A map named for one UDIM tile (`NAME.1012.exr`) and judged as another
+/// is told so: beside the empty bake's error where the tile judged owns
+/// nothing, and as a failure line where it owns other texels (two squares
+/// over two heights, one a tile); judged as its own tile, nothing is said.
+#[test]
+fn a_map_named_for_another_tile_is_told_so() {
+    let dir = temp_dir("cli-tile-name");
+    let w = writer(&dir);
+    let high = w(
+        "high.obj",
+        b"v -1 -1 0.1\nv 2 -1 0.1\nv 2 2 0.1\nv -1 2 0.1\nv 4 -1 0.3\nv 7 -1 0.3\nv 7 2 0.3\nv 4 2 0.3\nf 1 2 3\nf 1 3 4\nf 5 6 7\nf 5 7 8\n",
+    );
+    let moved = w("moved.obj", square_at(1, 1).as_bytes());
+    let far = "v 5 0 0\nv 6 0 0\nv 6 1 0\nv 5 1 0\nvt 1 1\nvt 2 1\nvt 2 2\nvt 1 2\nf 5/5 6/6 7/7\nf 5/5 7/7 8/8\n";
+    let both = w("both.obj", format!("{LOW_OBJ}{far}").as_bytes());
+    let out = |name: &str| dir.join(name).to_str().unwrap().to_string();
+    let args = ["bake", "--high", &high, "--low", &both, "--size", "32"];
+    let more = ["--max-dist", "0.5", "--tile", "1012", "--out", &out("tile")];
+    let (code, _, err) = run(&[&args[..], &more].concat());
+    assert_eq!(code, 0, "{err}");
+    let map = dir.join("disp.1012.exr");
+    std::fs::rename(dir.join("tile").join("displacement.exr"), &map).unwrap();
+    let verify = |low: &str, tile: &[&str]| {
+        let args = ["verify", "--high", &high, "--low", low];
+        let more = ["--map", map.to_str().unwrap(), "--max-dist", "0.5"];
+        run(&[&args[..], &more, tile, &["--out", &out("v")]].concat())
+    };
+    let said =
+        "the map's file name says UDIM tile 1012, and it was judged as tile 1001: --tile 1012?";
+    let (code, _, err) = verify(&moved, &[]);
+    assert!(
+        code == 1 && err.contains(&format!("hint: {said}\n")),
+        "{err}"
+    );
+    let (code, text, err) = verify(&both, &[]);
+    assert!(code == 2 && text.contains(said), "{text}{err}");
+    let json = std::fs::read_to_string(dir.join("v").join("verify.json")).unwrap();
+    assert!(json.contains(said), "{json}");
+    let (code, text, err) = verify(&both, &["--tile", "1012"]);
+    assert!(code == 0 && !err.contains("file name"), "{text}{err}");
+}
+
 /// Every row of the README's table of bad input: the message, exit status
 /// 1, the earlier outputs intact, and no partial or temporary file left.
 #[test]

@@ -498,6 +498,20 @@ pub fn udim_corner(tile: u32) -> Result<[u32; 2]> {
     Ok([(tile - 1001) % 10, (tile - 1001) / 10])
 }
 
+/// The UDIM tile a map's file name gives, in the `NAME.1002.EXT` form that
+/// painting and baking tools write a tile's image as (`<UDIM>` or `$udim`
+/// in their export patterns): the last dot-separated part before the
+/// extension, four digits within [`UDIM_TILES`]. `None` for any other
+/// name (`disp_1002.exr` too: sizes such as `_1024` are written so).
+#[must_use]
+pub fn udim_in_name(path: &std::path::Path) -> Option<u32> {
+    let stem = path.file_stem()?.to_str()?;
+    let (_, last) = stem.rsplit_once('.')?;
+    let tile = (last.len() == 4 && last.bytes().all(|b| b.is_ascii_digit()))
+        .then(|| last.parse().ok())??;
+    UDIM_TILES.contains(&tile).then_some(tile)
+}
+
 /// Moves low triangles' UVs from UDIM tile `tile` onto the map's UV square,
 /// as [`Pair::on_tile`] does.
 ///
@@ -517,3 +531,29 @@ pub fn move_to_tile(low: &mut [LowTri], tile: u32) -> Result<()> {
 
 /// The default `D` as a fraction of the high mesh's bounding-box diagonal.
 pub const DEFAULT_MAX_DIST_FRACTION: f64 = 0.02;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tile_is_read_from_a_name_as_tools_write_it() {
+        let tile = |name: &str| udim_in_name(std::path::Path::new(name));
+        assert_eq!(tile("out/disp.1002.exr"), Some(1002));
+        assert_eq!(tile("a.b.1100.png"), Some(1100));
+        assert_eq!(tile("disp.1001.tif"), Some(1001));
+        for other in [
+            "disp_1002.exr",
+            "disp.1000.exr",
+            "disp.1101.exr",
+            "disp.10020.exr",
+            "disp.102.exr",
+            "1002.exr",
+            "disp.exr",
+            "disp.1002",
+            "disp.+102.exr",
+        ] {
+            assert_eq!(tile(other), None, "{other}");
+        }
+    }
+}
