@@ -556,11 +556,16 @@ fn shifted_share(reference: &TexelMap, read: &[f32], [dx, dy]: [i64; 2], tol: f6
 /// in ten: the same surface, measured another way, and what that usually
 /// is. Blender's bake of the bunny along smooth normals agreed on 72% of
 /// the texels within `1e-3 D` and on 98% within `1e-2 D`.
+///
+/// Only where the looser tolerance takes in half or more of the texels
+/// beyond the verdict's: a map right on nine texels in ten and far off on
+/// the rest is not near everywhere.
 pub(super) fn another_projection(case: &Case<'_>) -> Option<String> {
     let tol = case.tol;
     let loose = (10.0 * tol).max(1e-2);
     let near = share(case.reference, case.read, loose);
-    (near >= 0.9).then(|| {
+    let strict = share(case.reference, case.read, tol);
+    (near >= 0.9 && near - strict >= 0.5 * (1.0 - strict)).then(|| {
         format!(
             "{:.1}% of the compared texels agree within {loose} D, though not within {tol} D: the same surface, measured another way; the usual cause is a baker casting along the low mesh's interpolated (smooth) normals or a cage, where SPEC 5 projects along each low triangle's flat face normal: bake with face normals (flat shading); else the baker's precision (--tolerance)",
             100.0 * near
@@ -596,6 +601,68 @@ pub(super) fn beyond_max_dist(case: &Case<'_>) -> Option<String> {
             short(largest)
         )
     })
+}
+
+/// Where half or more of the compared texels beyond the tolerance read 0
+/// (within `zero`, the file's rounding as read) where the reference finds
+/// a surface: what bakers write where their rays find nothing. Where every
+/// such texel's surface lies farther from the low one than that of every
+/// texel the map agrees on, its baker looked less far than `D` (a smaller
+/// distance, ray length or cage), and the note names the distances
+/// between; else its rays missed there. The verdict stands.
+pub(super) fn where_nothing_was_found(case: &Case<'_>, zero: f64) -> Option<String> {
+    let Case {
+        reference,
+        read,
+        tol,
+        ..
+    } = *case;
+    let d = reference.max_dist;
+    // (With room for the value's own rounding to `f32` when read.)
+    let zero = zero * (1.0 + 1e-3);
+    let blank = |t: usize| f64::from(read[t]).abs() <= zero;
+    let s = case.split(blank);
+    if !s.explains() {
+        return None;
+    }
+    // The nearest surface under a texel read 0 and beyond the tolerance,
+    // and the farthest under one the map agrees on.
+    let (mut nearest_missed, mut farthest_agreed) = (f64::INFINITY, 0.0f64);
+    for (t, &m) in read.iter().enumerate() {
+        let (Some(r), false) = (reference.displacement(t), m.is_nan()) else {
+            continue;
+        };
+        if within(r, m, d, tol) {
+            farthest_agreed = farthest_agreed.max(r.abs());
+        } else if blank(t) {
+            nearest_missed = nearest_missed.min(r.abs());
+        }
+    }
+    let why = if nearest_missed > farthest_agreed {
+        // Judged at a distance the baker may have used, it may pass.
+        let judge_at = if farthest_agreed > 0.0 {
+            format!(
+                "; judged at such a distance, --max-dist {}?",
+                round_between(farthest_agreed, nearest_missed)
+            )
+        } else {
+            String::new()
+        };
+        format!(
+            "every texel it agrees on has its surface within {} of the low one and every texel it reads 0 at one {} or farther: its baker looked for surfaces only that far (a smaller --max-dist, ray length or cage), where SPEC 5 looks to D = {d}{judge_at}",
+            short(farthest_agreed),
+            short(nearest_missed)
+        )
+    } else {
+        "its baker found no surface there (rays that miss, or a cage that does not reach it), where SPEC 5's projection finds one within D".to_string()
+    };
+    Some(format!(
+        "{} of the {} compared texels beyond the tolerance read 0, the value bakers write for a miss, where the reference finds a surface ({} of the compared texels read 0): {why}; {}",
+        s.beyond_flagged,
+        s.beyond,
+        s.flagged,
+        s.without()
+    ))
 }
 
 /// How many of the map's values, as read, are infinite (no displacement
@@ -876,6 +943,26 @@ fn short(x: f64) -> String {
         let mantissa = mantissa.trim_end_matches('0').trim_end_matches('.');
         format!("{mantissa}e{exponent}")
     }
+}
+
+/// The number with the fewest significant digits in `[a, b)` (`0 < a <
+/// b`): `0.0004` between `0.00039999` and `0.000400022`; `a` where no
+/// shorter one lies between.
+fn round_between(a: f64, b: f64) -> f64 {
+    let first = a.log10().floor() as i32;
+    (0..17)
+        .map(|k| {
+            // Up to the next multiple of the power of ten, divided by one
+            // rather than multiplied by its inverse (see `to_step`).
+            let p = first - k;
+            if p >= 0 {
+                (a / 10f64.powi(p)).ceil() * 10f64.powi(p)
+            } else {
+                (a * 10f64.powi(-p)).ceil() / 10f64.powi(-p)
+            }
+        })
+        .find(|&x| a <= x && x < b)
+        .unwrap_or(a)
 }
 
 /// `x` to six significant digits, as a hint prints it.
@@ -1159,6 +1246,83 @@ mod tests {
                 v.failures
             );
         }
+    }
+
+    /// A baker that looked less far than `D` writes 0 where the reference
+    /// finds the farther surfaces: named, with a distance between the two
+    /// that judges the map as baked (it then passes), and not taken for
+    /// the same surface measured another way. Zeros scattered over the
+    /// map are named without a distance; a map wrong but nowhere 0 is not
+    /// put down to misses.
+    #[test]
+    fn a_map_that_found_nothing_where_the_reference_does_is_named() {
+        let baker = heightfield_baker();
+        let (size, d) = (96, 0.2);
+        let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+        let mut far: Vec<f64> = (0..reference.winner.len())
+            .filter_map(|t| reference.displacement(t).map(f64::abs))
+            .collect();
+        far.sort_by(f64::total_cmp);
+        // A distance that leaves the farthest twelfth of the surface out:
+        // the rest agrees, more than nine texels in ten, and no looser
+        // tolerance takes the twelfth in.
+        let near = round_between(far[far.len() * 11 / 12], 1.0);
+        let baked_with = |d: f64| -> Vec<f32> {
+            let m = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+            (0..m.winner.len())
+                .map(|t| match (m.displacement(t), reference.owner[t]) {
+                    (Some(v), _) => v as f32,
+                    (None, crate::NONE) => f32::NAN,
+                    (None, _) => 0.0,
+                })
+                .collect()
+        };
+        let judged = |values: Vec<f32>, d: f64| {
+            baker
+                .verify(&square_map(size, values), &ray_options(d))
+                .unwrap()
+        };
+        let v = judged(baked_with(near), d);
+        assert!(!v.within_bounds);
+        let line = said(&v, "the value bakers write for a miss")
+            .unwrap_or_else(|| panic!("{:?}", v.failures));
+        assert!(
+            line.contains("its baker looked for surfaces only that far")
+                && line.contains("without them, 100.000%"),
+            "{line}"
+        );
+        assert!(said(&v, "the same surface").is_none(), "{:?}", v.failures);
+        let (_, named) = line.split_once("--max-dist ").unwrap();
+        let named: f64 = named.split_once('?').unwrap().0.parse().unwrap();
+        assert!(judged(baked_with(near), named).within_bounds, "{named}");
+
+        let mut scattered = map_of(&reference).values;
+        for (k, m) in scattered.iter_mut().filter(|m| m.abs() > 0.01).enumerate() {
+            if k % 5 == 0 {
+                *m = 0.0;
+            }
+        }
+        let v = judged(scattered, d);
+        let line = said(&v, "the value bakers write for a miss")
+            .unwrap_or_else(|| panic!("{:?}", v.failures));
+        assert!(line.contains("its baker found no surface there"), "{line}");
+
+        let mut wrong = map_of(&reference).values;
+        for m in wrong.iter_mut().step_by(2) {
+            *m += (0.5 * d) as f32;
+        }
+        let v = judged(wrong, d);
+        assert!(!v.within_bounds);
+        assert!(said(&v, "for a miss").is_none(), "{:?}", v.failures);
+    }
+
+    #[test]
+    fn a_distance_between_two_is_printed_short() {
+        assert_eq!(round_between(0.000_399_99, 0.000_400_022), 0.0004);
+        assert_eq!(round_between(0.12, 0.5), 0.2);
+        assert_eq!(round_between(1.5, 1.6), 1.5);
+        assert_eq!(round_between(123.0, 150.0), 130.0);
+        assert_eq!(round_between(0.3, 0.3 + 1e-17), 0.3);
     }
 
     /// Infinite values are counted as such, not taken for a distance.

@@ -16,7 +16,8 @@ mod file;
 mod judge;
 
 use diagnose::{
-    another_projection, beyond_max_dist, hint, infinite_values, where_uvs_overlap, Case,
+    another_projection, beyond_max_dist, hint, infinite_values, where_nothing_was_found,
+    where_uvs_overlap, Case,
 };
 pub use file::{MapFile, Samples};
 use judge::{judge, JudgeBounds};
@@ -274,8 +275,9 @@ pub struct Verdict {
     /// What fails, in words, and then why where a diagnosis can say: the
     /// file's rounding, another reading (the hint), a larger distance,
     /// back faces treated the other way, another grid or projection,
-    /// infinite values, overlapping UVs, high triangles beyond 32-bit
-    /// floats.
+    /// infinite values, misses read as 0 (a smaller distance), overlapping
+    /// UVs, high triangles beyond 32-bit floats; and from the command
+    /// line, a file named for another UDIM tile.
     pub failures: Vec<String>,
     /// Per texel, as RGB: grey within, magenta beyond, blue only the
     /// reference, cyan only the map, black not judged.
@@ -521,6 +523,10 @@ impl Baker {
         }
         if !v.within_bounds {
             why.extend(infinite_values(&v.read));
+            if v.hint.is_none() {
+                // (Under a better reading, its zeros are elsewhere.)
+                why.extend(where_nothing_was_found(&case, rounding));
+            }
             let overlapped = self.low_setup(file.width, file.height).overlapped();
             why.extend(where_uvs_overlap(&case, &overlapped));
             why.extend(self.where_floats_fall_short(&case));
