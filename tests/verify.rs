@@ -383,6 +383,35 @@ fn a_bake_along_smooth_normals_fails_and_is_named_so() {
     }
 }
 
+/// Blender's bake with a distance of 0.0004, less than `D`: read without
+/// its mask, its misses are zeros, put down to that distance (the one
+/// named), not to another projection; read with the mask, they are
+/// missing coverage, and no zero is compared.
+#[test]
+fn a_bake_with_a_smaller_distance_is_named_so() {
+    let baker = bunny_baker();
+    let path = meshes_dir().join("blender-bunny-256-near.exr");
+    let opts = options(&baker, Profile::Ray);
+    let near = MapFile::read(&path, Some("R"), None).unwrap();
+    let v = baker.verify(&near, &opts).unwrap();
+    assert!(!v.within_bounds && v.hint.is_none());
+    let said = v.failures.join("; ");
+    assert!(
+        said.contains("its baker looked for surfaces only that far")
+            && said.contains("--max-dist 0.0004?"),
+        "{said}"
+    );
+    assert!(!said.contains("measured another way"), "{said}");
+    let masked = MapFile::read(&path, Some("R"), Some("A")).unwrap();
+    let v = baker.verify(&masked, &opts).unwrap();
+    assert!(!v.within_bounds);
+    assert!(
+        !v.failures.join("; ").contains("for a miss"),
+        "{:?}",
+        v.failures
+    );
+}
+
 /// Maps sampled on texel grids other than SPEC 1's centres, each made
 /// here by baking the pair with its low UVs moved (the reference's centres
 /// then meet the surface where that grid samples), by moving a good map's

@@ -625,36 +625,39 @@ pub(super) fn where_nothing_was_found(case: &Case<'_>, zero: f64) -> Option<Stri
     if !s.explains() {
         return None;
     }
-    // The nearest surface under a texel read 0 and beyond the tolerance,
-    // and the farthest under one the map agrees on.
-    let (mut nearest_missed, mut farthest_agreed) = (f64::INFINITY, 0.0f64);
+    // How far out the surfaces lie under the texels the map agrees on,
+    // and under those it reads 0 at beyond the tolerance.
+    let (mut agreed, mut missed) = (Vec::new(), Vec::new());
     for (t, &m) in read.iter().enumerate() {
         let (Some(r), false) = (reference.displacement(t), m.is_nan()) else {
             continue;
         };
         if within(r, m, d, tol) {
-            farthest_agreed = farthest_agreed.max(r.abs());
+            agreed.push(r.abs());
         } else if blank(t) {
-            nearest_missed = nearest_missed.min(r.abs());
+            missed.push(r.abs());
         }
     }
-    let why = if nearest_missed > farthest_agreed {
-        // Judged at a distance the baker may have used, it may pass.
-        let judge_at = if farthest_agreed > 0.0 {
+    let why = match split_distance(agreed, missed) {
+        Some(split) => {
+            // Judged at a distance the baker may have used, it may pass.
+            let judge_at = split.agreed.map_or(String::new(), |a| {
+                format!(
+                    "; judged at such a distance, --max-dist {}?",
+                    round_between(a, split.missed)
+                )
+            });
+            let but = match split.wrong {
+                0 => String::new(),
+                n => format!(" (all but {n} of those texels)"),
+            };
             format!(
-                "; judged at such a distance, --max-dist {}?",
-                round_between(farthest_agreed, nearest_missed)
+                "the texels it agrees on have their surfaces within {} of the low one and those it reads 0 at {} or farther{but}: its baker looked for surfaces only that far (a smaller --max-dist, ray length or cage), where SPEC 5 looks to D = {d}{judge_at}",
+                short(split.agreed.unwrap_or(0.0)),
+                short(split.missed)
             )
-        } else {
-            String::new()
-        };
-        format!(
-            "every texel it agrees on has its surface within {} of the low one and every texel it reads 0 at one {} or farther: its baker looked for surfaces only that far (a smaller --max-dist, ray length or cage), where SPEC 5 looks to D = {d}{judge_at}",
-            short(farthest_agreed),
-            short(nearest_missed)
-        )
-    } else {
-        "its baker found no surface there (rays that miss, or a cage that does not reach it), where SPEC 5's projection finds one within D".to_string()
+        }
+        None => "its baker found no surface there (rays that miss, or a cage that does not reach it), where SPEC 5's projection finds one within D".to_string(),
     };
     Some(format!(
         "{} of the {} compared texels beyond the tolerance read 0, the value bakers write for a miss, where the reference finds a surface ({} of the compared texels read 0): {why}; {}",
@@ -943,6 +946,58 @@ fn short(x: f64) -> String {
         let mantissa = mantissa.trim_end_matches('0').trim_end_matches('.');
         format!("{mantissa}e{exponent}")
     }
+}
+
+/// Where the surfaces under the texels a map agrees on (`agreed`, their
+/// distances from the low surface) and under those it reads 0 at
+/// (`missed`) part at one distance: the fewest on the wrong side of it
+/// that any distance gives, and of the distances that give so few, the
+/// one with the fewest digits, with the farthest agreed surface below it
+/// (if any) and the nearest missed one at or beyond it. `None` where more
+/// than one in a hundred of `missed` are on the wrong side: then no
+/// distance tells them apart. A baker's own rounding at the end of its
+/// rays puts a few there (9 of Blender's 1517 on the bunny at `D =
+/// 0.0004`, which is also a distance with the fewest).
+fn split_distance(mut agreed: Vec<f64>, mut missed: Vec<f64>) -> Option<DistanceSplit> {
+    agreed.sort_by(f64::total_cmp);
+    missed.sort_by(f64::total_cmp);
+    // Split below `missed[i]`: the `i` nearer missed ones and the agreed
+    // ones at `missed[i]` or farther are on the wrong side.
+    let splits: Vec<DistanceSplit> = (0..missed.len())
+        .map(|i| {
+            let below = agreed.partition_point(|&a| a < missed[i]);
+            DistanceSplit {
+                agreed: below.checked_sub(1).map(|k| agreed[k]).filter(|&a| a > 0.0),
+                missed: missed[i],
+                wrong: i + agreed.len() - below,
+            }
+        })
+        .collect();
+    let fewest = splits.iter().map(|s| s.wrong).min()?;
+    if 100 * fewest > missed.len() {
+        return None;
+    }
+    splits
+        .into_iter()
+        .filter(|s| s.wrong == fewest)
+        .min_by_key(|s| {
+            s.agreed
+                .map_or(usize::MAX, |a| digits(round_between(a, s.missed)))
+        })
+}
+
+/// See [`split_distance`].
+struct DistanceSplit {
+    agreed: Option<f64>,
+    missed: f64,
+    wrong: usize,
+}
+
+/// The significant digits of `x` as printed (its shortest form).
+fn digits(x: f64) -> usize {
+    let text = format!("{:e}", x.abs());
+    let mantissa = text.split_once('e').map_or(text.as_str(), |(m, _)| m);
+    mantissa.bytes().filter(u8::is_ascii_digit).count()
 }
 
 /// The number with the fewest significant digits in `[a, b)` (`0 < a <
@@ -1314,6 +1369,25 @@ mod tests {
         let v = judged(wrong, d);
         assert!(!v.within_bounds);
         assert!(said(&v, "for a miss").is_none(), "{:?}", v.failures);
+    }
+
+    /// A split with a few on the wrong side is one (at its roundest
+    /// distance); surfaces mixed at every distance are none.
+    #[test]
+    fn surfaces_part_at_one_distance_or_none() {
+        let agreed: Vec<f64> = (0..300).map(|k| 0.001 * f64::from(k)).collect();
+        let mut missed: Vec<f64> = (0..200).map(|k| 0.4 + 0.001 * f64::from(k)).collect();
+        let split = split_distance(agreed.clone(), missed.clone()).unwrap();
+        assert_eq!(
+            (split.agreed, split.missed, split.wrong),
+            (Some(0.299), 0.4, 0)
+        );
+        assert_eq!(round_between(0.299, 0.4), 0.3);
+        missed.push(0.2);
+        let split = split_distance(agreed.clone(), missed.clone()).unwrap();
+        assert_eq!(split.wrong, 1);
+        let mixed: Vec<f64> = agreed.iter().map(|a| a + 0.0005).collect();
+        assert!(split_distance(agreed, mixed).is_none());
     }
 
     #[test]
