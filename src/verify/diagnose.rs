@@ -625,26 +625,28 @@ pub(super) fn where_nothing_was_found(case: &Case<'_>, zero: f64) -> Option<Stri
     if !s.explains() {
         return None;
     }
-    // How far out the surfaces lie under the texels the map agrees on,
+    // How far out the surfaces lie under the texels the map agrees on
+    // with a value of its own (a 0 within the tolerance may be a miss),
     // and under those it reads 0 at beyond the tolerance.
     let (mut agreed, mut missed) = (Vec::new(), Vec::new());
     for (t, &m) in read.iter().enumerate() {
         let (Some(r), false) = (reference.displacement(t), m.is_nan()) else {
             continue;
         };
-        if within(r, m, d, tol) {
-            agreed.push(r.abs());
-        } else if blank(t) {
-            missed.push(r.abs());
+        match (within(r, m, d, tol), blank(t)) {
+            (true, false) => agreed.push(r.abs()),
+            (false, true) => missed.push(r.abs()),
+            _ => (),
         }
     }
     let why = match split_distance(agreed, missed) {
+        _ if s.others == 0 => "the map reads 0 at every compared texel: a blank map (nothing baked, or the wrong file, channel or layer)".to_string(),
         Some(split) => {
             // Judged at a distance the baker may have used, it may pass.
             let judge_at = split.agreed.map_or(String::new(), |a| {
                 format!(
                     "; judged at such a distance, --max-dist {}?",
-                    round_between(a, split.missed)
+                    short(round_between(a, split.missed))
                 )
             });
             let but = match split.wrong {
@@ -659,12 +661,14 @@ pub(super) fn where_nothing_was_found(case: &Case<'_>, zero: f64) -> Option<Stri
         }
         None => "its baker found no surface there (rays that miss, or a cage that does not reach it), where SPEC 5's projection finds one within D".to_string(),
     };
+    // (A blank map has no others to count.)
+    let without = match s.others {
+        0 => String::new(),
+        _ => format!("; {}", s.without()),
+    };
     Some(format!(
-        "{} of the {} compared texels beyond the tolerance read 0, the value bakers write for a miss, where the reference finds a surface ({} of the compared texels read 0): {why}; {}",
-        s.beyond_flagged,
-        s.beyond,
-        s.flagged,
-        s.without()
+        "{} of the {} compared texels beyond the tolerance read 0, the value bakers write for a miss, where the reference finds a surface ({} of the compared texels read 0): {why}{without}",
+        s.beyond_flagged, s.beyond, s.flagged
     ))
 }
 
@@ -954,11 +958,14 @@ fn short(x: f64) -> String {
 /// that any distance gives, and of the distances that give so few, the
 /// one with the fewest digits, with the farthest agreed surface below it
 /// (if any) and the nearest missed one at or beyond it. `None` where more
-/// than one in a hundred of `missed` are on the wrong side: then no
-/// distance tells them apart. A baker's own rounding at the end of its
+/// than one in a hundred of `missed` are on the wrong side, or nothing
+/// agrees: then no distance tells them apart. A baker's own rounding at the end of its
 /// rays puts a few there (9 of Blender's 1517 on the bunny at `D =
 /// 0.0004`, which is also a distance with the fewest).
 fn split_distance(mut agreed: Vec<f64>, mut missed: Vec<f64>) -> Option<DistanceSplit> {
+    if agreed.is_empty() {
+        return None;
+    }
     agreed.sort_by(f64::total_cmp);
     missed.sort_by(f64::total_cmp);
     // Split below `missed[i]`: the `i` nearer missed ones and the agreed
@@ -1369,6 +1376,15 @@ mod tests {
         let v = judged(wrong, d);
         assert!(!v.within_bounds);
         assert!(said(&v, "for a miss").is_none(), "{:?}", v.failures);
+
+        // Zeros everywhere: a blank map, not a distance.
+        let blank = map_of(&reference).values.iter().map(|m| m * 0.0).collect();
+        let v = judged(blank, d);
+        let line = said(&v, "for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
+        assert!(
+            line.ends_with("the map reads 0 at every compared texel: a blank map (nothing baked, or the wrong file, channel or layer)"),
+            "{line}"
+        );
     }
 
     /// A split with a few on the wrong side is one (at its roundest
