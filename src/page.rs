@@ -73,7 +73,10 @@ pub fn verify_page(v: &Verdict, title: &str) -> String {
     let reference = &v.reference;
     let d = v.max_dist;
     let status = if v.within_bounds {
-        "<p class=\"ok\">Within bounds</p>".to_string()
+        let caveat = v.caveat.as_ref().map_or(String::new(), |c| {
+            format!("<p class=\"bad\">But {}</p>", esc(c))
+        });
+        format!("<p class=\"ok\">Within bounds</p>{caveat}")
     } else {
         format!(
             "<p class=\"bad\">Out of bounds</p><ul>{}</ul>",

@@ -1406,6 +1406,38 @@ mod tests {
         assert!(split_distance(agreed, mixed).is_none());
     }
 
+    /// Judged with a `D` so large that the tolerance exceeds the relief, a
+    /// map of zeros passes as well as the reference: the verdict says so,
+    /// for the reference and for a blank map alike; at the pair's own `D`
+    /// it does not, and a blank map fails.
+    #[test]
+    fn a_verdict_a_blank_map_earns_as_well_says_so() {
+        let baker = heightfield_baker();
+        let size = 64;
+        for (d, blank_passes) in [(0.2, false), (500.0, true)] {
+            let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+            let exact = map_of(&reference);
+            let v = baker.verify(&exact, &ray_options(d)).unwrap();
+            assert!(v.within_bounds);
+            let blank_agree = v.blank_agree;
+            assert_eq!(v.caveat.is_some(), blank_passes, "{d}: {:?}", v.caveat);
+            assert_eq!(blank_agree >= 0.99, blank_passes, "{blank_agree}");
+            let zeros = exact.values.iter().map(|m| m * 0.0).collect();
+            let v = baker
+                .verify(&square_map(size, zeros), &ray_options(d))
+                .unwrap();
+            assert_eq!(v.within_bounds, blank_passes);
+            if blank_passes {
+                let summary = v.summary("blank");
+                assert!(
+                    summary
+                        .contains("within bounds (but a map of zeros would be within bounds too"),
+                    "{summary}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn a_distance_between_two_is_printed_short() {
         assert_eq!(round_between(0.000_399_99, 0.000_400_022), 0.0004);

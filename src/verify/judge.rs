@@ -87,6 +87,9 @@ struct Counts {
     picture: Vec<u8>,
     diffs: Vec<f64>,
     worst: Vec<Worst>,
+    /// Per island (as `islands`), its compared texels that a map of zeros
+    /// has within the tolerance.
+    zeros: Vec<u64>,
 }
 
 /// Each island's verdict, and what the islands that fail say: too few
@@ -131,6 +134,39 @@ fn island_failures(islands: &mut [Island], island_agree: f64) -> Vec<String> {
     failures
 }
 
+/// The share of the compared texels a map of zeros (where the map has
+/// values) has within the tolerance, and where such a map is within
+/// bounds as well as this one (the same coverage, its shares judged as
+/// the map's), the caveat that the verdict cannot tell the map from a
+/// blank one: a pair with less relief than the tolerance, a fraction of
+/// `D`, almost everywhere. A verdict a blank map earns as well says
+/// little.
+fn blank(
+    islands: &[Island],
+    zeros: &[u64],
+    compared: u64,
+    within_bounds: bool,
+    b: &JudgeBounds,
+) -> (f64, Option<String>) {
+    let agree = zeros.iter().sum::<u64>() as f64 / compared.max(1) as f64;
+    let short = islands.iter().zip(zeros).any(|(i, &z)| {
+        let as_zeros = Island {
+            agree: z,
+            ..i.clone()
+        };
+        as_zeros.values_short(b.island_agree)
+    });
+    let passes = within_bounds && agree >= b.min_agree && !short;
+    let caveat = passes.then(|| {
+        format!(
+            "a map of zeros would be within bounds too: the reference's displacement is below the tolerance ({} D) at {:.3}% of the compared texels, so this verdict cannot tell the map from a blank one; a smaller --max-dist (the tolerance is a fraction of D) or --tolerance can",
+            b.tol,
+            100.0 * agree
+        )
+    });
+    (agree, caveat)
+}
+
 /// Compares the map as read with the reference.
 pub(super) fn judge(
     reference: &TexelMap,
@@ -152,6 +188,7 @@ pub(super) fn judge(
         picture,
         mut diffs,
         mut worst,
+        zeros,
     } = count(reference, file, &read, tol);
     worst.sort_by(|a, b| b.diff.total_cmp(&a.diff));
     worst.truncate(20);
@@ -166,6 +203,7 @@ pub(super) fn judge(
     failures.extend(island_failures(&mut islands, island_agree));
     failures.extend(coverage_failures(&cov, &b));
     let failed_islands = islands.iter().filter(|i| !i.within_bounds).count();
+    let (blank_agree, caveat) = blank(&islands, &zeros, compared, failures.is_empty(), &b);
     // Islands holding most of the disagreement first.
     islands.sort_by_key(|i| std::cmp::Reverse(i.compared - i.agree + i.inside_missing));
     let (max, p999) = max_and_p999(&mut diffs);
@@ -189,6 +227,8 @@ pub(super) fn judge(
         failed_islands,
         hint: None,
         hint_reading: None,
+        blank_agree,
+        caveat,
         failures,
         picture,
         read,
@@ -290,6 +330,7 @@ fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts
             within_bounds: true,
         })
         .collect();
+    let mut zeros = vec![0u64; islands.len()];
     let mut cov = Coverage::default();
     let mut picture = vec![0u8; 3 * w * h];
     let mut diffs = Vec::new();
@@ -317,6 +358,7 @@ fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts
                     diffs.push(diff);
                     let ok = within(r, m, d, tol);
                     isl.agree += ok as u64;
+                    zeros[island_of[t]] += u64::from(within(r, 0.0, d, tol));
                     colour = if ok { [96, 96, 96] } else { [255, 0, 255] };
                     if !ok {
                         worst.push(Worst {
@@ -352,5 +394,6 @@ fn count(reference: &TexelMap, file: &MapFile, read: &[f32], tol: f64) -> Counts
         picture,
         diffs,
         worst,
+        zeros,
     }
 }

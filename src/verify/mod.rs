@@ -279,6 +279,13 @@ pub struct Verdict {
     /// UVs, high triangles beyond 32-bit floats; and from the command
     /// line, a file named for another UDIM tile.
     pub failures: Vec<String>,
+    /// The share of the compared texels that a map of zeros (with this
+    /// map's values' places) has within the tolerance: the share of the
+    /// reference's displacements smaller than the tolerance.
+    pub blank_agree: f64,
+    /// Where a map of zeros, judged so, is within bounds too: the verdict
+    /// cannot tell this map from a blank one, and says so here.
+    pub caveat: Option<String>,
     /// Per texel, as RGB: grey within, magenta beyond, blue only the
     /// reference, cyan only the map, black not judged.
     #[serde(skip)]
@@ -318,7 +325,10 @@ impl Verdict {
     #[must_use]
     pub fn summary(&self, name: &str) -> String {
         let verdict = if self.within_bounds {
-            "within bounds".to_string()
+            match &self.caveat {
+                Some(c) => format!("within bounds (but {c})"),
+                None => "within bounds".to_string(),
+            }
         } else {
             format!("OUT OF BOUNDS ({})", self.failures.join("; "))
         };
