@@ -603,14 +603,20 @@ pub(super) fn beyond_max_dist(case: &Case<'_>) -> Option<String> {
     })
 }
 
-/// Where half or more of the compared texels beyond the tolerance read 0
-/// (within `zero`, the file's rounding as read) where the reference finds
-/// a surface: what bakers write where their rays find nothing. Where every
-/// such texel's surface lies farther from the low one than that of every
-/// texel the map agrees on, its baker looked less far than `D` (a smaller
-/// distance, ray length or cage), and the note names the distances
-/// between; else its rays missed there. The verdict stands.
-pub(super) fn where_nothing_was_found(case: &Case<'_>, zero: f64) -> Option<String> {
+/// Where half or more of the compared texels beyond the tolerance hold
+/// one value where the reference finds a surface: what bakers write
+/// where their rays find nothing, 0 most often (within `zero`, the file's
+/// rounding as read, it is called 0), or the file's own 0 (`file_zero` as
+/// read: `-D` for a fraction of `[-D, D]`). Where one distance parts the
+/// surfaces under those texels from those under the texels the map
+/// agrees on, its baker looked less far than `D` (a smaller distance, ray
+/// length or cage), and the note names that distance; else its rays
+/// missed there. The verdict stands.
+pub(super) fn where_nothing_was_found(
+    case: &Case<'_>,
+    zero: f64,
+    file_zero: f32,
+) -> Option<String> {
     let Case {
         reference,
         read,
@@ -618,9 +624,8 @@ pub(super) fn where_nothing_was_found(case: &Case<'_>, zero: f64) -> Option<Stri
         ..
     } = *case;
     let d = reference.max_dist;
-    // (With room for the value's own rounding to `f32` when read.)
-    let zero = zero * (1.0 + 1e-3);
-    let blank = |t: usize| f64::from(read[t]).abs() <= zero;
+    let value = most_common_beyond(case)?;
+    let blank = |t: usize| read[t] == value;
     let s = case.split(blank);
     if !s.explains() {
         return None;
@@ -639,8 +644,16 @@ pub(super) fn where_nothing_was_found(case: &Case<'_>, zero: f64) -> Option<Stri
             _ => (),
         }
     }
+    // (With room for the value's own rounding to `f32` when read.)
+    let what = if f64::from(value).abs() <= zero * (1.0 + 1e-3) {
+        "0".to_string()
+    } else if value == file_zero {
+        format!("{} (the file's 0)", short(f64::from(value)))
+    } else {
+        short(f64::from(value))
+    };
     let why = match split_distance(agreed, missed) {
-        _ if s.others == 0 => "the map reads 0 at every compared texel: a blank map (nothing baked, or the wrong file, channel or layer)".to_string(),
+        _ if s.others == 0 => format!("the map reads {what} at every compared texel: a blank map (nothing baked, or the wrong file, channel or layer)"),
         Some(split) => {
             // Judged at a distance the baker may have used, it may pass.
             let judge_at = split.agreed.map_or(String::new(), |a| {
@@ -654,7 +667,7 @@ pub(super) fn where_nothing_was_found(case: &Case<'_>, zero: f64) -> Option<Stri
                 n => format!(" (all but {n} of those texels)"),
             };
             format!(
-                "the texels it agrees on have their surfaces within {} of the low one and those it reads 0 at {} or farther{but}: its baker looked for surfaces only that far (a smaller --max-dist, ray length or cage), where SPEC 5 looks to D = {d}{judge_at}",
+                "the texels it agrees on have their surfaces within {} of the low one and those it reads {what} at {} or farther{but}: its baker looked for surfaces only that far (a smaller --max-dist, ray length or cage), where SPEC 5 looks to D = {d}{judge_at}",
                 short(split.agreed.unwrap_or(0.0)),
                 short(split.missed)
             )
@@ -667,9 +680,27 @@ pub(super) fn where_nothing_was_found(case: &Case<'_>, zero: f64) -> Option<Stri
         _ => format!("; {}", s.without()),
     };
     Some(format!(
-        "{} of the {} compared texels beyond the tolerance read 0, the value bakers write for a miss, where the reference finds a surface ({} of the compared texels read 0): {why}{without}",
+        "{} of the {} compared texels beyond the tolerance read one value, {what}, as bakers write for a miss, where the reference finds a surface ({} of the compared texels read it): {why}{without}",
         s.beyond_flagged, s.beyond, s.flagged
     ))
+}
+
+/// The value most of the compared texels beyond the tolerance hold, if
+/// half or more of them hold one (`0.0` for `-0.0`).
+fn most_common_beyond(case: &Case<'_>) -> Option<f32> {
+    let (reference, read, d) = (case.reference, case.read, case.reference.max_dist);
+    let mut beyond: Vec<u32> = (0..read.len())
+        .filter_map(|t| {
+            let (r, m) = (reference.displacement(t)?, read[t]);
+            (!m.is_nan() && !within(r, m, d, case.tol)).then_some((m + 0.0).to_bits())
+        })
+        .collect();
+    beyond.sort_unstable();
+    let (bits, run) = beyond
+        .chunk_by(|a, b| a == b)
+        .map(|run| (run[0], run.len()))
+        .max_by_key(|&(_, n)| n)?;
+    (2 * run >= beyond.len()).then_some(f32::from_bits(bits))
 }
 
 /// How many of the map's values, as read, are infinite (no displacement
@@ -1346,8 +1377,8 @@ mod tests {
         };
         let v = judged(baked_with(near), d);
         assert!(!v.within_bounds);
-        let line = said(&v, "the value bakers write for a miss")
-            .unwrap_or_else(|| panic!("{:?}", v.failures));
+        let line =
+            said(&v, "as bakers write for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
         assert!(
             line.contains("its baker looked for surfaces only that far")
                 && line.contains("without them, 100.000%"),
@@ -1365,8 +1396,8 @@ mod tests {
             }
         }
         let v = judged(scattered, d);
-        let line = said(&v, "the value bakers write for a miss")
-            .unwrap_or_else(|| panic!("{:?}", v.failures));
+        let line =
+            said(&v, "as bakers write for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
         assert!(line.contains("its baker found no surface there"), "{line}");
 
         let mut wrong = map_of(&reference).values;
@@ -1383,6 +1414,29 @@ mod tests {
         let line = said(&v, "for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
         assert!(
             line.ends_with("the map reads 0 at every compared texel: a blank map (nothing baked, or the wrong file, channel or layer)"),
+            "{line}"
+        );
+
+        // A 16-bit fraction of [-D, D] with its misses black: the file's
+        // 0, -D as read, is the one value; the distance the same.
+        let stored = baked_with(near)
+            .iter()
+            .map(|&m| match m {
+                0.0 => 0.0,
+                m => ((f64::from(m) / d + 1.0) / 2.0 * 65535.0).round() as f32 / 65535.0,
+            })
+            .collect();
+        let file = MapFile {
+            samples: Samples::Fraction(16),
+            ..square_map(size, stored)
+        };
+        let opts = VerifyOptions::new(Profile::Ray, d);
+        let v = baker.verify(&file, &opts).unwrap();
+        let line =
+            said(&v, "as bakers write for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
+        assert!(
+            line.contains("read one value, -0.2 (the file's 0), as bakers")
+                && line.contains(&format!("--max-dist {named}?")),
             "{line}"
         );
     }

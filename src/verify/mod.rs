@@ -368,9 +368,13 @@ fn displacement_at(file: &MapFile, reading: Reading, d: f64, [x, y]: [usize; 2])
     if file.mask.as_ref().is_some_and(|m| !m[t]) {
         return f32::NAN;
     }
-    let stored = file.values[t];
+    decoded(file.values[t], file.samples, reading, d)
+}
+
+/// A stored value as a displacement under `reading`.
+fn decoded(stored: f32, samples: Samples, reading: Reading, d: f64) -> f32 {
     let v = if reading.srgb {
-        srgb_decoded(stored, file.samples)
+        srgb_decoded(stored, samples)
     } else {
         f64::from(stored)
     };
@@ -535,7 +539,8 @@ impl Baker {
             why.extend(infinite_values(&v.read));
             if v.hint.is_none() {
                 // (Under a better reading, its zeros are elsewhere.)
-                why.extend(where_nothing_was_found(&case, rounding));
+                let file_zero = decoded(0.0, file.samples, reading, opts.max_dist);
+                why.extend(where_nothing_was_found(&case, rounding, file_zero));
             }
             let overlapped = self.low_setup(file.width, file.height).overlapped();
             why.extend(where_uvs_overlap(&case, &overlapped));
