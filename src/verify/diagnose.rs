@@ -17,19 +17,19 @@ use crate::map::TexelMap;
 /// parameters and reference, the map as read, the tolerance (a fraction
 /// of `D`), the memory a diagnosis's bakes may take, and where each bake
 /// is announced before it starts.
-pub(super) struct Case<'a> {
+pub(super) struct Evidence<'a> {
     params: &'a BakeParams,
     reference: &'a TexelMap,
     read: &'a [f32],
     tol: f64,
     memory: u64,
     log: &'a dyn Fn(&str),
-    /// The map's share as judged at [`Case::loose_tol`], made once for
+    /// The map's share as judged at [`Evidence::loose_tol`], made once for
     /// the diagnoses that hold other bakes against it.
     base: OnceCell<f64>,
 }
 
-impl<'a> Case<'a> {
+impl<'a> Evidence<'a> {
     pub(super) fn new(
         params: &'a BakeParams,
         reference: &'a TexelMap,
@@ -37,8 +37,8 @@ impl<'a> Case<'a> {
         tol: f64,
         memory: u64,
         log: &'a dyn Fn(&str),
-    ) -> Case<'a> {
-        Case {
+    ) -> Evidence<'a> {
+        Evidence {
             params,
             reference,
             read,
@@ -56,7 +56,7 @@ impl<'a> Case<'a> {
         self.tol.max(1e-3)
     }
 
-    /// The map's share as judged, at [`Case::loose_tol`].
+    /// The map's share as judged, at [`Evidence::loose_tol`].
     fn base(&self) -> f64 {
         *self
             .base
@@ -68,7 +68,7 @@ impl<'a> Case<'a> {
         Split::new(self.reference, self.read, self.tol, flag)
     }
 
-    /// Whether `best`, a share at [`Case::loose_tol`], agrees far better
+    /// Whether `best`, a share at [`Evidence::loose_tol`], agrees far better
     /// than the map as judged.
     fn far_better(&self, best: f64) -> bool {
         far_better(best, self.base())
@@ -134,7 +134,7 @@ impl Split {
 /// another baker's choice (often the last drawn), which is a convention
 /// the file cannot show. Says how many, and the share that agrees
 /// without them; the verdict stands.
-pub(super) fn where_uvs_overlap(case: &Case<'_>, overlapped: &[bool]) -> Option<String> {
+pub(super) fn where_uvs_overlap(case: &Evidence<'_>, overlapped: &[bool]) -> Option<String> {
     let s = case.split(|t| overlapped[t]);
     s.explains().then(|| {
         format!(
@@ -165,8 +165,8 @@ impl Baker {
     /// those triangles alone reaches, made where half of `memory` holds
     /// it. Says how many, and the share that agrees without them; the
     /// verdict stands.
-    pub(super) fn where_floats_fall_short(&self, case: &Case<'_>) -> Option<String> {
-        let Case {
+    pub(super) fn where_floats_fall_short(&self, case: &Evidence<'_>) -> Option<String> {
+        let Evidence {
             params,
             reference,
             tol,
@@ -406,8 +406,8 @@ impl Baker {
     /// again (at the map's size, or `sub` times it), where memory allows;
     /// only for a map out of bounds, each bake where half of `memory`
     /// holds it. Tells `log` before it bakes.
-    pub(super) fn another_grid(&self, case: &Case<'_>) -> Option<String> {
-        let Case {
+    pub(super) fn another_grid(&self, case: &Evidence<'_>) -> Option<String> {
+        let Evidence {
             params,
             reference,
             read,
@@ -480,7 +480,7 @@ impl Baker {
     /// faces treated the other way (culled where they were not, or kept
     /// where they were): its baker's choice, which the file cannot show.
     /// One bake, where half of `memory` holds it; tells `log` first.
-    pub(super) fn other_faces(&self, case: &Case<'_>) -> Option<String> {
+    pub(super) fn other_faces(&self, case: &Evidence<'_>) -> Option<String> {
         let tol = case.loose_tol();
         let mut p = case.params.clone();
         p.cull_backfaces = !p.cull_backfaces;
@@ -560,7 +560,7 @@ fn shifted_share(reference: &TexelMap, read: &[f32], [dx, dy]: [i64; 2], tol: f6
 /// Only where the looser tolerance takes in half or more of the texels
 /// beyond the verdict's: a map right on nine texels in ten and far off on
 /// the rest is not near everywhere.
-pub(super) fn another_projection(case: &Case<'_>) -> Option<String> {
+pub(super) fn another_projection(case: &Evidence<'_>) -> Option<String> {
     let tol = case.tol;
     let loose = (10.0 * tol).max(1e-2);
     let near = share(case.reference, case.read, loose);
@@ -579,7 +579,7 @@ pub(super) fn another_projection(case: &Case<'_>) -> Option<String> {
 /// the map was baked with a larger distance (its rays found outer
 /// surfaces the reference's did not), or is scaled otherwise. Names the
 /// largest value as the distance to try.
-pub(super) fn beyond_max_dist(case: &Case<'_>) -> Option<String> {
+pub(super) fn beyond_max_dist(case: &Evidence<'_>) -> Option<String> {
     let (read, d) = (case.read, case.reference.max_dist);
     let limit = (1.0 + case.tol) * d;
     // (Infinities are no distance: `infinite_values` names them.)
@@ -613,11 +613,11 @@ pub(super) fn beyond_max_dist(case: &Case<'_>) -> Option<String> {
 /// length or cage), and the note names that distance; else its rays
 /// missed there. The verdict stands.
 pub(super) fn where_nothing_was_found(
-    case: &Case<'_>,
+    case: &Evidence<'_>,
     zero: f64,
     file_zero: f32,
 ) -> Option<String> {
-    let Case {
+    let Evidence {
         reference,
         read,
         tol,
@@ -687,7 +687,7 @@ pub(super) fn where_nothing_was_found(
 
 /// The value most of the compared texels beyond the tolerance hold, if
 /// half or more of them hold one (`0.0` for `-0.0`).
-fn most_common_beyond(case: &Case<'_>) -> Option<f32> {
+fn most_common_beyond(case: &Evidence<'_>) -> Option<f32> {
     let (reference, read, d) = (case.reference, case.read, case.reference.max_dist);
     let mut beyond: Vec<u32> = (0..read.len())
         .filter_map(|t| {

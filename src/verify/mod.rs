@@ -17,7 +17,7 @@ mod judge;
 
 use diagnose::{
     another_projection, beyond_max_dist, hint, infinite_values, where_nothing_was_found,
-    where_uvs_overlap, Case,
+    where_uvs_overlap, Evidence,
 };
 pub use file::{MapFile, Samples};
 use judge::{judge, JudgeBounds};
@@ -523,7 +523,7 @@ impl Baker {
         }
         // What is left of the budget, the reference and verdict held.
         let memory = crate::available_memory().min(limit.saturating_sub(held));
-        let case = Case::new(&params, &reference, &v.read, tol, memory, log);
+        let case = Evidence::new(&params, &reference, &v.read, tol, memory, log);
         let mut why = Vec::new();
         if v.hint.is_none() && v.values_out() && opts.profile != Profile::Exact {
             // (The exact profile asks for bits, not for a convention.)
