@@ -653,7 +653,7 @@ pub(super) fn where_nothing_was_found(
         short(f64::from(value))
     };
     let why = match split_distance(agreed, missed) {
-        _ if s.others == 0 => format!("the map reads {what} at every compared texel: a blank map (nothing baked, or the wrong file, channel or layer)"),
+        _ if s.others == 0 => "the map holds it at every compared texel: nothing baked, or the wrong file, channel or layer".to_string(),
         Some(split) => {
             // Judged at a distance the baker may have used, it may pass.
             let judge_at = split.agreed.map_or(String::new(), |a| {
@@ -666,13 +666,21 @@ pub(super) fn where_nothing_was_found(
                 0 => String::new(),
                 n => format!(" (all but {n} of those texels)"),
             };
+            // A value as far out as the split is where the baker clamps.
+            let v = f64::from(value).abs();
+            let clamped = v >= 0.99 * split.agreed.unwrap_or(f64::INFINITY) && v <= 1.01 * split.missed;
+            let (what_it_is, how) = if clamped {
+                ("a clamp", "clamps its values at the distance it looks to")
+            } else {
+                ("what bakers write for a miss", "looked for surfaces only that far")
+            };
             format!(
-                "the texels it agrees on have their surfaces within {} of the low one and those it reads {what} at {} or farther{but}: its baker looked for surfaces only that far (a smaller --max-dist, ray length or cage), where SPEC 5 looks to D = {d}{judge_at}",
+                "{what_it_is}: the texels it agrees on have their surfaces within {} of the low one and those it reads {what} at {} or farther{but}: its baker {how} (a smaller --max-dist, ray length or cage), where SPEC 5 looks to D = {d}{judge_at}",
                 short(split.agreed.unwrap_or(0.0)),
                 short(split.missed)
             )
         }
-        None => "its baker found no surface there (rays that miss, or a cage that does not reach it), where SPEC 5's projection finds one within D".to_string(),
+        None => "what bakers write for a miss: its baker found no surface there (rays that miss, or a cage that does not reach it), where SPEC 5's projection finds one within D".to_string(),
     };
     // (A blank map has no others to count.)
     let without = match s.others {
@@ -680,13 +688,14 @@ pub(super) fn where_nothing_was_found(
         _ => format!("; {}", s.without()),
     };
     Some(format!(
-        "{} of the {} compared texels beyond the tolerance read one value, {what}, as bakers write for a miss, where the reference finds a surface ({} of the compared texels read it): {why}{without}",
+        "{} of the {} compared texels beyond the tolerance read one value, {what}, where the reference finds a surface ({} of the compared texels read it): {why}{without}",
         s.beyond_flagged, s.beyond, s.flagged
     ))
 }
 
-/// The value most of the compared texels beyond the tolerance hold, if
-/// half or more of them hold one (`0.0` for `-0.0`).
+/// The finite value most of the compared texels beyond the tolerance
+/// hold, if half or more of them hold one (`0.0` for `-0.0`; infinite
+/// values have a note of their own).
 fn most_common_beyond(case: &Evidence<'_>) -> Option<f32> {
     let (reference, read, d) = (case.reference, case.read, case.reference.max_dist);
     let mut beyond: Vec<u32> = (0..read.len())
@@ -698,6 +707,7 @@ fn most_common_beyond(case: &Evidence<'_>) -> Option<f32> {
     beyond.sort_unstable();
     let (bits, run) = beyond
         .chunk_by(|a, b| a == b)
+        .filter(|run| f32::from_bits(run[0]).is_finite())
         .map(|run| (run[0], run.len()))
         .max_by_key(|&(_, n)| n)?;
     (2 * run >= beyond.len()).then_some(f32::from_bits(bits))
@@ -1378,7 +1388,7 @@ mod tests {
         let v = judged(baked_with(near), d);
         assert!(!v.within_bounds);
         let line =
-            said(&v, "as bakers write for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
+            said(&v, "what bakers write for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
         assert!(
             line.contains("its baker looked for surfaces only that far")
                 && line.contains("without them, 100.000%"),
@@ -1397,7 +1407,7 @@ mod tests {
         }
         let v = judged(scattered, d);
         let line =
-            said(&v, "as bakers write for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
+            said(&v, "what bakers write for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
         assert!(line.contains("its baker found no surface there"), "{line}");
 
         let mut wrong = map_of(&reference).values;
@@ -1406,14 +1416,28 @@ mod tests {
         }
         let v = judged(wrong, d);
         assert!(!v.within_bounds);
-        assert!(said(&v, "for a miss").is_none(), "{:?}", v.failures);
+        assert!(said(&v, "read one value").is_none(), "{:?}", v.failures);
+
+        // Clamped at the distance instead of 0: a clamp, the same distance.
+        let clamped = map_of(&reference)
+            .values
+            .iter()
+            .map(|m| m.clamp(-near as f32, near as f32))
+            .collect();
+        let v = judged(clamped, d);
+        let line = said(&v, "read one value").unwrap_or_else(|| panic!("{:?}", v.failures));
+        assert!(
+            line.contains("a clamp: ") && line.contains("its baker clamps its values"),
+            "{line}"
+        );
 
         // Zeros everywhere: a blank map, not a distance.
         let blank = map_of(&reference).values.iter().map(|m| m * 0.0).collect();
         let v = judged(blank, d);
-        let line = said(&v, "for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
+        let line = said(&v, "read one value").unwrap_or_else(|| panic!("{:?}", v.failures));
         assert!(
-            line.ends_with("the map reads 0 at every compared texel: a blank map (nothing baked, or the wrong file, channel or layer)"),
+            line.contains("read one value, 0, where")
+                && line.ends_with("the map holds it at every compared texel: nothing baked, or the wrong file, channel or layer"),
             "{line}"
         );
 
@@ -1433,9 +1457,9 @@ mod tests {
         let opts = VerifyOptions::new(Profile::Ray, d);
         let v = baker.verify(&file, &opts).unwrap();
         let line =
-            said(&v, "as bakers write for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
+            said(&v, "what bakers write for a miss").unwrap_or_else(|| panic!("{:?}", v.failures));
         assert!(
-            line.contains("read one value, -0.2 (the file's 0), as bakers")
+            line.contains("read one value, -0.2 (the file's 0), where")
                 && line.contains(&format!("--max-dist {named}?")),
             "{line}"
         );
@@ -1527,6 +1551,7 @@ mod tests {
             v.failures
         );
         assert!(said(&v, "outside [-D, D]").is_none(), "{:?}", v.failures);
+        assert!(said(&v, "read one value").is_none(), "{:?}", v.failures);
     }
 
     /// A raw map at half scale fits the range 0 to 2 (in world units), and
