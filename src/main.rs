@@ -356,6 +356,10 @@ fn reconstruct(args: &ReconstructArgs) -> Result<(), Error> {
         });
     }
     let image = dispbake::DisplacementImage::read_exr(&args.map)?;
+    if let Some(n) = dispbake::udim_in_name(&args.map).filter(|&n| Some(n) != args.tile) {
+        let tile = args.tile.unwrap_or(1001);
+        eprintln!("hint: the map's file name says UDIM tile {n}, and it is read as tile {tile}: --tile {n}?");
+    }
     let start = Instant::now();
     let recon = dispbake::reconstruct(&low, &image);
     eprintln!(

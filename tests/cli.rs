@@ -569,6 +569,7 @@ fn a_udim_tile_is_baked_and_verified_as_its_uv_square() {
 /// is told so: beside the empty bake's error where the tile judged owns
 /// nothing, and as a failure line where it owns other texels (two squares
 /// over two heights, one a tile); judged as its own tile, nothing is said.
+/// `reconstruct` says so of a map read as another tile.
 #[test]
 fn a_map_named_for_another_tile_is_told_so() {
     let dir = temp_dir("cli-tile-name");
@@ -605,6 +606,23 @@ fn a_map_named_for_another_tile_is_told_so() {
     assert!(json.contains(said), "{json}");
     let (code, text, err) = verify(&both, &["--tile", "1012"]);
     assert!(code == 0 && !err.contains("file name"), "{text}{err}");
+    // `reconstruct` reads the name too.
+    let rebuilt = |tile: &[&str]| {
+        let args = [
+            "reconstruct",
+            "--low",
+            &moved,
+            "--map",
+            map.to_str().unwrap(),
+        ];
+        run(&[&args[..], tile, &["--out", &out("r.obj")]].concat())
+    };
+    let (code, _, err) = rebuilt(&[]);
+    let read_as =
+        "hint: the map's file name says UDIM tile 1012, and it is read as tile 1001: --tile 1012?";
+    assert!(code == 0 && err.contains(read_as), "{err}");
+    let (code, _, err) = rebuilt(&["--tile", "1012"]);
+    assert!(code == 0 && !err.contains("file name"), "{err}");
 }
 
 /// Every row of the README's table of bad input: the message, exit status
