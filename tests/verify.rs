@@ -1367,8 +1367,83 @@ fn hinted_reading_case(seed: u64, size: u32, made: Made, flip: bool, negate: boo
     }
 }
 
+/// One property case: the pair baked with a distance that leaves out the
+/// farthest `1 - quantile` of the reference's surfaces, its misses written
+/// as 0, where every texel it hits has the reference's winner. Judged at
+/// `D`, a verdict out of bounds names the smaller distance, and judged at
+/// the distance it names, the map passes.
+fn smaller_distance_case(seed: u64, size: u32, quantile: f64) {
+    let (high, low) = dispbake::samples::heightfield_pair(seed, 10);
+    let baker = Baker::new(dispbake::Pair::new(&high, &low).unwrap(), TreeKind::Octree);
+    let d = 0.2;
+    let reference = baker.bake(&BakeParams::new(size, size, d)).unwrap().map;
+    let mut far: Vec<f64> = (0..reference.winner.len())
+        .filter_map(|t| reference.displacement(t).map(f64::abs))
+        .collect();
+    if far.len() < 64 {
+        return;
+    }
+    far.sort_by(f64::total_cmp);
+    let near = far[((far.len() - 1) as f64 * quantile) as usize];
+    if near <= 0.0 {
+        return;
+    }
+    let baked = baker.bake(&BakeParams::new(size, size, near)).unwrap().map;
+    let values = (0..baked.winner.len())
+        .map(|t| match (baked.displacement(t), reference.owner[t]) {
+            (Some(v), _) => v as f32,
+            (None, dispbake::NONE) => f32::NAN,
+            (None, _) => 0.0,
+        })
+        .collect();
+    // Only where the distance leaves surfaces out: where a projection
+    // meets the surface more than once, a smaller one can find another.
+    let same = (0..baked.winner.len())
+        .all(|t| baked.winner[t] == dispbake::NONE || baked.winner[t] == reference.winner[t]);
+    if !same {
+        return;
+    }
+    let file = MapFile {
+        width: size,
+        height: size,
+        values,
+        mask: None,
+        samples: dispbake::Samples::F32,
+    };
+    let raw = |d: f64| VerifyOptions {
+        encoding: Some(Encoding::Raw),
+        ..VerifyOptions::new(Profile::Ray, d)
+    };
+    let v = baker.verify(&file, &raw(d)).unwrap();
+    if v.within_bounds {
+        return;
+    }
+    let said = v.failures.join("; ");
+    assert!(
+        said.contains("its baker looked for surfaces only that far"),
+        "near {near}: {said}"
+    );
+    let (_, named) = said.split_once("--max-dist ").unwrap();
+    let named: f64 = named.split_once('?').unwrap().0.parse().unwrap();
+    let at = baker.verify(&file, &raw(named)).unwrap();
+    assert!(
+        at.within_bounds,
+        "near {near}, named {named}: {:?}",
+        at.failures
+    );
+}
+
 proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+    #[test]
+    fn a_smaller_distance_is_named_and_judges_the_map(
+        seed in proptest::prelude::any::<u64>(),
+        size in 24u32..64,
+        quantile in 0.3f64..0.97,
+    ) {
+        smaller_distance_case(seed, size, quantile);
+    }
+
     #[test]
     fn a_hint_names_a_reading_that_agrees_as_it_says(
         seed in proptest::prelude::any::<u64>(),

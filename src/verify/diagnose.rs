@@ -68,6 +68,32 @@ impl<'a> Evidence<'a> {
         Split::new(self.reference, self.read, self.tol, flag)
     }
 
+    /// The map's share at [`Evidence::loose_tol`] against another bake's
+    /// displacement `at(t)` of each texel (the back faces treated the
+    /// other way),
+    /// where the texels that bake misses and the reference hits count
+    /// against it if the map holds a surface there (a value beyond the
+    /// tolerance from 0, the value a miss is written as): else a bake
+    /// that misses where the map and the reference differ would agree on
+    /// what is left (back faces culled, 93% of 453 texels against 51% of
+    /// 552, where the map had found surfaces on 99 of those it dropped).
+    fn alternative_share(&self, at: impl Fn(usize) -> Option<f64>) -> f64 {
+        let (d, tol) = (self.reference.max_dist, self.loose_tol());
+        let mut tally = Tally::default();
+        for (t, &m) in self.read.iter().enumerate() {
+            match at(t) {
+                None if self.reference.displacement(t).is_some()
+                    && !m.is_nan()
+                    && f64::from(m).abs() > tol * d =>
+                {
+                    tally.compared += 1;
+                }
+                r => tally.add(r, m, d, tol),
+            }
+        }
+        tally.share()
+    }
+
     /// Whether `best`, a share at [`Evidence::loose_tol`], agrees far better
     /// than the map as judged.
     fn far_better(&self, best: f64) -> bool {
@@ -217,17 +243,27 @@ fn share(reference: &TexelMap, read: &[f32], tol: f64) -> f64 {
 
 /// [`share`] against the reference's displacement `at(t)` of each texel.
 fn share_by(at: impl Fn(usize) -> Option<f64>, read: &[f32], d: f64, tol: f64) -> f64 {
+    tally_by(at, read, d, tol).share()
+}
+
+/// The [`Tally`] whose share [`share_by`] is.
+fn tally_by(at: impl Fn(usize) -> Option<f64>, read: &[f32], d: f64, tol: f64) -> Tally {
     let mut tally = Tally::default();
     for (t, &m) in read.iter().enumerate() {
         tally.add(at(t), m, d, tol);
     }
-    tally.share()
+    tally
 }
 
 /// [`share`] of the file read as `reading`, made a row at a time in
 /// parallel without the map read so in memory: what the hint's many
 /// readings of a large map are judged by.
 fn reading_share(reference: &TexelMap, file: &MapFile, reading: Reading, tol: f64) -> f64 {
+    reading_tally(reference, file, reading, tol).share()
+}
+
+/// The [`Tally`] whose share [`reading_share`] is.
+fn reading_tally(reference: &TexelMap, file: &MapFile, reading: Reading, tol: f64) -> Tally {
     let (w, d) = (file.width as usize, reference.max_dist);
     (0..file.height as usize)
         .into_par_iter()
@@ -243,7 +279,6 @@ fn reading_share(reference: &TexelMap, file: &MapFile, reading: Reading, tol: f6
             compared: a.compared + b.compared,
             agree: a.agree + b.agree,
         })
-        .share()
 }
 
 /// The texels a share counts: compared where the reference hits and the
@@ -431,7 +466,8 @@ impl Baker {
             .into_iter()
             .filter_map(|g| {
                 if let Some(by) = g.whole() {
-                    return Some((shifted_share(reference, read, by, tol), g));
+                    let at = shifted(reference, by);
+                    return Some((share_by(at, read, d, tol), g));
                 }
                 let mut p = params.clone();
                 (p.width, p.height) = (params.width * g.sub, params.height * g.sub);
@@ -442,6 +478,9 @@ impl Baker {
                 }
                 p.check_memory(memory).ok()?;
                 let map = self.bake_moved(&p, g.moved(size));
+                // (Not `alternative_share`: a grid's islands are the
+                // reference's moved by up to a texel, and a map padded
+                // beyond them has values where they end.)
                 let s = if g.sub == 1 {
                     share(&map, read, tol)
                 } else {
@@ -498,7 +537,7 @@ impl Baker {
         };
         (case.log)(&format!("the values are out of bounds and no other reading fits them: baking the reference {with}, to say why"));
         let other = self.bake(&p).ok()?.map;
-        let best = share(&other, case.read, tol);
+        let best = case.alternative_share(|t| other.displacement(t));
         case.far_better(best).then(|| {
             format!(
                 "the map agrees far better with the reference baked {with}: {:.1}% within {tol} D against {:.1}%; its baker {how}",
@@ -537,18 +576,17 @@ fn box_mean(fine: &TexelMap, k: u32) -> Vec<f64> {
     out
 }
 
-/// [`share`] with the reference's texel `(x - dx, y - dy)` as the map's
-/// `(x, y)`.
-fn shifted_share(reference: &TexelMap, read: &[f32], [dx, dy]: [i64; 2], tol: f64) -> f64 {
+/// The reference's displacement of texel `(x - dx, y - dy)` as texel
+/// `t = (x, y)`'s: the reference moved by whole texels.
+fn shifted(reference: &TexelMap, [dx, dy]: [i64; 2]) -> impl Fn(usize) -> Option<f64> + '_ {
     let (w, h) = (i64::from(reference.width), i64::from(reference.height));
-    let at = |t: usize| {
+    move |t: usize| {
         let (x, y) = (t as i64 % w - dx, t as i64 / w - dy);
         let inside = (0..w).contains(&x) && (0..h).contains(&y);
         inside
             .then(|| reference.displacement((y * w + x) as usize))
             .flatten()
-    };
-    share_by(at, read, reference.max_dist, tol)
+    }
 }
 
 /// Where a map out of bounds under every reading still agrees with the
@@ -659,7 +697,7 @@ pub(super) fn where_nothing_was_found(
             let judge_at = split.agreed.map_or(String::new(), |a| {
                 format!(
                     "; judged at such a distance, --max-dist {}?",
-                    short(round_between(a, split.missed))
+                    exact(round_between(a, split.missed))
                 )
             });
             let but = match split.wrong {
@@ -735,13 +773,14 @@ pub(super) fn hint(
     // Conventions are judged at the ray profile's tolerance at least: the
     // question is which reading the map was meant in, not its precision.
     let tol = tol.max(1e-3);
-    let base = share(reference, read, tol);
+    let as_read = tally_by(|t| reference.displacement(t), read, reference.max_dist, tol);
+    let base = as_read.share();
     // No reading can then agree by the fifth more asked below (a share is
     // at most 1): the readings are not made. Most maps judged are so.
     if base + 0.2 > 1.0 {
         return None;
     }
-    let (s, r) = best_reading(reference, file, reading, tol)?;
+    let (s, r) = best_reading(reference, file, (reading, as_read.compared), tol)?;
     if s < base + 0.2 || s < 0.5 {
         return None;
     }
@@ -767,14 +806,29 @@ pub(super) fn hint(
 /// Of the readings other than `reading` (every encoding, flip and sign,
 /// and the range fitted with the rows either way; each also decoded from
 /// sRGB where the file holds fractions, as an image saved as colour
-/// does), the one that agrees best within `tol D`, with its share.
+/// does), the one that agrees within `tol D` on the most texels, with its
+/// share. Only
+/// readings that compare half as many texels as `reading` does
+/// (`compared`) or more count: a map with texels without a value,
+/// flipped, can put them over most of the reference's hits and agree on
+/// the two texels left (a map right but for its misses, read flipped:
+/// 100% of 2 compared against 75% of 262); nor do fitted ranges that
+/// make every value one number.
 fn best_reading(
     reference: &TexelMap,
     file: &MapFile,
-    reading: Reading,
+    (reading, compared): (Reading, u64),
     tol: f64,
 ) -> Option<(f64, Reading)> {
-    let mut best: Option<(f64, Reading)> = None;
+    // Readings are ranked by how many texels they agree on (a share of
+    // the reference's hits), which a reading that moves the map's values
+    // off the reference's cannot raise; the share is what the hint says.
+    let hits = reference.counts().hit.max(1) as f64;
+    let enough = |r: Reading| {
+        let t = reading_tally(reference, file, r, tol);
+        (2 * t.compared >= compared).then(|| (t.agree as f64 / hits, t.share()))
+    };
+    let mut best: Option<(f64, f64, Reading)> = None;
     let transfers: &[bool] = if file.holds_fractions() || reading.srgb {
         &[false, true]
     } else {
@@ -794,9 +848,11 @@ fn best_reading(
                     if r == reading {
                         continue;
                     }
-                    let s = reading_share(reference, file, r, tol);
-                    if best.is_none_or(|(b, _)| s > b) {
-                        best = Some((s, r));
+                    let Some((score, s)) = enough(r) else {
+                        continue;
+                    };
+                    if best.is_none_or(|(b, _, _)| score > b) {
+                        best = Some((score, s, r));
                     }
                 }
             }
@@ -807,6 +863,12 @@ fn best_reading(
             let Some(range) = fitted_range(reference, file, (flip_v, srgb), tol) else {
                 continue;
             };
+            // A range within ten tolerances reads every value as about one
+            // number: a constant map, which agrees where the reference is
+            // flat at it, not a reading.
+            if (range[1] - range[0]).abs() < 10.0 * tol * reference.max_dist {
+                continue;
+            }
             let r = Reading {
                 encoding: reading.encoding,
                 range: Some(range),
@@ -814,15 +876,19 @@ fn best_reading(
                 negate: false,
                 srgb,
             };
-            let s = reading_share(reference, file, r, tol);
+            let Some((score, s)) = enough(r) else {
+                continue;
+            };
             // Only where the conventions above fall short: a fit always
             // agrees a little better than the reading it approximates.
-            if best.is_none_or(|(b, _)| s > b + 0.01) {
-                best = Some(round_range(reference, file, (s, r), tol));
+            if best.is_none_or(|(b, _, _)| score > b + 0.01) {
+                let (s, r) = round_range(reference, file, (s, r), tol);
+                let score = enough(r).map_or(score, |(score, _)| score);
+                best = Some((score, s, r));
             }
         }
     }
-    best
+    best.map(|(_, s, r)| (s, r))
 }
 
 /// The options that turn reading `from` into `to`, as a hint names them
@@ -1066,6 +1132,17 @@ fn round_between(a: f64, b: f64) -> f64 {
         })
         .find(|&x| a <= x && x < b)
         .unwrap_or(a)
+}
+
+/// `x` in the fewest digits that read back as `x` (a distance between two
+/// close ones must not be rounded out of their interval), as [`short`]
+/// lays numbers out: `0.0004`, `5.01e-6`.
+fn exact(x: f64) -> String {
+    if x == 0.0 || (1e-4..1e6).contains(&x.abs()) {
+        format!("{x}")
+    } else {
+        format!("{x:e}")
+    }
 }
 
 /// `x` to six significant digits, as a hint prints it.
@@ -1523,6 +1600,16 @@ mod tests {
         assert_eq!(round_between(1.5, 1.6), 1.5);
         assert_eq!(round_between(123.0, 150.0), 130.0);
         assert_eq!(round_between(0.3, 0.3 + 1e-17), 0.3);
+        // Printed as it is: six digits would leave the interval.
+        let (a, b) = (0.030_542_456_561_375_72, 0.030_542_456_6);
+        let x = round_between(a, b);
+        assert!(
+            (a..b).contains(&exact(x).parse::<f64>().unwrap()),
+            "{}",
+            exact(x)
+        );
+        assert_eq!(exact(0.0004), "0.0004");
+        assert_eq!(exact(5.01e-6), "5.01e-6");
     }
 
     /// Infinite values are counted as such, not taken for a distance.
