@@ -160,8 +160,8 @@ impl Split {
 /// another baker's choice (often the last drawn), which is a convention
 /// the file cannot show. Says how many, and the share that agrees
 /// without them; the verdict stands.
-pub(super) fn where_uvs_overlap(case: &Evidence<'_>, overlapped: &[bool]) -> Option<String> {
-    let s = case.split(|t| overlapped[t]);
+pub(super) fn where_uvs_overlap(evidence: &Evidence<'_>, overlapped: &[bool]) -> Option<String> {
+    let s = evidence.split(|t| overlapped[t]);
     s.explains().then(|| {
         format!(
             "{} of the {} compared texels beyond the tolerance lie where two or more low triangles cover the texel's centre (overlapping UVs; {} such texels compared): SPEC 4 gives each to the lowest-indexed of them, and a baker that gives it to another differs there; {}",
@@ -191,7 +191,7 @@ impl Baker {
     /// those triangles alone reaches, made where half of `memory` holds
     /// it. Says how many, and the share that agrees without them; the
     /// verdict stands.
-    pub(super) fn where_floats_fall_short(&self, case: &Evidence<'_>) -> Option<String> {
+    pub(super) fn where_floats_fall_short(&self, evidence: &Evidence<'_>) -> Option<String> {
         let Evidence {
             params,
             reference,
@@ -199,11 +199,11 @@ impl Baker {
             memory,
             log,
             ..
-        } = *case;
+        } = *evidence;
         let step = tol * reference.max_dist;
         // (The exact profile asks for bits; a verdict out on coverage alone
         // has no texel to explain.)
-        if step <= 0.0 || case.split(|_| false).beyond == 0 {
+        if step <= 0.0 || evidence.split(|_| false).beyond == 0 {
             return None;
         }
         let high = &self.pair().high;
@@ -221,7 +221,7 @@ impl Baker {
             log(&format!("the values are out of bounds, and {} high triangles have corners {from:.1e} or more from the origin: baking them alone, to say where 32-bit floats fall short", far.len()));
             self.bake_part(params, &high.part(&far)).winner
         };
-        let s = case.split(|t| reached[t] != crate::NONE);
+        let s = evidence.split(|t| reached[t] != crate::NONE);
         let most = far
             .iter()
             .map(|&k| magnitude(&high.tris[k]))
@@ -441,7 +441,7 @@ impl Baker {
     /// again (at the map's size, or `sub` times it), where memory allows;
     /// only for a map out of bounds, each bake where half of `memory`
     /// holds it. Tells `log` before it bakes.
-    pub(super) fn another_grid(&self, case: &Evidence<'_>) -> Option<String> {
+    pub(super) fn another_grid(&self, evidence: &Evidence<'_>) -> Option<String> {
         let Evidence {
             params,
             reference,
@@ -449,8 +449,8 @@ impl Baker {
             memory,
             log,
             ..
-        } = *case;
-        let tol = case.loose_tol();
+        } = *evidence;
+        let tol = evidence.loose_tol();
         let d = reference.max_dist;
         let size = [f64::from(params.width), f64::from(params.height)];
         // Nine bakes of the map's size and more: up to 4096 x 4096 (a few
@@ -490,7 +490,7 @@ impl Baker {
                 Some((s, g))
             })
             .max_by(|a, b| a.0.total_cmp(&b.0))?;
-        if !case.far_better(best) {
+        if !evidence.far_better(best) {
             return None;
         }
         let how = match grid.sub {
@@ -501,7 +501,7 @@ impl Baker {
             "the map agrees far better with the reference sampled {how} than at SPEC 1's texel centres, {}: {:.1}% within {tol} D against {:.1}%; {}",
             Grid::CENTRES.describe(),
             100.0 * best,
-            100.0 * case.base(),
+            100.0 * evidence.base(),
             grid.cause()
         ))
     }
@@ -519,11 +519,11 @@ impl Baker {
     /// faces treated the other way (culled where they were not, or kept
     /// where they were): its baker's choice, which the file cannot show.
     /// One bake, where half of `memory` holds it; tells `log` first.
-    pub(super) fn other_faces(&self, case: &Evidence<'_>) -> Option<String> {
-        let tol = case.loose_tol();
-        let mut p = case.params.clone();
+    pub(super) fn other_faces(&self, evidence: &Evidence<'_>) -> Option<String> {
+        let tol = evidence.loose_tol();
+        let mut p = evidence.params.clone();
         p.cull_backfaces = !p.cull_backfaces;
-        p.check_memory(case.memory / 2).ok()?;
+        p.check_memory(evidence.memory / 2).ok()?;
         let (with, how) = if p.cull_backfaces {
             (
                 "with --cull-backfaces",
@@ -535,14 +535,14 @@ impl Baker {
                 "keeps high triangles facing away from the low one",
             )
         };
-        (case.log)(&format!("the values are out of bounds and no other reading fits them: baking the reference {with}, to say why"));
+        (evidence.log)(&format!("the values are out of bounds and no other reading fits them: baking the reference {with}, to say why"));
         let other = self.bake(&p).ok()?.map;
-        let best = case.alternative_share(|t| other.displacement(t));
-        case.far_better(best).then(|| {
+        let best = evidence.alternative_share(|t| other.displacement(t));
+        evidence.far_better(best).then(|| {
             format!(
                 "the map agrees far better with the reference baked {with}: {:.1}% within {tol} D against {:.1}%; its baker {how}",
                 100.0 * best,
-                100.0 * case.base()
+                100.0 * evidence.base()
             )
         })
     }
@@ -598,11 +598,11 @@ fn shifted(reference: &TexelMap, [dx, dy]: [i64; 2]) -> impl Fn(usize) -> Option
 /// Only where the looser tolerance takes in half or more of the texels
 /// beyond the verdict's: a map right on nine texels in ten and far off on
 /// the rest is not near everywhere.
-pub(super) fn another_projection(case: &Evidence<'_>) -> Option<String> {
-    let tol = case.tol;
+pub(super) fn another_projection(evidence: &Evidence<'_>) -> Option<String> {
+    let tol = evidence.tol;
     let loose = (10.0 * tol).max(1e-2);
-    let near = share(case.reference, case.read, loose);
-    let strict = share(case.reference, case.read, tol);
+    let near = share(evidence.reference, evidence.read, loose);
+    let strict = share(evidence.reference, evidence.read, tol);
     (near >= 0.9 && near - strict >= 0.5 * (1.0 - strict)).then(|| {
         format!(
             "{:.1}% of the compared texels agree within {loose} D, though not within {tol} D: the same surface, measured another way; the usual cause is a baker casting along the low mesh's interpolated (smooth) normals or a cage, where SPEC 5 projects along each low triangle's flat face normal: bake with face normals (flat shading); else the baker's precision (--tolerance)",
@@ -617,12 +617,12 @@ pub(super) fn another_projection(case: &Evidence<'_>) -> Option<String> {
 /// the map was baked with a larger distance (its rays found outer
 /// surfaces the reference's did not), or is scaled otherwise. Names the
 /// largest value as the distance to try.
-pub(super) fn beyond_max_dist(case: &Evidence<'_>) -> Option<String> {
-    let (read, d) = (case.read, case.reference.max_dist);
-    let limit = (1.0 + case.tol) * d;
+pub(super) fn beyond_max_dist(evidence: &Evidence<'_>) -> Option<String> {
+    let (read, d) = (evidence.read, evidence.reference.max_dist);
+    let limit = (1.0 + evidence.tol) * d;
     // (Infinities are no distance: `infinite_values` names them.)
     let outside = |m: f32| m.is_finite() && f64::from(m).abs() > limit;
-    let s = case.split(|t| outside(read[t]));
+    let s = evidence.split(|t| outside(read[t]));
     let (mut all, mut largest) = (0u64, 0.0f64);
     for &m in read.iter().filter(|m| !m.is_nan()) {
         if outside(m) {
@@ -651,7 +651,7 @@ pub(super) fn beyond_max_dist(case: &Evidence<'_>) -> Option<String> {
 /// length or cage), and the note names that distance; else its rays
 /// missed there. The verdict stands.
 pub(super) fn where_nothing_was_found(
-    case: &Evidence<'_>,
+    evidence: &Evidence<'_>,
     zero: f64,
     file_zero: f32,
 ) -> Option<String> {
@@ -660,11 +660,11 @@ pub(super) fn where_nothing_was_found(
         read,
         tol,
         ..
-    } = *case;
+    } = *evidence;
     let d = reference.max_dist;
-    let value = most_common_beyond(case)?;
+    let value = most_common_beyond(evidence)?;
     let blank = |t: usize| read[t] == value;
-    let s = case.split(blank);
+    let s = evidence.split(blank);
     if !s.explains() {
         return None;
     }
@@ -734,12 +734,16 @@ pub(super) fn where_nothing_was_found(
 /// The finite value most of the compared texels beyond the tolerance
 /// hold, if half or more of them hold one (`0.0` for `-0.0`; infinite
 /// values have a note of their own).
-fn most_common_beyond(case: &Evidence<'_>) -> Option<f32> {
-    let (reference, read, d) = (case.reference, case.read, case.reference.max_dist);
+fn most_common_beyond(evidence: &Evidence<'_>) -> Option<f32> {
+    let (reference, read, d) = (
+        evidence.reference,
+        evidence.read,
+        evidence.reference.max_dist,
+    );
     let mut beyond: Vec<u32> = (0..read.len())
         .filter_map(|t| {
             let (r, m) = (reference.displacement(t)?, read[t]);
-            (!m.is_nan() && !within(r, m, d, case.tol)).then_some((m + 0.0).to_bits())
+            (!m.is_nan() && !within(r, m, d, evidence.tol)).then_some((m + 0.0).to_bits())
         })
         .collect();
     beyond.sort_unstable();

@@ -523,16 +523,16 @@ impl Baker {
         }
         // What is left of the budget, the reference and verdict held.
         let memory = crate::available_memory().min(limit.saturating_sub(held));
-        let case = Evidence::new(&params, &reference, &v.read, tol, memory, log);
+        let evidence = Evidence::new(&params, &reference, &v.read, tol, memory, log);
         let mut why = Vec::new();
         if v.hint.is_none() && v.values_out() && opts.profile != Profile::Exact {
             // (The exact profile asks for bits, not for a convention.)
             // A map baked with a larger distance needs no other grid.
             why.extend(
-                beyond_max_dist(&case)
-                    .or_else(|| self.other_faces(&case))
-                    .or_else(|| self.another_grid(&case))
-                    .or_else(|| another_projection(&case)),
+                beyond_max_dist(&evidence)
+                    .or_else(|| self.other_faces(&evidence))
+                    .or_else(|| self.another_grid(&evidence))
+                    .or_else(|| another_projection(&evidence)),
             );
         }
         if !v.within_bounds {
@@ -540,11 +540,11 @@ impl Baker {
             if v.hint.is_none() {
                 // (Under a better reading, its zeros are elsewhere.)
                 let file_zero = decoded(0.0, file.samples, reading, opts.max_dist);
-                why.extend(where_nothing_was_found(&case, rounding, file_zero));
+                why.extend(where_nothing_was_found(&evidence, rounding, file_zero));
             }
             let overlapped = self.low_setup(file.width, file.height).overlapped();
-            why.extend(where_uvs_overlap(&case, &overlapped));
-            why.extend(self.where_floats_fall_short(&case));
+            why.extend(where_uvs_overlap(&evidence, &overlapped));
+            why.extend(self.where_floats_fall_short(&evidence));
         }
         v.failures.extend(why);
         Ok(v)
