@@ -22,6 +22,8 @@ pub(super) struct Evidence<'a> {
     reference: &'a TexelMap,
     read: &'a [f32],
     tol: f64,
+    /// The map's share as judged (within `tol`).
+    agree: f64,
     memory: u64,
     log: &'a dyn Fn(&str),
     /// The map's share as judged at [`Evidence::loose_tol`], made once for
@@ -35,6 +37,7 @@ impl<'a> Evidence<'a> {
         reference: &'a TexelMap,
         read: &'a [f32],
         tol: f64,
+        agree: f64,
         memory: u64,
         log: &'a dyn Fn(&str),
     ) -> Evidence<'a> {
@@ -43,6 +46,7 @@ impl<'a> Evidence<'a> {
             reference,
             read,
             tol,
+            agree,
             memory,
             log,
             base: OnceCell::new(),
@@ -602,7 +606,7 @@ pub(super) fn another_projection(evidence: &Evidence<'_>) -> Option<String> {
     let tol = evidence.tol;
     let loose = (10.0 * tol).max(1e-2);
     let near = share(evidence.reference, evidence.read, loose);
-    let strict = share(evidence.reference, evidence.read, tol);
+    let strict = evidence.agree;
     (near >= 0.9 && near - strict >= 0.5 * (1.0 - strict)).then(|| {
         format!(
             "{:.1}% of the compared texels agree within {loose} D, though not within {tol} D: the same surface, measured another way; the usual cause is a baker casting along the low mesh's interpolated (smooth) normals or a cage, where SPEC 5 projects along each low triangle's flat face normal: bake with face normals (flat shading); else the baker's precision (--tolerance)",
@@ -828,11 +832,12 @@ fn best_reading(
     // the reference's hits), which a reading that moves the map's values
     // off the reference's cannot raise; the share is what the hint says.
     let hits = reference.counts().hit.max(1) as f64;
+    let score = |t: Tally| t.agree as f64 / hits;
     let enough = |r: Reading| {
         let t = reading_tally(reference, file, r, tol);
-        (2 * t.compared >= compared).then(|| (t.agree as f64 / hits, t.share()))
+        (2 * t.compared >= compared).then_some(t)
     };
-    let mut best: Option<(f64, f64, Reading)> = None;
+    let mut best: Option<(Tally, Reading)> = None;
     let transfers: &[bool] = if file.holds_fractions() || reading.srgb {
         &[false, true]
     } else {
@@ -852,11 +857,11 @@ fn best_reading(
                     if r == reading {
                         continue;
                     }
-                    let Some((score, s)) = enough(r) else {
+                    let Some(t) = enough(r) else {
                         continue;
                     };
-                    if best.is_none_or(|(b, _, _)| score > b) {
-                        best = Some((score, s, r));
+                    if best.is_none_or(|(b, _)| score(t) > score(b)) {
+                        best = Some((t, r));
                     }
                 }
             }
@@ -880,19 +885,17 @@ fn best_reading(
                 negate: false,
                 srgb,
             };
-            let Some((score, s)) = enough(r) else {
+            let Some(t) = enough(r) else {
                 continue;
             };
             // Only where the conventions above fall short: a fit always
             // agrees a little better than the reading it approximates.
-            if best.is_none_or(|(b, _, _)| score > b + 0.01) {
-                let (s, r) = round_range(reference, file, (s, r), tol);
-                let score = enough(r).map_or(score, |(score, _)| score);
-                best = Some((score, s, r));
+            if best.is_none_or(|(b, _)| score(t) > score(b) + 0.01) {
+                best = Some(round_range(reference, file, (t, r), tol));
             }
         }
     }
-    best.map(|(_, s, r)| (s, r))
+    best.map(|(t, r)| (t.share(), r))
 }
 
 /// The options that turn reading `from` into `to`, as a hint names them
@@ -994,20 +997,20 @@ fn fitted_range(
     (lo.is_finite() && hi.is_finite() && lo != hi).then_some([lo, hi])
 }
 
-/// A fitted reading `r` (agreeing on share `s`) with its range's ends at
+/// A fitted reading `r` (with its tally `t`) with its range's ends at
 /// the fewest significant digits (of the larger end, up to six) that
 /// agree on as large a share, and at a tenth of the tolerance too (so
 /// that the rounding does not move the displacements much within it),
-/// with that share: a fit to 16-bit values of `[0.3, -0.3]` lands on
+/// with its tally: a fit to 16-bit values of `[0.3, -0.3]` lands on
 /// `0.2999994 -0.2999993`, and reads `0.3 -0.3`.
 fn round_range(
     reference: &TexelMap,
     file: &MapFile,
-    (s, r): (f64, Reading),
+    (t, r): (Tally, Reading),
     tol: f64,
-) -> (f64, Reading) {
+) -> (Tally, Reading) {
     let Some([lo, hi]) = r.range else {
-        return (s, r);
+        return (t, r);
     };
     let tight = reading_share(reference, file, r, 0.1 * tol);
     let top = lo.abs().max(hi.abs());
@@ -1021,12 +1024,12 @@ fn round_range(
             range: Some(range),
             ..r
         };
-        let cs = reading_share(reference, file, c, tol);
-        if cs >= s && reading_share(reference, file, c, 0.1 * tol) >= tight {
-            return (cs, c);
+        let ct = reading_tally(reference, file, c, tol);
+        if ct.share() >= t.share() && reading_share(reference, file, c, 0.1 * tol) >= tight {
+            return (ct, c);
         }
     }
-    (s, r)
+    (t, r)
 }
 
 /// `x` rounded to a multiple of the power of ten at or below `step`, as a

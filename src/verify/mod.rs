@@ -523,7 +523,7 @@ impl Baker {
         }
         // What is left of the budget, the reference and verdict held.
         let memory = crate::available_memory().min(limit.saturating_sub(held));
-        let evidence = Evidence::new(&params, &reference, &v.read, tol, memory, log);
+        let evidence = Evidence::new(&params, &reference, &v.read, tol, v.agree, memory, log);
         let mut why = Vec::new();
         if v.hint.is_none() && v.values_out() && opts.profile != Profile::Exact {
             // (The exact profile asks for bits, not for a convention.)
